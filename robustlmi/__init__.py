@@ -1,0 +1,33 @@
+"""robustlmi: data-driven robust control with reinforcement learning and certified LMIs.
+
+An implementation of Ngo & Godtliebsen, *Data-Driven Robust Control Using Reinforcement
+Learning*, for python-control plants ``xdot = A x + B u`` whose ``B`` is known and whose ``A``
+is not. See DESIGN.md and the docs' errata page for where this library departs from the
+printed formulas.
+"""
+
+from . import analysis, bounds, exceptions, intervals, lmi
+from .critic import ValueFunctionEstimate, fit_value_function, quadratic_basis
+from .intervals import IntervalMatrix, maximize, sign_pattern, worst_case_norm
+from .update import PolicyUpdateResult, optimal_policy_update, robust_policy_update
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "analysis",
+    "bounds",
+    "exceptions",
+    "intervals",
+    "lmi",
+    "IntervalMatrix",
+    "maximize",
+    "sign_pattern",
+    "worst_case_norm",
+    "ValueFunctionEstimate",
+    "fit_value_function",
+    "quadratic_basis",
+    "PolicyUpdateResult",
+    "robust_policy_update",
+    "optimal_policy_update",
+    "__version__",
+]

@@ -1,0 +1,118 @@
+"""Argument checking shared by the public functions (private module).
+
+Every check names the argument it rejects, so that an error message tells the user what to fix.
+"""
+
+from __future__ import annotations
+
+from numbers import Real
+
+import numpy as np
+
+from .exceptions import InputTypeError, InvalidInputError, NonFiniteError, ShapeError
+
+__all__ = [
+    "as_float_array",
+    "as_matrix",
+    "as_symmetric",
+    "as_positive_scalar",
+    "input_matrix",
+]
+
+
+def as_float_array(name: str, value, *, ndim: int | None = None) -> np.ndarray:
+    """Convert ``value`` to a finite float array, naming ``name`` in any error."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise InputTypeError(f"{name} must be a numeric array, got {type(value).__name__}")
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputTypeError(f"{name} must be a numeric array: {exc}") from None
+    if ndim is not None and array.ndim != ndim:
+        raise ShapeError(f"{name} must be {ndim}-dimensional, got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise NonFiniteError(f"{name} contains NaN or infinite entries")
+    return array
+
+
+def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+    """A finite 2-D float array; a 1-D input is read as one row. ``None`` in ``shape`` is free."""
+    array = as_float_array(name, value)
+    if array.ndim == 0:
+        array = array.reshape(1, 1)
+    elif array.ndim == 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2:
+        raise ShapeError(f"{name} must be a matrix, got shape {array.shape}")
+    if shape is not None:
+        for axis, expected in enumerate(shape):
+            if expected is not None and array.shape[axis] != expected:
+                raise ShapeError(
+                    f"{name} must have shape {tuple('any' if s is None else s for s in shape)}, "
+                    f"got {array.shape}"
+                )
+    return array
+
+
+def as_symmetric(
+    name: str, value, n: int | None = None, *, rtol: float = 1e-8, psd: str | None = None
+) -> np.ndarray:
+    """A square symmetric matrix, symmetrised after the check.
+
+    ``psd`` is ``None`` (no definiteness check), ``"psd"`` or ``"pd"``.
+    """
+    matrix = as_matrix(name, value, (n, n))
+    if matrix.shape[0] != matrix.shape[1]:
+        raise ShapeError(f"{name} must be square, got shape {matrix.shape}")
+    scale = max(1.0, float(np.max(np.abs(matrix))))
+    asymmetry = float(np.max(np.abs(matrix - matrix.T)))
+    if asymmetry > rtol * scale:
+        raise InvalidInputError(
+            f"{name} must be symmetric (max |{name} - {name}^T| = {asymmetry:.3g})"
+        )
+    matrix = 0.5 * (matrix + matrix.T)
+    if psd is not None:
+        eigmin = float(np.linalg.eigvalsh(matrix)[0])
+        tol = 1e-12 * scale
+        if psd == "pd" and eigmin <= tol:
+            raise InvalidInputError(
+                f"{name} must be positive definite (smallest eigenvalue {eigmin:.3g})"
+            )
+        if psd == "psd" and eigmin < -tol * 1e3:
+            raise InvalidInputError(
+                f"{name} must be positive semidefinite (smallest eigenvalue {eigmin:.3g})"
+            )
+    return matrix
+
+
+def as_positive_scalar(name: str, value, *, allow_zero: bool = False) -> float:
+    """A finite real scalar ``> 0`` (or ``>= 0`` with ``allow_zero``)."""
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise InputTypeError(f"{name} must be a real number, got {type(value).__name__}")
+    number = float(value)
+    if not np.isfinite(number):
+        raise NonFiniteError(f"{name} must be finite, got {number}")
+    if number < 0 or (number == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InvalidInputError(f"{name} must be {bound}, got {number}")
+    return number
+
+
+def input_matrix(plant) -> np.ndarray:
+    """The input matrix ``B`` of a ``control.StateSpace`` plant, or ``plant`` itself as a matrix.
+
+    Only ``B`` is read: the learner does not know ``A``.
+    """
+    try:
+        import control
+    except ImportError:  # pragma: no cover - control is a required dependency
+        control = None
+    if control is not None and isinstance(plant, control.StateSpace):
+        if not plant.isctime(strict=False) or (plant.dt not in (0, None)):
+            raise InvalidInputError("plant must be a continuous-time StateSpace (dt = 0)")
+        B = np.asarray(plant.B, dtype=float)
+    elif hasattr(plant, "B") and not isinstance(plant, np.ndarray):
+        B = as_matrix("plant.B", plant.B)
+    else:
+        B = as_matrix("plant", plant)
+    return as_matrix("plant.B", B)

@@ -1,0 +1,78 @@
+"""Model-based quantities for checking results where the true ``A`` is known.
+
+The learner never calls these: they are for simulations, tests and studies, in which the true
+plant is available to judge what the learner did.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+
+from ._validation import as_matrix
+
+__all__ = ["value_kernel", "closed_loop_eigenvalues", "certificate_residual", "is_stabilizing"]
+
+
+def closed_loop_eigenvalues(A, B, K) -> np.ndarray:
+    """Eigenvalues of ``A - B K``."""
+    A = as_matrix("A", A)
+    B = as_matrix("B", B, (A.shape[0], None))
+    K = as_matrix("K", K, (B.shape[1], A.shape[0]))
+    return np.linalg.eigvals(A - B @ K)
+
+
+def is_stabilizing(A, B, K, *, margin: float = 0.0) -> bool:
+    """Whether every eigenvalue of ``A - B K`` has real part ``< -margin``."""
+    return bool(np.max(closed_loop_eigenvalues(A, B, K).real) < -margin)
+
+
+def value_kernel(A, B, K, Q, R) -> np.ndarray:
+    r"""The true value kernel ``P`` of ``u = -K x``: Lemma 1's Lyapunov solution.
+
+    Parameters
+    ----------
+    A, B : array_like
+        Plant matrices, ``(n, n)`` and ``(n, m)``.
+    K : array_like, shape (m, n)
+        A stabilising gain.
+    Q, R : array_like
+        Cost weights.
+
+    Returns
+    -------
+    P : ndarray, shape (n, n)
+        Solution of :math:`P (A - BK) + (A - BK)^T P = -(Q + K^T R K)`.
+
+    Raises
+    ------
+    ValueError
+        If ``K`` does not stabilise ``(A, B)``: the value function is then infinite.
+    """
+    A = as_matrix("A", A)
+    B = as_matrix("B", B, (A.shape[0], None))
+    K = as_matrix("K", K, (B.shape[1], A.shape[0]))
+    Q = as_matrix("Q", Q, A.shape)
+    R = as_matrix("R", R, (B.shape[1], B.shape[1]))
+    if not is_stabilizing(A, B, K):
+        from .exceptions import InvalidInputError
+
+        raise InvalidInputError("K does not stabilise (A, B); the value kernel is unbounded")
+    closed = A - B @ K
+    P = linalg.solve_continuous_lyapunov(closed.T, -(Q + K.T @ R @ K))
+    return 0.5 * (P + P.T)
+
+
+def certificate_residual(A, B, K, P, alpha: float) -> float:
+    r"""Largest eigenvalue of :math:`P(A-BK) + (A-BK)^T P + \alpha P`.
+
+    A value ``<= 0`` means ``V = x^T P x`` decays at least like ``exp(-alpha t)`` along
+    ``xdot = (A - B K) x``: the certificate of Theorem 1 holds on the true plant.
+    """
+    A = as_matrix("A", A)
+    B = as_matrix("B", B, (A.shape[0], None))
+    K = as_matrix("K", K, (B.shape[1], A.shape[0]))
+    P = as_matrix("P", P, A.shape)
+    closed = A - B @ K
+    W = P @ closed + closed.T @ P + float(alpha) * P
+    return float(np.linalg.eigvalsh(0.5 * (W + W.T))[-1])

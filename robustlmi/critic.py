@@ -1,0 +1,348 @@
+"""The critic: integral-RL least squares for the value kernel, with confidence intervals.
+
+Along the closed loop ``u = -K x`` the IRL Bellman equation (paper Eq. 7, Lemma 1) reads
+
+.. math::
+    x(t)^T P x(t) - x(t+T)^T P x(t+T) = \\int_t^{t+T} (x^T Q x + u^T R u)\\, d\\tau ,
+
+which is linear in the ``n (n + 1) / 2`` independent entries of the symmetric ``P``. Each
+interval gives one row of a regression; ordinary least squares gives ``P_hat`` and the usual
+standard errors give an elementwise interval ``P_hat ± D``.
+
+Conventions (DESIGN errata 1-3):
+
+* The basis is the half-vectorised quadratic basis with the off-diagonal products weighted by
+  two, ``phi(x) = [x_1^2, 2 x_1 x_2, ..., x_n^2]``, so each coefficient *is* ``P_ij``.
+* The estimate is computed from a QR factorisation of the column-equilibrated regressor; the
+  normal equations are never formed and no inverse is taken explicitly.
+* The cost integral includes ``u^T R u``: it is the cost the actor's Lyapunov identity uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg, stats
+
+from ._validation import as_float_array
+from .exceptions import (
+    InsufficientDataError,
+    InsufficientExcitationError,
+    InvalidInputError,
+    ShapeError,
+)
+from .intervals import IntervalMatrix, worst_case_norm
+
+__all__ = [
+    "ValueFunctionEstimate",
+    "fit_value_function",
+    "quadratic_basis",
+    "basis_pairs",
+    "vech_to_symmetric",
+    "symmetric_to_vech",
+]
+
+
+def basis_pairs(n: int) -> list[tuple[int, int]]:
+    """The state-index pairs ``(i, j)``, ``i <= j``, of the quadratic basis, in its order."""
+    return [(i, j) for i in range(n) for j in range(i, n)]
+
+
+def quadratic_basis(x) -> np.ndarray:
+    """The weighted vech basis ``phi(x)`` with ``phi(x) @ symmetric_to_vech(P) = x^T P x``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,) or (N, n)
+
+    Returns
+    -------
+    ndarray, shape (n (n + 1) / 2,) or (N, n (n + 1) / 2)
+        ``x_i x_j`` for ``i <= j``, off-diagonal products multiplied by 2.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[2.0, 0.5], [0.5, 1.0]]); x = np.array([1.0, 3.0])
+    >>> bool(np.isclose(quadratic_basis(x) @ symmetric_to_vech(P), x @ P @ x))
+    True
+    """
+    x = np.asarray(x, dtype=float)
+    single = x.ndim == 1
+    x2 = np.atleast_2d(x)
+    n = x2.shape[1]
+    rows, cols = np.triu_indices(n)
+    weight = np.where(rows == cols, 1.0, 2.0)
+    phi = x2[:, rows] * x2[:, cols] * weight
+    return phi[0] if single else phi
+
+
+def symmetric_to_vech(P) -> np.ndarray:
+    """The upper-triangle entries of ``P`` in the order of :func:`basis_pairs`."""
+    P = np.asarray(P, dtype=float)
+    return P[np.triu_indices(P.shape[0])]
+
+
+def vech_to_symmetric(w, n: int) -> np.ndarray:
+    """Rebuild the symmetric ``(n, n)`` matrix whose upper triangle is ``w``."""
+    w = np.asarray(w, dtype=float)
+    if w.shape != (n * (n + 1) // 2,):
+        raise ShapeError(f"w must have shape ({n * (n + 1) // 2},), got {w.shape}")
+    P = np.zeros((n, n))
+    P[np.triu_indices(n)] = w
+    return P + np.triu(P, 1).T
+
+
+@dataclass(frozen=True)
+class ValueFunctionEstimate:
+    """Result of :func:`fit_value_function`.
+
+    Attributes
+    ----------
+    P_hat : ndarray, shape (n, n)
+        Least-squares estimate of the value kernel (symmetric).
+    D : ndarray, shape (n, n)
+        Symmetric, non-negative half-width of the interval ``P_hat ± D``.
+    beta : float
+        Exact worst-case norm ``||D||_2`` of ``dP`` over the box (DESIGN erratum 7).
+    w : ndarray
+        Coefficients in the order of :func:`basis_pairs` (equal to the entries of ``P_hat``).
+    w_radius : ndarray
+        Interval half-width of each coefficient.
+    residual_variance : float
+        ``e^T e / (N - p)``.
+    rank : int
+        Numerical rank of the column-equilibrated regressor.
+    condition_number : float
+        Its 2-norm condition number (``inf`` when rank deficient).
+    n_samples : int
+        Number of intervals ``N``.
+    n_params : int
+        ``p = n (n + 1) / 2``.
+    confidence : float
+        Nominal confidence level ``1 - theta``.
+    joint : bool
+        Whether the box is a joint (Bonferroni) box rather than per-coefficient intervals.
+    quantile : float
+        The quantile multiplying each standard error.
+    singular_values : ndarray
+        Singular values of the column-equilibrated regressor, largest first.
+    weak_directions : list of tuple
+        Basis pairs ``(i, j)`` that dominate the weakest singular direction.
+    residuals : ndarray, shape (N,)
+        Least-squares residuals ``Y - X w``.
+    """
+
+    P_hat: np.ndarray
+    D: np.ndarray
+    beta: float
+    w: np.ndarray
+    w_radius: np.ndarray
+    residual_variance: float
+    rank: int
+    condition_number: float
+    n_samples: int
+    n_params: int
+    confidence: float
+    joint: bool
+    quantile: float
+    singular_values: np.ndarray = field(repr=False)
+    weak_directions: list = field(default_factory=list)
+    residuals: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def interval(self) -> IntervalMatrix:
+        """The box ``P_hat ± D`` as an :class:`~robustlmi.intervals.IntervalMatrix`."""
+        return IntervalMatrix.from_center_radius(self.P_hat, self.D)
+
+    @property
+    def margin(self) -> float:
+        """``λ_min(P_hat) - beta``; positive iff every ``P`` in the box is positive definite
+        by the test of DESIGN erratum 8."""
+        return float(np.linalg.eigvalsh(self.P_hat)[0] - self.beta)
+
+    def covers(self, P, *, atol: float = 0.0) -> bool:
+        """Whether the box ``P_hat ± D`` contains the symmetric matrix ``P``."""
+        return self.interval.contains(P, atol=atol)
+
+
+def _check_inputs(x_start, x_end, cost):
+    x_start = as_float_array("x_start", x_start)
+    x_end = as_float_array("x_end", x_end)
+    cost = as_float_array("cost", cost)
+    if x_start.ndim != 2:
+        raise ShapeError(f"x_start must have shape (N, n), got {x_start.shape}")
+    if x_end.shape != x_start.shape:
+        raise ShapeError(f"x_end must have the shape of x_start {x_start.shape}, got {x_end.shape}")
+    if cost.shape != (x_start.shape[0],):
+        raise ShapeError(f"cost must have shape ({x_start.shape[0]},), got {cost.shape}")
+    return x_start, x_end, cost
+
+
+def fit_value_function(
+    x_start,
+    x_end,
+    cost,
+    *,
+    confidence: float = 0.95,
+    joint: bool = False,
+    quantile: str = "normal",
+    rank_tol: float | None = None,
+    max_condition: float | None = None,
+) -> ValueFunctionEstimate:
+    r"""Estimate the value kernel ``P`` of the current gain from IRL data, with intervals.
+
+    Parameters
+    ----------
+    x_start, x_end : array_like, shape (N, n)
+        States at the start and the end of each interval of length ``T``.
+    cost : array_like, shape (N,)
+        Integral of ``x^T Q x + u^T R u`` over each interval (DESIGN erratum 3).
+    confidence : float, optional
+        Confidence level ``1 - theta`` in (0, 1); default 0.95.
+    joint : bool, optional
+        If True, widen the intervals by Bonferroni (``theta / p`` each) so that the whole box
+        covers the true coefficients with probability at least ``confidence``. Default False:
+        per-coefficient intervals as in the paper.
+    quantile : {"normal", "t"}, optional
+        Standard-normal quantile as in the paper (default), or Student's t with ``N - p``
+        degrees of freedom, exact for Gaussian residuals.
+    rank_tol : float, optional
+        Relative singular-value threshold for the rank; default ``max(N, p) * eps``.
+    max_condition : float, optional
+        If given, a condition number above it is treated as insufficient excitation.
+
+    Returns
+    -------
+    ValueFunctionEstimate
+        ``P_hat``, ``D``, ``beta``, the residual variance, rank, condition number, ``N``.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes of ``x_start``, ``x_end`` and ``cost`` disagree.
+    NonFiniteError
+        If any input holds NaN or infinity.
+    InsufficientDataError
+        If ``N <= n (n + 1) / 2``: the residual variance needs ``N - p >= 1``.
+    InsufficientExcitationError
+        If the regressor is rank deficient, or worse conditioned than ``max_condition``. The
+        message gives the rank found, the rank needed and the weakest state pairs.
+    InvalidInputError
+        If ``confidence`` is not in (0, 1) or ``quantile`` is unknown.
+
+    Notes
+    -----
+    Row ``k`` of the regression is
+
+    .. math::
+        (\phi(x_k(t)) - \phi(x_k(t+T)))^T w = d_k, \qquad
+        d_k = \int_t^{t+T} x^T Q x + u^T R u \, d\tau ,
+
+    with the OLS estimate :math:`\hat w = (X^T X)^{-1} X^T Y` (the printed
+    :math:`(X X^T) X Y` is a typo, DESIGN erratum 1), computed by QR. The interval of
+    coefficient :math:`j` is :math:`\hat w_j \pm q_{1-\theta/2}\sqrt{\tau_j \hat\sigma^2}` with
+    :math:`\tau_j = [(X^T X)^{-1}]_{jj}`, :math:`\hat\sigma^2 = e^T e / (N - p)` (DESIGN
+    erratum 2; the printed ``[-q s, -q s]`` is a sign typo).
+
+    References
+    ----------
+    Ngo & Godtliebsen, Section 2.1, Eqs. (7)-(14); Vrabie et al., *Optimal Adaptive Control
+    and Differential Games by Reinforcement Learning Principles*, 2013.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[2.0, 0.3], [0.3, 1.0]])
+    >>> rng = np.random.default_rng(0)
+    >>> x0 = rng.standard_normal((10, 2)); x1 = 0.5 * x0
+    >>> d = np.einsum("ki,ij,kj->k", x0, P, x0) - np.einsum("ki,ij,kj->k", x1, P, x1)
+    >>> est = fit_value_function(x0, x1, d)
+    >>> bool(np.allclose(est.P_hat, P))
+    True
+    """
+    x_start, x_end, cost = _check_inputs(x_start, x_end, cost)
+    if not 0.0 < float(confidence) < 1.0:
+        raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
+    if quantile not in ("normal", "t"):
+        raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
+    N, n = x_start.shape
+    p = n * (n + 1) // 2
+    if N <= p:
+        raise InsufficientDataError(
+            f"need more than n(n+1)/2 = {p} intervals for n = {n} states, got N = {N}"
+        )
+    X = quadratic_basis(x_start) - quadratic_basis(x_end)
+    Y = cost
+    pairs = basis_pairs(n)
+
+    # Equilibrate the columns so that rank and conditioning do not depend on state units.
+    column_norm = np.linalg.norm(X, axis=0)
+    safe_norm = np.where(column_norm > 0, column_norm, 1.0)
+    Xs = X / safe_norm
+    singular_values, right_vectors = linalg.svd(Xs, full_matrices=False)[1:]
+    tol = (rank_tol if rank_tol is not None else max(N, p) * np.finfo(float).eps)
+    rank = int(np.sum(singular_values > tol * singular_values[0])) if singular_values[0] > 0 else 0
+    condition = (
+        float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else np.inf
+    )
+    weakest = np.abs(right_vectors[-1])
+    order = np.argsort(weakest)[::-1]
+    weak_directions = [pairs[k] for k in order if weakest[k] > 0.25]
+    if rank < p or (max_condition is not None and condition > max_condition):
+        reason = (
+            f"rank {rank} of {p} needed" if rank < p
+            else f"condition number {condition:.3g} exceeds max_condition {max_condition:.3g}"
+        )
+        raise InsufficientExcitationError(
+            f"insufficient excitation: the IRL regressor has {reason}; the weakest direction "
+            f"involves the state pairs {weak_directions}. Excite these states, or collect "
+            "intervals from more varied initial states.",
+            rank=rank,
+            required_rank=p,
+            weak_directions=weak_directions,
+        )
+
+    q_factor, r_factor = linalg.qr(Xs, mode="economic")
+    w_scaled = linalg.solve_triangular(r_factor, q_factor.T @ Y)
+    w = w_scaled / safe_norm
+    residuals = Y - X @ w
+    dof = N - p
+    sigma2 = float(residuals @ residuals / dof)
+    # R^{-1} of the triangular factor (LAPACK trtri): diag((X^T X)^{-1}) = row norms of R^{-1}
+    r_inverse, info = linalg.lapack.dtrtri(r_factor, lower=0)
+    if info != 0:  # pragma: no cover - excluded by the rank check above
+        raise InsufficientExcitationError(
+            "insufficient excitation: the triangular factor of the regressor is singular",
+            rank=rank, required_rank=p, weak_directions=weak_directions,
+        )
+    tau = np.sum(r_inverse**2, axis=1) / safe_norm**2  # diag((X^T X)^{-1}), DESIGN erratum 2
+    theta = 1.0 - float(confidence)
+    if joint:
+        theta /= p  # Bonferroni: the whole box covers with probability >= confidence
+    if quantile == "normal":
+        q = float(stats.norm.ppf(1.0 - theta / 2.0))
+    else:
+        q = float(stats.t.ppf(1.0 - theta / 2.0, dof))
+    w_radius = q * np.sqrt(tau * sigma2)
+    P_hat = vech_to_symmetric(w, n)
+    D = vech_to_symmetric(w_radius, n)
+    return ValueFunctionEstimate(
+        P_hat=P_hat,
+        D=D,
+        beta=worst_case_norm(D),
+        w=w,
+        w_radius=w_radius,
+        residual_variance=sigma2,
+        rank=rank,
+        condition_number=condition,
+        n_samples=N,
+        n_params=p,
+        confidence=float(confidence),
+        joint=bool(joint),
+        quantile=q,
+        singular_values=singular_values,
+        weak_directions=weak_directions,
+        residuals=residuals,
+    )

@@ -1,0 +1,298 @@
+"""Interval matrices, the ``maximize`` operator (Definition 1) and the exact worst-case norm.
+
+The critic returns the value kernel as an elementwise interval ``P_hat ± D``. This module holds
+the arithmetic the actor needs on such intervals:
+
+* :class:`IntervalMatrix`, a matrix interval ``[lower, upper]``;
+* :func:`maximize`, Definition 1 of the paper;
+* :func:`linear_image_bounds` and :func:`symmetric_product_radius`, the exact elementwise
+  bounds of a linear image of a symmetric interval matrix, used for
+  ``H_i = maximize(dP B K_i + K_i^T B^T dP, x)`` (Theorem 2);
+* :func:`worst_case_norm`, the exact ``beta = max ||dP||_2`` over ``|dP_ij| <= D_ij``
+  (DESIGN erratum 7).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validation import as_float_array, as_matrix
+from .exceptions import InvalidInputError, ShapeError
+
+__all__ = [
+    "IntervalMatrix",
+    "maximize",
+    "sign_pattern",
+    "orthant_matrix",
+    "linear_image_bounds",
+    "symmetric_product_radius",
+    "worst_case_norm",
+]
+
+
+def _check_radius(D: np.ndarray, name: str = "D") -> None:
+    if np.any(D < 0):
+        raise InvalidInputError(f"{name} must be elementwise non-negative (min {D.min():.3g})")
+
+
+@dataclass(frozen=True)
+class IntervalMatrix:
+    """An elementwise interval matrix ``{M : lower <= M <= upper}``.
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (n, k)
+        Elementwise bounds with ``lower <= upper``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> box = IntervalMatrix.from_center_radius(np.eye(2), 0.1 * np.ones((2, 2)))
+    >>> bool(box.contains(np.eye(2) + 0.05))
+    True
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        lower = as_matrix("lower", self.lower)
+        upper = as_matrix("upper", self.upper)
+        if lower.shape != upper.shape:
+            raise ShapeError(f"lower {lower.shape} and upper {upper.shape} must have one shape")
+        if np.any(lower > upper):
+            raise InvalidInputError("lower must be <= upper elementwise")
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+
+    @classmethod
+    def from_center_radius(cls, center, radius) -> IntervalMatrix:
+        """The interval ``center ± radius`` (``radius`` elementwise non-negative)."""
+        center = as_matrix("center", center)
+        radius = as_matrix("radius", radius, center.shape)
+        _check_radius(radius, "radius")
+        return cls(center - radius, center + radius)
+
+    @property
+    def center(self) -> np.ndarray:
+        """Midpoint ``(lower + upper) / 2``."""
+        return 0.5 * (self.lower + self.upper)
+
+    @property
+    def radius(self) -> np.ndarray:
+        """Half-width ``(upper - lower) / 2``."""
+        return 0.5 * (self.upper - self.lower)
+
+    def contains(self, M, *, atol: float = 0.0) -> bool:
+        """Whether ``lower - atol <= M <= upper + atol`` holds elementwise."""
+        M = as_matrix("M", M, self.lower.shape)
+        return bool(np.all(M >= self.lower - atol) and np.all(M <= self.upper + atol))
+
+    def maximize(self, x) -> np.ndarray:
+        """Definition 1 applied to this interval, see :func:`maximize`."""
+        return maximize(self.lower, self.upper, x)
+
+
+def sign_pattern(x) -> np.ndarray:
+    """The orthant of ``x`` as a vector of ``±1``, with ``sign(0) = +1``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        ``s_i = +1`` if ``x_i >= 0`` and ``-1`` otherwise. The closed orthant
+        ``{z : s_i z_i >= 0}`` contains ``x``.
+    """
+    x = as_float_array("x", x, ndim=1)
+    return np.where(x >= 0, 1.0, -1.0)
+
+
+def orthant_matrix(x) -> np.ndarray:
+    """``S = s s^T`` for ``s = sign_pattern(x)``: ``S_ij = +1`` where ``s_i s_j >= 0``."""
+    s = sign_pattern(x)
+    return np.outer(s, s)
+
+
+def maximize(lower, upper, x) -> np.ndarray:
+    r"""Definition 1: the matrix of interval end points that bounds ``z^T M z`` on an orthant.
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (n, n)
+        Elementwise bounds of the interval matrix.
+    x : array_like, shape (n,)
+        A state that fixes the sign pattern.
+
+    Returns
+    -------
+    C : ndarray, shape (n, n)
+        ``C_ij = upper_ij`` if ``x_i x_j >= 0`` and ``C_ij = lower_ij`` otherwise.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes disagree.
+    InvalidInputError
+        If ``lower > upper`` anywhere, or an entry is not finite.
+
+    Notes
+    -----
+    Lemma 3 of the paper: for every ``M`` with ``lower <= M <= upper``,
+
+    .. math:: x^T M x \le x^T C x, \qquad C = \mathrm{maximize}(M, x),
+
+    because each term ``M_ij x_i x_j`` is at most ``C_ij x_i x_j``. Definition 1 is applied
+    literally at ``x``. To obtain a bound valid on the whole closed orthant of ``x`` pass
+    ``sign_pattern(x)`` instead of ``x``: a zero component is then read as positive.
+
+    References
+    ----------
+    Ngo & Godtliebsen, Definition 1 and Lemma 3.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> C = maximize(-np.ones((2, 2)), np.ones((2, 2)), np.array([1.0, -2.0]))
+    >>> C.tolist()
+    [[1.0, -1.0], [-1.0, 1.0]]
+    """
+    box = IntervalMatrix(lower, upper)
+    n = box.lower.shape[0]
+    if box.lower.shape != (n, n):
+        raise ShapeError(f"lower and upper must be square, got {box.lower.shape}")
+    x = as_float_array("x", x, ndim=1)
+    if x.shape != (n,):
+        raise ShapeError(f"x must have shape ({n},), got {x.shape}")
+    same_sign = np.outer(x, x) >= 0
+    return np.where(same_sign, box.upper, box.lower)
+
+
+def linear_image_bounds(
+    func: Callable[[np.ndarray], np.ndarray], center, radius
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact elementwise bounds of ``func(dP)`` over a symmetric interval matrix.
+
+    Parameters
+    ----------
+    func : callable
+        A linear map from symmetric ``(n, n)`` matrices to ``(p, q)`` matrices.
+    center : array_like, shape (n, n)
+        Symmetric centre of the interval.
+    radius : array_like, shape (n, n)
+        Symmetric, elementwise non-negative radius ``D``.
+
+    Returns
+    -------
+    image_center, image_radius : ndarray, shape (p, q)
+        Every ``func(M)`` with ``M`` symmetric and ``|M - center| <= radius`` satisfies
+        ``|func(M) - image_center| <= image_radius``, and each bound is attained.
+
+    Notes
+    -----
+    Each entry of ``func(M)`` is linear in the ``n (n + 1) / 2`` independent entries of the
+    symmetric ``M``, so its extreme values are the image of the centre plus or minus
+    ``sum |coefficient| * radius``. The coefficients are found by applying ``func`` to the
+    symmetric unit matrices, one per independent entry.
+    """
+    center = as_matrix("center", center)
+    n = center.shape[0]
+    radius = as_matrix("radius", radius, (n, n))
+    _check_radius(radius, "radius")
+    image_center = np.asarray(func(center), dtype=float)
+    image_radius = np.zeros_like(image_center)
+    for i in range(n):
+        for j in range(i, n):
+            if radius[i, j] == 0:
+                continue
+            unit = np.zeros((n, n))
+            unit[i, j] = unit[j, i] = 1.0
+            image_radius += np.abs(np.asarray(func(unit), dtype=float)) * radius[i, j]
+    return image_center, image_radius
+
+
+def symmetric_product_radius(D, G) -> np.ndarray:
+    r"""Exact elementwise radius of ``dP G + G^T dP`` over symmetric ``|dP| <= D``.
+
+    Parameters
+    ----------
+    D : array_like, shape (n, n)
+        Symmetric, non-negative radius of ``dP``.
+    G : array_like, shape (n, n)
+        Fixed matrix; in Theorem 2, ``G = B K_i``.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        ``R`` with ``|(dP G + G^T dP)_ab| <= R_ab``, attained entry by entry.
+
+    Notes
+    -----
+    Entry ``(a, b)`` is :math:`\sum_k dP_{ak} G_{kb} + \sum_k G_{ka} dP_{kb}`. The two sums
+    share one independent variable, :math:`dP_{ab}`, with coefficients :math:`G_{bb}` and
+    :math:`G_{aa}`, so
+
+    .. math::
+        R = D |G| + |G|^T D - (|G_{aa}| + |G_{bb}| - |G_{aa} + G_{bb}|) D_{ab}
+        \quad (a \ne b).
+
+    This is the closed form of :func:`linear_image_bounds` for this map, in ``O(n^3)``.
+    """
+    D = as_matrix("D", D)
+    n = D.shape[0]
+    G = as_matrix("G", G, (n, n))
+    _check_radius(D)
+    absG = np.abs(G)
+    R = D @ absG + absG.T @ D
+    g = np.diag(G)
+    overlap = np.abs(g)[:, None] + np.abs(g)[None, :] - np.abs(g[:, None] + g[None, :])
+    np.fill_diagonal(overlap, 0.0)
+    return R - overlap * D
+
+
+def worst_case_norm(D) -> float:
+    r"""Exact ``beta = max ||dP||_2`` over symmetric ``dP`` with ``|dP_ij| <= D_ij``.
+
+    Parameters
+    ----------
+    D : array_like, shape (n, n)
+        Symmetric, elementwise non-negative radius.
+
+    Returns
+    -------
+    float
+        ``||D||_2``, the largest eigenvalue of ``D``.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``D`` is not symmetric or has a negative entry.
+
+    Notes
+    -----
+    DESIGN erratum 7. For unit ``z``,
+
+    .. math:: |z^T dP z| \le |z|^T D |z| \le \|D\|_2,
+
+    and ``dP = D`` attains the bound (Perron–Frobenius: the top eigenvalue of a non-negative
+    symmetric matrix is its spectral norm). The paper's "mu analysis" estimate is therefore not
+    needed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> round(worst_case_norm(np.array([[1.0, 1.0], [1.0, 1.0]])), 12)
+    2.0
+    """
+    D = as_matrix("D", D)
+    if D.shape[0] != D.shape[1]:
+        raise ShapeError(f"D must be square, got {D.shape}")
+    _check_radius(D)
+    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
+        raise InvalidInputError("D must be symmetric")
+    return float(np.linalg.eigvalsh(0.5 * (D + D.T))[-1])

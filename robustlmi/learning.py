@@ -1,0 +1,436 @@
+"""The learning loop: collect data under ``K_i`` → critic → actor → ``K_{i+1}``.
+
+:func:`learn` drives any *environment* (see :class:`Environment`) with one of three update
+rules, so that robust RL and optimal RL can be compared on the same plant:
+
+* ``"robust"``: :func:`robustlmi.robust_policy_update` (general or frequent mode);
+* ``"optimal"``: the Vrabie/Kleinman step :func:`robustlmi.optimal_policy_update`;
+* ``"fixed"``: keep ``K_0`` (the critic still runs, for diagnostics).
+
+Every iteration is recorded in a :class:`LearningHistory`, including refused updates and why.
+Where the environment knows its true ``A``, each record also carries the true closed-loop
+eigenvalues, whether the box covered the true ``P`` and the certificate residual on the true
+plant. A ``KeyboardInterrupt`` ends the loop and returns the history gathered so far, marked
+``interrupted``; a failure inside one iteration is recorded and the loop goes on.
+
+Frequent mode (DESIGN erratum 10): a frequent-mode gain is certified only on the orthant of
+the state at which it was computed. The loop collects data one interval at a time while such a
+gain is applied; if the state leaves that orthant it replaces the gain at once by the
+general-mode update from the same estimate (or, if that is refused, by the previous gain,
+whose value kernel the critic estimated), records the event, and discards the data collected
+under the abandoned gain.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import asdict, dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from . import analysis
+from ._validation import as_matrix, as_symmetric
+from .critic import fit_value_function
+from .exceptions import InvalidInputError, RobustLMIError
+from .intervals import sign_pattern
+from .simulate import IRLData
+from .update import optimal_policy_update, robust_policy_update
+
+__all__ = ["Environment", "IterationRecord", "LearningHistory", "learn", "METHODS"]
+
+METHODS = ("robust", "optimal", "fixed")
+
+
+@runtime_checkable
+class Environment(Protocol):
+    """What :func:`learn` needs from a plant.
+
+    ``B`` is the known input matrix; ``state()`` the current measured state; ``time()`` the
+    current time; ``run(K, n_intervals, T, Q, R)`` applies ``u = -K x`` and returns
+    :class:`~robustlmi.simulate.IRLData`. An optional attribute ``true_A`` (``None`` when
+    unknown) enables the model-based checks in the history.
+    """
+
+    B: np.ndarray
+
+    def state(self) -> np.ndarray: ...
+
+    def time(self) -> float: ...
+
+    def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData: ...
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One iteration of :func:`learn`.
+
+    Attributes
+    ----------
+    iteration : int
+    time : float
+        Environment time at the end of the data window (when the update was made).
+    K : ndarray
+        Gain applied during the window (the gain the critic evaluated).
+    K_next : ndarray
+        Gain applied next (equal to ``K`` when the update was refused).
+    accepted : bool
+        Whether ``K_next`` is a new gain.
+    status, message : str
+        Outcome of the critic and actor, with the reason for a refusal.
+    decay_rate : float
+        Certified ``alpha`` (``nan`` when none).
+    P_hat, D : ndarray or None
+        Critic estimate (``None`` when the critic refused the data).
+    beta, margin : float
+        ``||D||_2`` and ``λ_min(P_hat) - beta``.
+    rank, condition_number : int, float
+        Excitation diagnostics of the regressor.
+    n_samples, n_dropped_saturated : int
+        Intervals used, and intervals dropped because the input saturated.
+    mode : str
+        Update mode actually used (``"general"``, ``"frequent"``, ``"optimal"``, ``"fixed"``).
+    sign_pattern : ndarray or None
+        Orthant of a frequent-mode certificate.
+    orthant_exit : bool
+        The state left the orthant of the frequent-mode gain applied in this window.
+    true_eigenvalues : ndarray or None
+        Eigenvalues of ``A - B K_next`` where ``A`` is known.
+    true_stable : bool or None
+    box_covered : bool or None
+        Whether ``P_hat ± D`` contained the true value kernel of ``K``.
+    certificate_residual : float or None
+        ``λ_max(P(A - B K_next) + (A - B K_next)^T P + alpha P)`` for the true ``P`` of ``K``
+        (``<= 0`` means the certificate holds on the true plant).
+    """
+
+    iteration: int
+    time: float
+    K: np.ndarray
+    K_next: np.ndarray
+    accepted: bool
+    status: str
+    message: str
+    decay_rate: float = float("nan")
+    P_hat: np.ndarray | None = None
+    D: np.ndarray | None = None
+    beta: float = float("nan")
+    margin: float = float("nan")
+    rank: int = -1
+    condition_number: float = float("nan")
+    n_samples: int = 0
+    n_dropped_saturated: int = 0
+    mode: str = ""
+    sign_pattern: np.ndarray | None = None
+    orthant_exit: bool = False
+    true_eigenvalues: np.ndarray | None = None
+    true_stable: bool | None = None
+    box_covered: bool | None = None
+    certificate_residual: float | None = None
+
+
+@dataclass
+class LearningHistory:
+    """Everything :func:`learn` did, iteration by iteration.
+
+    Attributes
+    ----------
+    records : list of IterationRecord
+    K0 : ndarray
+        Initial gain.
+    method, mode : str
+    interrupted : bool
+        The loop was stopped by ``KeyboardInterrupt``; the records up to then are kept.
+    wall_time : float
+        Seconds spent in :func:`learn`.
+    """
+
+    K0: np.ndarray
+    method: str
+    mode: str
+    records: list = field(default_factory=list)
+    interrupted: bool = False
+    wall_time: float = 0.0
+
+    @property
+    def gains(self) -> list[np.ndarray]:
+        """The accepted gains, in order (not including ``K0``)."""
+        return [r.K_next for r in self.records if r.accepted]
+
+    @property
+    def K(self) -> np.ndarray:
+        """The gain in force at the end."""
+        return self.records[-1].K_next if self.records else self.K0
+
+    @property
+    def n_accepted(self) -> int:
+        """Number of accepted updates."""
+        return sum(r.accepted for r in self.records)
+
+    def to_dict(self) -> dict:
+        """A JSON-serialisable summary (arrays become nested lists)."""
+
+        def plain(value):
+            if isinstance(value, np.ndarray):
+                if np.iscomplexobj(value):
+                    return {"real": value.real.tolist(), "imag": value.imag.tolist()}
+                return value.tolist()
+            if isinstance(value, (np.floating, np.integer, np.bool_)):
+                return value.item()
+            return value
+
+        return {
+            "K0": self.K0.tolist(),
+            "method": self.method,
+            "mode": self.mode,
+            "interrupted": self.interrupted,
+            "wall_time": self.wall_time,
+            "records": [{k: plain(v) for k, v in asdict(r).items()} for r in self.records],
+        }
+
+
+def _progress(iterable, enabled: bool, total: int):
+    if not enabled:
+        return iterable
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # pragma: no cover - tqdm is optional
+        return iterable
+    return tqdm(iterable, total=total, desc="learning", unit="it")
+
+
+def learn(
+    env: Environment,
+    K0,
+    Q,
+    R,
+    *,
+    n_iterations: int,
+    n_intervals: int,
+    T: float,
+    method: str = "robust",
+    mode: str = "general",
+    confidence: float = 0.95,
+    joint: bool = False,
+    quantile: str = "normal",
+    gain_bound: float | None = None,
+    solver: str | None = None,
+    alpha_bound: str = "paper",
+    drop_saturated: bool = True,
+    restart=None,
+    progress: bool = False,
+    callback=None,
+) -> LearningHistory:
+    r"""Run robust RL, optimal RL or a fixed policy on an environment.
+
+    Parameters
+    ----------
+    env : Environment
+        The plant, e.g. :class:`robustlmi.simulate.PlantEnvironment`.
+    K0 : array_like, shape (m, n)
+        Initial stabilising gain (``u = -K0 x``).
+    Q, R : array_like
+        Cost weights, for the critic's cost integral and the actor.
+    n_iterations : int
+        Number of collect → critic → actor iterations.
+    n_intervals : int
+        Intervals of length ``T`` per data window; must exceed ``n (n + 1) / 2``.
+    T : float
+        Interval length.
+    method : {"robust", "optimal", "fixed"}, optional
+    mode : {"general", "frequent"}, optional
+        Robust update mode.
+    confidence, joint, quantile : optional
+        Passed to :func:`robustlmi.fit_value_function`.
+    gain_bound, solver, alpha_bound : optional
+        Passed to :func:`robustlmi.robust_policy_update`.
+    drop_saturated : bool, optional
+        Leave out of the critic the intervals in which the applied input differed from
+        ``-K x`` (they do not satisfy the on-policy Bellman equation). Default True.
+    restart : callable, optional
+        Episodic learning: ``restart(iteration)`` returns one initial state ``(n,)`` or several
+        ``(r, n)``; the window then runs ``n_intervals`` intervals from each, after
+        ``env.reset(x0)``. Default None: one continuing trajectory.
+    progress : bool, optional
+        Show a tqdm progress bar.
+    callback : callable, optional
+        Called as ``callback(record)`` after each iteration.
+
+    Returns
+    -------
+    LearningHistory
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown ``method`` or ``mode``, or bad sizes.
+
+    Notes
+    -----
+    Iteration ``i`` applies ``K_i`` for ``n_intervals`` intervals, fits ``P_hat ± D`` by IRL
+    least squares (paper Eq. 11, corrected), and updates the gain (Theorem 1 or 2, or the
+    baseline). A refused update keeps ``K_i``.
+
+    References
+    ----------
+    Ngo & Godtliebsen, Section 2.4, "Robust reinforcement learning algorithm".
+    """
+    if method not in METHODS:
+        raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
+    if mode not in ("general", "frequent"):
+        raise InvalidInputError(f"mode must be 'general' or 'frequent', got {mode!r}")
+    B = as_matrix("env.B", env.B)
+    n, m = B.shape
+    K = as_matrix("K0", K0, (m, n))
+    Q = as_symmetric("Q", Q, n, psd="psd")
+    R = as_symmetric("R", R, m, psd="pd")
+    if int(n_iterations) < 1 or int(n_intervals) < 1:
+        raise InvalidInputError("n_iterations and n_intervals must be >= 1")
+    true_A = getattr(env, "true_A", None)
+    history = LearningHistory(K0=K.copy(), method=method, mode=mode)
+    started = _time.perf_counter()
+    # Frequent-mode bookkeeping: the orthant of the gain in force and its fallback gain.
+    orthant: np.ndarray | None = None
+    fallback: np.ndarray | None = None
+    try:
+        for iteration in _progress(range(int(n_iterations)), progress, int(n_iterations)):
+            if restart is not None:
+                K_applied, data, orthant_exit = _collect_episodes(
+                    env, K, n_intervals, T, Q, R, restart(iteration), orthant, fallback
+                )
+            else:
+                K_applied, data, orthant_exit = _collect(env, K, n_intervals, T, Q, R, orthant,
+                                                         fallback)
+            if orthant_exit:
+                K, orthant, fallback = K_applied, None, None
+            record = _iterate(
+                iteration, env, B, K, Q, R, data, true_A,
+                method=method, mode=mode, confidence=confidence, joint=joint,
+                quantile=quantile, gain_bound=gain_bound, solver=solver,
+                alpha_bound=alpha_bound, drop_saturated=drop_saturated,
+                orthant_exit=orthant_exit,
+            )
+            history.records.append(record)
+            if record.accepted and record.mode == "frequent":
+                orthant = record.sign_pattern
+                fallback = _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound)
+            elif record.accepted:
+                orthant, fallback = None, None
+            K = record.K_next
+            if callback is not None:
+                callback(record)
+    except KeyboardInterrupt:
+        history.interrupted = True
+    history.wall_time = _time.perf_counter() - started
+    return history
+
+
+def _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound):
+    """General-mode gain from the same estimate, or the evaluated gain ``K`` if refused."""
+    try:
+        result = robust_policy_update(B, K, record.P_hat, record.D, Q, R, mode="general",
+                                      gain_bound=gain_bound, solver=solver,
+                                      alpha_bound=alpha_bound)
+    except RobustLMIError:
+        return K
+    return result.K if result.success else K
+
+
+def _collect(env, K, n_intervals, T, Q, R, orthant, fallback):
+    """Collect a window; with a frequent-mode gain, watch the orthant interval by interval."""
+    if orthant is None:
+        return K, env.run(K, n_intervals, T, Q, R), False
+    parts: list[IRLData] = []
+    gain, left = K, False
+    while sum(len(p) for p in parts) < n_intervals:
+        part = env.run(gain, 1, T, Q, R)
+        outside = bool(part.sign_changed[0]) or bool(
+            np.any(sign_pattern(part.x_end[0]) != orthant)
+        )
+        if not left and outside:
+            # DESIGN erratum 10: the certificate no longer applies; fall back and restart.
+            gain, left, parts = fallback, True, []
+            continue
+        parts.append(part)
+    return gain, IRLData.concatenate(parts), left
+
+
+def _collect_episodes(env, K, n_intervals, T, Q, R, starts, orthant, fallback):
+    """One window made of episodes, one per initial state in ``starts``."""
+    if not hasattr(env, "reset"):
+        raise InvalidInputError("restart needs an environment with a reset(x0) method")
+    starts = np.atleast_2d(np.asarray(starts, dtype=float))
+    parts, gain, left = [], K, False
+    for start in starts:
+        env.reset(start)
+        if orthant is not None and np.any(sign_pattern(start) != orthant):
+            # A frequent-mode certificate says nothing about a start outside its orthant.
+            gain, left, orthant = fallback, True, None
+        gain, part, exited = _collect(env, gain, n_intervals, T, Q, R, orthant, fallback)
+        if exited:
+            left, orthant, parts = True, None, []
+        parts.append(part)
+    return gain, IRLData.concatenate(parts), left
+
+
+def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confidence, joint,
+             quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit):
+    now = float(env.time())
+    base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit)
+    usable = data
+    dropped = 0
+    if drop_saturated and np.any(data.saturated):
+        dropped = int(np.sum(data.saturated))
+        usable = data.select(~data.saturated)
+    true_P = None
+    if true_A is not None and analysis.is_stabilizing(true_A, B, K):
+        true_P = analysis.value_kernel(true_A, B, K, Q, R)
+    try:
+        estimate = fit_value_function(usable.x_start, usable.x_end, usable.cost,
+                                      confidence=confidence, joint=joint, quantile=quantile)
+    except RobustLMIError as exc:
+        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="critic_refused",
+                               message=str(exc), n_samples=len(usable),
+                               n_dropped_saturated=dropped, mode=method,
+                               rank=getattr(exc, "rank", -1),
+                               **_true_fields(true_A, B, K, None, None, float("nan"), None))
+    fit = dict(P_hat=estimate.P_hat, D=estimate.D, beta=estimate.beta, margin=estimate.margin,
+               rank=estimate.rank, condition_number=estimate.condition_number,
+               n_samples=estimate.n_samples, n_dropped_saturated=dropped)
+    covered = None if true_P is None else estimate.covers(true_P)
+    if method == "fixed":
+        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="fixed",
+                               message="fixed policy: no update", mode="fixed", **fit,
+                               **_true_fields(true_A, B, K, true_P, covered, float("nan"), K))
+    if method == "optimal":
+        result = optimal_policy_update(B, estimate.P_hat, R)
+        return IterationRecord(**base, K_next=result.K, accepted=True, status=result.status,
+                               message=result.message, mode="optimal", **fit,
+                               **_true_fields(true_A, B, K, true_P, covered, float("nan"),
+                                              result.K))
+    try:
+        result = robust_policy_update(B, K, estimate.P_hat, estimate.D, Q, R, mode=mode,
+                                      gain_bound=gain_bound, x=env.state(), solver=solver,
+                                      alpha_bound=alpha_bound)
+    except RobustLMIError as exc:  # e.g. P_hat not positive definite
+        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="actor_refused",
+                               message=str(exc), mode=mode, **fit,
+                               **_true_fields(true_A, B, K, true_P, covered, float("nan"), K))
+    return IterationRecord(
+        **base, K_next=result.K, accepted=result.success, status=result.status,
+        message=result.message, decay_rate=result.decay_rate, mode=mode,
+        sign_pattern=result.sign_pattern, **fit,
+        **_true_fields(true_A, B, K, true_P, covered,
+                       result.decay_rate if result.success else float("nan"), result.K),
+    )
+
+
+def _true_fields(true_A, B, K, true_P, covered, alpha, K_next):
+    if true_A is None or K_next is None:
+        return {}
+    eigenvalues = analysis.closed_loop_eigenvalues(true_A, B, K_next)
+    residual = None
+    if true_P is not None and np.isfinite(alpha):
+        residual = analysis.certificate_residual(true_A, B, K_next, true_P, alpha)
+    return dict(true_eigenvalues=eigenvalues, true_stable=bool(np.max(eigenvalues.real) < 0),
+                box_covered=covered, certificate_residual=residual)

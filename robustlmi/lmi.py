@@ -1,0 +1,334 @@
+r"""The policy-update LMIs of Theorems 1 and 2 as affine matrix functions.
+
+A policy update searches the decision vector ``z = (vec K, alpha, gamma1, gamma2)`` (``vec`` row
+by row; frequent mode has no ``gamma1``) for the largest decay rate ``alpha`` such that
+
+.. math:: F(z) = F_0 + \sum_k z_k F_k \preceq 0, \qquad G(z) = G_0 + \sum_k z_k G_k \succeq 0 ,
+
+where ``F`` is the stability LMI of the mode and ``G`` the gain bound
+``[[zeta I, K^T], [K, I]] ⪰ 0`` (DESIGN erratum 6). :class:`PolicyLMI` builds ``F`` and ``G``
+from one assembly routine, so the matrices a backend solves with are the same matrices the
+verification re-assembles at the solution.
+
+General mode, Theorem 1 with the corrected third block (DESIGN erratum 5):
+
+.. math::
+    \begin{bmatrix} U & K^T B^T & \beta I \\ B K & -\gamma_2 I & 0 \\
+    \beta I & 0 & -\gamma_1 I \end{bmatrix} \preceq 0, \quad
+    U = M - \hat P B K - K^T B^T \hat P + \alpha H,
+
+    M = -Q - K_i^T R K_i + \hat P B K_i + K_i^T B^T \hat P + \gamma_1 K_i^T B^T B K_i
+        + \beta^2 \gamma_2 I, \quad H = \hat P + \tfrac{\beta^2}{2} I + I .
+
+Frequent mode, Theorem 2, on the orthant of ``x``:
+
+.. math::
+    \begin{bmatrix} V & K^T B^T \\ B K & -\gamma_2 I \end{bmatrix} \preceq 0, \quad
+    V = M + \gamma_2 C C^T - \hat P B K - K^T B^T \hat P
+        + \alpha (\hat P + \tfrac12 C C^T + I),
+
+    M = -Q - K_i^T R K_i + \hat P B K_i + K_i^T B^T \hat P + H_i ,
+
+with ``C = maximize(dP, x)`` and ``H_i = maximize(dP B K_i + K_i^T B^T dP, x)``.
+
+The ``alpha_bound`` option picks the bound on ``alpha dP`` (DESIGN "better by option"):
+
+* ``"paper"`` (default): ``alpha (½ dP dP^T + I)``, as printed;
+* ``"young"``: ``alpha (½ dP dP^T + ½ I)``, the tight form of Lemma 2;
+* ``"tight"``: ``alpha beta I`` in general mode, ``alpha C`` (Lemma 3) in frequent mode.
+
+Each option's weight matrix is ``⪯`` the paper's, so it never gives a smaller optimal ``alpha``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg
+
+from .intervals import maximize, sign_pattern, symmetric_product_radius, worst_case_norm
+
+__all__ = ["PolicyLMI", "ALPHA_BOUNDS", "MODES", "svec", "svec_indices"]
+
+MODES = ("general", "frequent")
+ALPHA_BOUNDS = ("paper", "young", "tight")
+
+
+def svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row, column and scale of the upper-triangle, column-major ``svec`` of a ``d x d`` matrix.
+
+    Off-diagonal entries are scaled by ``sqrt(2)``, so ``svec(X) @ svec(Y) = trace(X Y)``; this
+    is the layout of Clarabel's ``PSDTriangleConeT``.
+    """
+    cols, rows = np.tril_indices(d)  # (row, col) of the lower triangle, row-major, transposed
+    order = np.lexsort((rows, cols))
+    rows, cols = rows[order], cols[order]
+    scale = np.where(rows == cols, 1.0, np.sqrt(2.0))
+    return rows, cols, scale
+
+
+def svec(X: np.ndarray) -> np.ndarray:
+    """The scaled upper-triangle, column-major vectorisation of a symmetric matrix (or stack)."""
+    X = np.asarray(X, dtype=float)
+    rows, cols, scale = svec_indices(X.shape[-1])
+    return X[..., rows, cols] * scale
+
+
+@dataclass(frozen=True)
+class PolicyLMI:
+    """The LMI data of one policy update, in the notation of the paper.
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+        Input matrix.
+    K_current : ndarray, shape (m, n)
+        The gain ``K_i`` whose value kernel was estimated.
+    P_hat, D : ndarray, shape (n, n)
+        Centre and radius of the interval on ``P``.
+    Q, R : ndarray
+        Cost weights, ``(n, n)`` and ``(m, m)``.
+    mode : {"general", "frequent"}
+    gain_bound : float
+        Bound on ``||K_{i+1}||_2``; ``zeta = gain_bound**2``.
+    x : ndarray, shape (n,), optional
+        State fixing the orthant, frequent mode only.
+    alpha_bound : {"paper", "young", "tight"}
+
+    Notes
+    -----
+    Inputs are assumed validated (see :func:`robustlmi.robust_policy_update`).
+    """
+
+    B: np.ndarray
+    K_current: np.ndarray
+    P_hat: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    mode: str = "general"
+    gain_bound: float = 1.0
+    x: np.ndarray | None = None
+    alpha_bound: str = "paper"
+    beta: float = field(init=False)
+    sign_pattern: np.ndarray | None = field(init=False)
+    C: np.ndarray | None = field(init=False, repr=False)
+    H_i: np.ndarray | None = field(init=False, repr=False)
+    M0: np.ndarray = field(init=False, repr=False)
+    H: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.n
+        identity = np.eye(n)
+        B, K_i, P_hat = self.B, self.K_current, self.P_hat
+        beta = worst_case_norm(self.D)
+        object.__setattr__(self, "beta", beta)
+        # M without its gamma terms: -Q - K_i^T R K_i + P_hat B K_i + K_i^T B^T P_hat
+        PBKi = P_hat @ B @ K_i
+        M0 = -self.Q - K_i.T @ self.R @ K_i + PBKi + PBKi.T
+        if self.mode == "general":
+            s = C = H_i = None
+            if self.alpha_bound == "paper":  # alpha dP ⪯ alpha (β²/2 + 1) I, Theorem 1
+                H = P_hat + (beta**2 / 2 + 1.0) * identity
+            elif self.alpha_bound == "young":  # alpha dP ⪯ alpha (β²/2 + 1/2) I
+                H = P_hat + (beta**2 / 2 + 0.5) * identity
+            else:  # alpha dP ⪯ alpha β I, exact uniform bound
+                H = P_hat + beta * identity
+        else:
+            s = sign_pattern(self.x)
+            C = maximize(-self.D, self.D, s)  # ΔP_max, Theorem 2
+            # H_i = maximize(dP B K_i + K_i^T B^T dP, x): the centre of this image is 0
+            radius = symmetric_product_radius(self.D, B @ K_i)
+            H_i = maximize(-radius, radius, s)
+            M0 = M0 + H_i
+            CCt = C @ C.T
+            if self.alpha_bound == "paper":  # alpha (P_hat + ½ C C^T + I), Theorem 2
+                H = P_hat + 0.5 * CCt + identity
+            elif self.alpha_bound == "young":
+                H = P_hat + 0.5 * CCt + 0.5 * identity
+            else:  # Lemma 3 applied to alpha dP directly
+                H = P_hat + C
+        object.__setattr__(self, "sign_pattern", s)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "H_i", H_i)
+        object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
+        object.__setattr__(self, "H", 0.5 * (H + H.T))
+
+    # ------------------------------------------------------------------ sizes and layout
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return self.B.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+        return self.B.shape[1]
+
+    @property
+    def uses_gamma1(self) -> bool:
+        """General mode with ``beta > 0`` has the third block and ``gamma1``."""
+        return self.mode == "general" and self.beta > 0
+
+    @property
+    def variable_names(self) -> tuple[str, ...]:
+        """Names of the scalar decision variables after the ``m n`` entries of ``K``."""
+        return ("alpha", "gamma1", "gamma2") if self.uses_gamma1 else ("alpha", "gamma2")
+
+    @property
+    def n_variables(self) -> int:
+        """Length of ``z``."""
+        return self.m * self.n + len(self.variable_names)
+
+    @property
+    def zeta(self) -> float:
+        """``zeta = gain_bound**2`` of the gain-bound LMI."""
+        return float(self.gain_bound) ** 2
+
+    def variable_scale(self) -> np.ndarray:
+        """Typical magnitudes of the entries of ``z``, for the backends to solve in ``z / scale``.
+
+        The multipliers balance the two terms of each Young bound: ``gamma2`` balances
+        ``gamma2 b^2`` against ``||B K||^2 / gamma2`` (``b = beta``, or ``||C||`` in frequent
+        mode), so ``gamma2 ~ ||B|| gain_bound / b``; ``gamma1`` balances ``gamma1 ||B K_i||^2``
+        against ``beta^2 / gamma1``. Without this the optimum can sit at ``gamma2 ~ 1e4`` and
+        the interior-point methods stop early on the flat objective.
+        """
+        tiny = np.finfo(float).tiny
+        b_norm = max(float(np.linalg.norm(self.B, 2)), tiny)
+        gain_scale = max(self.gain_bound, tiny)
+        spread = self.beta if self.mode == "general" else float(np.linalg.norm(self.C, 2))
+        if spread > 0:
+            gamma2 = b_norm * gain_scale / spread
+        else:
+            gamma2 = 1.0
+        gamma2 = float(np.clip(gamma2, 1e-6, 1e6))
+        bki = float(np.linalg.norm(self.B @ self.K_current, 2))
+        gamma1 = float(np.clip(self.beta / bki, 1e-6, 1e6)) if bki > 0 and self.beta > 0 else 1.0
+        scalars = {"alpha": 1.0, "gamma1": gamma1, "gamma2": gamma2}
+        tail = [scalars[name] for name in self.variable_names]
+        return np.concatenate([np.full(self.m * self.n, gain_scale / np.sqrt(self.m)), tail])
+
+    def pack(self, K, alpha, gamma1, gamma2) -> np.ndarray:
+        """The decision vector ``z`` for the given values."""
+        scalars = {"alpha": alpha, "gamma1": gamma1, "gamma2": gamma2}
+        tail = [float(scalars[name]) for name in self.variable_names]
+        return np.concatenate([np.asarray(K, dtype=float).ravel(), tail])
+
+    def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
+        """``(K, alpha, gamma1, gamma2)`` from ``z``; ``gamma1`` is 0 where it is not used."""
+        z = np.asarray(z, dtype=float)
+        K = z[: self.m * self.n].reshape(self.m, self.n)
+        values = dict(zip(self.variable_names, z[self.m * self.n :], strict=True))
+        return K, values["alpha"], values.get("gamma1", 0.0), values["gamma2"]
+
+    # ------------------------------------------------------------------ assembly
+    @property
+    def stability_size(self) -> int:
+        """Order of the stability LMI: ``3n`` (general, ``beta > 0``) or ``2n``."""
+        return 3 * self.n if self.uses_gamma1 else 2 * self.n
+
+    def stability_matrix(self, K, alpha, gamma1, gamma2) -> np.ndarray:
+        """Assemble the stability LMI ``F`` of the mode at the given values (``F ⪯ 0``)."""
+        n = self.n
+        identity = np.eye(n)
+        K = np.asarray(K, dtype=float).reshape(self.m, n)
+        BK = self.B @ K
+        PBK = self.P_hat @ BK
+        U = self.M0 - PBK - PBK.T + alpha * self.H
+        if self.mode == "general":
+            K_i = self.K_current
+            BKi = self.B @ K_i
+            U = U + gamma1 * (BKi.T @ BKi) + self.beta**2 * gamma2 * identity  # M, Eq. (20)
+        else:
+            U = U + gamma2 * (self.C @ self.C.T)  # V, Theorem 2
+        size = self.stability_size
+        F = np.zeros((size, size))
+        F[:n, :n] = U
+        F[n : 2 * n, :n] = BK
+        F[:n, n : 2 * n] = BK.T
+        F[n : 2 * n, n : 2 * n] = -gamma2 * identity
+        if self.uses_gamma1:  # corrected third block [β I; 0; -γ1 I], DESIGN erratum 5
+            F[2 * n :, :n] = self.beta * identity
+            F[:n, 2 * n :] = self.beta * identity
+            F[2 * n :, 2 * n :] = -gamma1 * identity
+        return 0.5 * (F + F.T)
+
+    def gain_matrix(self, K) -> np.ndarray:
+        """Assemble ``G = [[zeta I, K^T], [K, I]]`` (``G ⪰ 0`` iff ``||K||_2^2 <= zeta``)."""
+        n, m = self.n, self.m
+        K = np.asarray(K, dtype=float).reshape(m, n)
+        G = np.zeros((n + m, n + m))
+        G[:n, :n] = self.zeta * np.eye(n)
+        G[n:, n:] = np.eye(m)
+        G[n:, :n] = K
+        G[:n, n:] = K.T
+        return G
+
+    def _evaluate(self, z) -> tuple[np.ndarray, np.ndarray]:
+        K, alpha, gamma1, gamma2 = self.unpack(z)
+        return self.stability_matrix(K, alpha, gamma1, gamma2), self.gain_matrix(K)
+
+    def affine_form(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Coefficients of ``F(z) = F0 + sum z_k F_k`` and ``G(z) = G0 + sum z_k G_k``.
+
+        Returns
+        -------
+        F0, F_coefficients, G0, G_coefficients : ndarray
+            ``F_coefficients[k]`` is ``F_k``; shapes ``(d, d)`` and ``(n_variables, d, d)``.
+
+        Notes
+        -----
+        Both maps are affine in ``z``, so ``F_k = F(e_k) - F(0)`` exactly; the tests check the
+        decomposition at random points.
+        """
+        nz = self.n_variables
+        F0, G0 = self._evaluate(np.zeros(nz))
+        F_coefficients = np.empty((nz,) + F0.shape)
+        G_coefficients = np.empty((nz,) + G0.shape)
+        for k in range(nz):
+            unit = np.zeros(nz)
+            unit[k] = 1.0
+            Fk, Gk = self._evaluate(unit)
+            F_coefficients[k] = Fk - F0
+            G_coefficients[k] = Gk - G0
+        return F0, F_coefficients, G0, G_coefficients
+
+    # ------------------------------------------------------------------ certification
+    def schur_complement(self, K, gamma1, gamma2) -> np.ndarray | None:
+        """``S0`` with ``F(K, alpha, ...) ⪯ 0  <=>  S0 + alpha H ⪯ 0`` (``None`` if undefined).
+
+        Notes
+        -----
+        General mode:
+        ``S0 = M - P_hat B K - K^T B^T P_hat + (1/γ2) K^T B^T B K + (β²/γ1) I``, the scalar
+        condition at the end of the proof of Theorem 1. The lower-right blocks ``-γ2 I`` and
+        ``-γ1 I`` must be negative definite for the equivalence, so ``γ1, γ2 > 0`` is needed
+        unless the coupling block vanishes.
+        """
+        n = self.n
+        K = np.asarray(K, dtype=float).reshape(self.m, n)
+        BK = self.B @ K
+        base = self.stability_matrix(K, 0.0, gamma1, gamma2)[:n, :n]
+        coupling_tol = 1e-14 * max(1.0, float(np.max(np.abs(BK))))
+        if gamma2 > 0:
+            base = base + BK.T @ BK / gamma2
+        elif np.max(np.abs(BK)) > coupling_tol:
+            return None
+        if self.uses_gamma1:
+            if gamma1 <= 0:
+                return None
+            base = base + (self.beta**2 / gamma1) * np.eye(n)
+        return 0.5 * (base + base.T)
+
+    def exact_decay_rate(self, K, gamma1, gamma2) -> float:
+        """The largest ``alpha`` with ``F(K, alpha, gamma1, gamma2) ⪯ 0`` for fixed K and γ.
+
+        It is the smallest generalised eigenvalue of ``(-S0, H)``, with ``H ≻ 0``; ``-inf``
+        when the Schur complement is undefined.
+        """
+        S0 = self.schur_complement(K, gamma1, gamma2)
+        if S0 is None:
+            return -np.inf
+        return float(linalg.eigh(-S0, self.H, eigvals_only=True)[0])

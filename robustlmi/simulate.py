@@ -1,0 +1,434 @@
+"""Integral-RL data from python-control plants or any ODE plant.
+
+An *environment* applies ``u = -K x`` in continuous time and records, for each interval of
+length ``T``, the states at its two ends and the exact integral of the cost
+``x^T Q x + u^T R u`` (DESIGN erratum 3). Two ways of integrating are used:
+
+* a linear ``control.StateSpace`` plant with no noise and no input limits is propagated
+  *exactly*: the state by ``expm((A - BK) T)`` and the cost by Van Loan's block exponential;
+* otherwise the ODE, augmented with the running cost as an extra state, is integrated with
+  :func:`scipy.integrate.solve_ivp` (tolerances ``rtol=1e-9``, ``atol=1e-12`` by default)
+  over sub-steps of ``T / substeps`` on which the process noise is held constant.
+
+Noise model (documented choice, not the paper's, which does not specify one):
+
+* process noise ``w``: a zero-order-hold Gaussian signal with standard deviation
+  ``process_noise``, redrawn every sub-step and added to ``xdot``;
+* measurement noise ``v``: Gaussian, standard deviation ``measurement_noise``, added to the
+  *recorded* states at each sampling instant (the end of interval ``k`` and the start of
+  interval ``k + 1`` are the same measurement); the feedback itself uses the true state;
+* cost noise: optional Gaussian noise on each recorded cost integral, for studies in which the
+  least-squares model must hold exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import integrate, linalg
+
+from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
+from .exceptions import InputTypeError, InvalidInputError, ShapeError
+from .intervals import sign_pattern
+
+__all__ = ["IRLData", "PlantEnvironment", "collect_irl_data"]
+
+
+@dataclass(frozen=True)
+class IRLData:
+    """Integral-RL samples: one row per interval of length ``T``.
+
+    Attributes
+    ----------
+    x_start, x_end : ndarray, shape (N, n)
+        Measured states at the start and the end of each interval.
+    cost : ndarray, shape (N,)
+        Integral of ``x^T Q x + u^T R u`` over each interval.
+    t_start : ndarray, shape (N,)
+        Start time of each interval.
+    T : float
+        Interval length.
+    saturated : ndarray of bool, shape (N,)
+        The applied input differed from ``-K x`` somewhere in the interval.
+    sign_changed : ndarray of bool, shape (N,)
+        The sign pattern of the true state changed within the interval.
+    u_applied : ndarray, shape (N, m), optional
+        Mean applied input over each interval, where recorded.
+    """
+
+    x_start: np.ndarray
+    x_end: np.ndarray
+    cost: np.ndarray
+    t_start: np.ndarray
+    T: float
+    saturated: np.ndarray
+    sign_changed: np.ndarray
+    u_applied: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.cost.shape[0])
+
+    def select(self, mask) -> IRLData:
+        """The rows where ``mask`` is True."""
+        mask = np.asarray(mask, dtype=bool)
+        return IRLData(
+            self.x_start[mask], self.x_end[mask], self.cost[mask], self.t_start[mask], self.T,
+            self.saturated[mask], self.sign_changed[mask],
+            None if self.u_applied is None else self.u_applied[mask],
+        )
+
+    @staticmethod
+    def concatenate(parts: list[IRLData]) -> IRLData:
+        """Stack several batches with the same ``T``."""
+        if not parts:
+            raise InvalidInputError("parts must hold at least one IRLData")
+        u_parts = [p.u_applied for p in parts]
+        return IRLData(
+            np.vstack([p.x_start for p in parts]),
+            np.vstack([p.x_end for p in parts]),
+            np.concatenate([p.cost for p in parts]),
+            np.concatenate([p.t_start for p in parts]),
+            parts[0].T,
+            np.concatenate([p.saturated for p in parts]),
+            np.concatenate([p.sign_changed for p in parts]),
+            None if any(u is None for u in u_parts) else np.vstack(u_parts),
+        )
+
+
+def _noise_vector(name: str, value, n: int) -> np.ndarray:
+    array = as_float_array(name, value)
+    if array.ndim == 0:
+        array = np.full(n, float(array))
+    if array.shape != (n,):
+        raise ShapeError(f"{name} must be a scalar or have shape ({n},), got {array.shape}")
+    if np.any(array < 0):
+        raise InvalidInputError(f"{name} must be non-negative")
+    return array
+
+
+class PlantEnvironment:
+    """A simulated plant under ``u = -K x`` that yields :class:`IRLData`.
+
+    Parameters
+    ----------
+    plant : control.StateSpace or callable
+        A continuous-time ``StateSpace`` (its ``A`` is the hidden truth), or a right-hand side
+        ``f(t, x, u) -> xdot`` of any ODE plant.
+    x0 : array_like, shape (n,)
+        Initial state.
+    B : array_like, shape (n, m), optional
+        Input matrix known to the learner; required when ``plant`` is a callable.
+    process_noise, measurement_noise : float or array_like, optional
+        Standard deviations (see the module notes); default 0.
+    cost_noise : float, optional
+        Standard deviation of additive noise on each cost integral; default 0.
+    input_bounds : tuple of array_like, optional
+        ``(lower, upper)`` limits of the applied input, ``u = clip(-K x, lower, upper)``.
+    rng : numpy.random.Generator or int, optional
+        Source of the noise; an int seeds ``numpy.random.default_rng``.
+    substeps : int, optional
+        Sub-steps per interval for noise and sign checks (default 10).
+    rtol, atol : float, optional
+        ``solve_ivp`` tolerances.
+
+    Attributes
+    ----------
+    B : ndarray
+        Known input matrix.
+    true_A : ndarray or None
+        The plant's ``A`` for a ``StateSpace`` plant (for evaluation only), else ``None``.
+    """
+
+    def __init__(
+        self,
+        plant,
+        x0,
+        *,
+        B=None,
+        process_noise=0.0,
+        measurement_noise=0.0,
+        cost_noise: float = 0.0,
+        input_bounds=None,
+        rng=None,
+        substeps: int = 10,
+        rtol: float = 1e-9,
+        atol: float = 1e-12,
+    ) -> None:
+        import control
+
+        if isinstance(plant, control.StateSpace):
+            if plant.dt not in (0, None):
+                raise InvalidInputError("plant must be a continuous-time StateSpace (dt = 0)")
+            self.true_A = np.asarray(plant.A, dtype=float)
+            self.B = np.asarray(plant.B, dtype=float)
+            A, B_true = self.true_A, self.B
+            self._rhs: Callable = lambda t, x, u: A @ x + B_true @ u
+        elif callable(plant):
+            if B is None:
+                raise InvalidInputError("B is required when plant is a callable f(t, x, u)")
+            self.true_A = None
+            self._rhs = plant
+        else:
+            raise InputTypeError(
+                f"plant must be a control.StateSpace or a callable f(t, x, u), got "
+                f"{type(plant).__name__}"
+            )
+        if B is not None:
+            self.B = as_matrix("B", B)
+        self._x = as_float_array("x0", x0, ndim=1).copy()
+        n, m = self.B.shape
+        if self._x.shape != (n,):
+            raise ShapeError(f"x0 must have shape ({n},), got {self._x.shape}")
+        self._t = 0.0
+        self.process_noise = _noise_vector("process_noise", process_noise, n)
+        self.measurement_noise = _noise_vector("measurement_noise", measurement_noise, n)
+        self.cost_noise = as_positive_scalar("cost_noise", cost_noise, allow_zero=True)
+        if input_bounds is not None:
+            lower, upper = input_bounds
+            lower = np.broadcast_to(as_float_array("input_bounds[0]", lower), (m,)).copy()
+            upper = np.broadcast_to(as_float_array("input_bounds[1]", upper), (m,)).copy()
+            if np.any(lower > upper):
+                raise InvalidInputError("input_bounds: lower must be <= upper")
+            input_bounds = (lower, upper)
+        self.input_bounds = input_bounds
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        if int(substeps) < 1:
+            raise InvalidInputError(f"substeps must be >= 1, got {substeps}")
+        self.substeps = int(substeps)
+        self.rtol, self.atol = float(rtol), float(atol)
+        self._measured = self._measure(self._x)
+
+    # ------------------------------------------------------------------ protocol
+    def state(self) -> np.ndarray:
+        """The current measured state."""
+        return self._measured.copy()
+
+    def true_state(self) -> np.ndarray:
+        """The current true state (for evaluation only)."""
+        return self._x.copy()
+
+    def time(self) -> float:
+        """The current time."""
+        return self._t
+
+    def reset(self, x0, t0: float = 0.0) -> None:
+        """Restart from ``x0`` at time ``t0``."""
+        x0 = as_float_array("x0", x0, ndim=1)
+        if x0.shape != self._x.shape:
+            raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
+        self._x, self._t = x0.copy(), float(t0)
+        self._measured = self._measure(self._x)
+
+    def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
+        """Apply ``u = -K x`` for ``n_intervals`` intervals of length ``T`` and record them.
+
+        Parameters
+        ----------
+        K : array_like, shape (m, n)
+        n_intervals : int
+        T : float
+        Q, R : array_like
+            Cost weights of the integral ``x^T Q x + u^T R u``.
+
+        Returns
+        -------
+        IRLData
+        """
+        n, m = self.B.shape
+        K = as_matrix("K", K, (m, n))
+        Q = as_symmetric("Q", Q, n, psd="psd")
+        R = as_symmetric("R", R, m, psd="psd")
+        T = as_positive_scalar("T", T)
+        if int(n_intervals) < 1:
+            raise InvalidInputError(f"n_intervals must be >= 1, got {n_intervals}")
+        exact = (
+            self.true_A is not None
+            and self.input_bounds is None
+            and not np.any(self.process_noise > 0)
+        )
+        step = self._exact_step(K, Q, R, T) if exact else self._ode_step
+        starts, ends, costs, times, saturated, changed, inputs = [], [], [], [], [], [], []
+        for _ in range(int(n_intervals)):
+            x_true_start, measured_start = self._x, self._measured
+            x_end, cost, sat, sign_change, u_mean = step(K, Q, R, T)
+            self._x = x_end
+            self._measured = self._measure(x_end)
+            starts.append(measured_start)
+            ends.append(self._measured)
+            costs.append(cost)
+            times.append(self._t)
+            saturated.append(sat)
+            changed.append(sign_change or np.any(sign_pattern(x_true_start) != sign_pattern(x_end)))
+            inputs.append(u_mean)
+            self._t += T
+        cost_array = np.array(costs)
+        if self.cost_noise > 0:
+            cost_array = cost_array + self.cost_noise * self.rng.standard_normal(cost_array.shape)
+        return IRLData(
+            np.array(starts), np.array(ends), cost_array, np.array(times), T,
+            np.array(saturated, dtype=bool), np.array(changed, dtype=bool), np.array(inputs),
+        )
+
+    # ------------------------------------------------------------------ internals
+    def _measure(self, x: np.ndarray) -> np.ndarray:
+        if np.any(self.measurement_noise > 0):
+            return x + self.measurement_noise * self.rng.standard_normal(x.shape)
+        return x.copy()
+
+    def _exact_step(self, K, Q, R, T):
+        """Exact propagation of the linear closed loop (Van Loan's block exponential)."""
+        closed = self.true_A - self.B @ K
+        n = closed.shape[0]
+        weight = Q + K.T @ R @ K
+        block = np.zeros((2 * n, 2 * n))
+        block[:n, :n] = -closed.T
+        block[:n, n:] = weight
+        block[n:, n:] = closed
+        expo = linalg.expm(block * T)
+        transition = expo[n:, n:]
+        gramian = transition.T @ expo[:n, n:]  # ∫_0^T e^{A_cl^T s} W e^{A_cl s} ds
+        gramian = 0.5 * (gramian + gramian.T)
+        sub_transition = linalg.expm(closed * (T / self.substeps))
+        # ∫ x dt over the interval, for the mean applied input: A_cl^{-1}(Φ - I) x when invertible
+        def step(K_, Q_, R_, T_):
+            x = self._x
+            cost = float(x @ gramian @ x)
+            s0 = sign_pattern(x)
+            z, changed = x, False
+            for _ in range(self.substeps):
+                z = sub_transition @ z
+                changed = changed or bool(np.any(sign_pattern(z) != s0))
+            x_end = transition @ x
+            u_mean = -K @ (0.5 * (x + x_end))  # trapezoid estimate, for reporting only
+            return x_end, cost, False, changed, u_mean
+
+        return step
+
+    def _ode_step(self, K, Q, R, T):
+        n, m = self.B.shape
+        lower, upper = self.input_bounds if self.input_bounds is not None else (None, None)
+        rhs = self._rhs
+
+        def control_law(x):
+            u = -K @ x
+            return u if lower is None else np.clip(u, lower, upper)
+
+        x = self._x
+        t = self._t
+        dt = T / self.substeps
+        cost, saturated, changed = 0.0, False, False
+        s0 = sign_pattern(x)
+        u_integral = np.zeros(m)
+        for _ in range(self.substeps):
+            w = self.process_noise * self.rng.standard_normal(n)
+
+            def augmented(tau, z, w=w):
+                state = z[:n]
+                u = control_law(state)
+                dx = np.asarray(rhs(tau, state, u), dtype=float) + w
+                return np.concatenate([dx, [state @ Q @ state + u @ R @ u], u])
+
+            grid = np.linspace(t, t + dt, 5)
+            sol = integrate.solve_ivp(
+                augmented, (t, t + dt), np.concatenate([x, [0.0], np.zeros(m)]),
+                method="LSODA", rtol=self.rtol, atol=self.atol, t_eval=grid,
+            )
+            if not sol.success:
+                raise InvalidInputError(f"ODE integration failed at t = {t:.4g}: {sol.message}")
+            states = sol.y[:n].T
+            if lower is not None:
+                raw = -states @ K.T
+                saturated = saturated or bool(np.any((raw < lower) | (raw > upper)))
+            changed = changed or bool(np.any(np.where(states >= 0, 1.0, -1.0) != s0))
+            x = sol.y[:n, -1]
+            cost += float(sol.y[n, -1])
+            u_integral += sol.y[n + 1 :, -1]
+            t += dt
+        if not np.all(np.isfinite(x)):
+            raise InvalidInputError(f"the simulated state became non-finite by t = {t:.4g}")
+        return x, cost, saturated, changed, u_integral / T
+
+
+def collect_irl_data(
+    plant,
+    K,
+    Q,
+    R,
+    *,
+    T: float,
+    n_intervals: int,
+    x0,
+    B=None,
+    process_noise=0.0,
+    measurement_noise=0.0,
+    cost_noise: float = 0.0,
+    input_bounds=None,
+    rng=None,
+    substeps: int = 10,
+) -> IRLData:
+    r"""Simulate ``u = -K x`` on a plant and return integral-RL samples.
+
+    Parameters
+    ----------
+    plant : control.StateSpace or callable
+        The plant (its ``A`` is hidden from the learner), or ``f(t, x, u)``.
+    K : array_like, shape (m, n)
+        Gain applied as ``u = -K x``.
+    Q, R : array_like
+        Cost weights.
+    T : float
+        Interval length.
+    n_intervals : int
+        Consecutive intervals recorded from each initial state.
+    x0 : array_like, shape (n,) or (r, n)
+        One initial state, or ``r`` of them: ``r * n_intervals`` rows are returned.
+    B : array_like, optional
+        Input matrix, required when ``plant`` is a callable.
+    process_noise, measurement_noise, cost_noise, input_bounds, substeps
+        See :class:`PlantEnvironment`.
+    rng : numpy.random.Generator or int, optional
+        Noise source (seeded for reproducibility).
+
+    Returns
+    -------
+    IRLData
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidInputError, InputTypeError
+        For bad shapes, non-finite values or unsupported plants.
+
+    Notes
+    -----
+    Each row satisfies, without noise, the IRL Bellman equation (paper Eq. 7)
+
+    .. math:: x_s^T P x_s - x_e^T P x_e = \int_t^{t+T} x^T Q x + u^T R u \, d\tau
+
+    for the value kernel ``P`` of ``K`` (Lemma 1).
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> plant = control.ss([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], np.eye(2), 0)
+    >>> data = collect_irl_data(plant, [[1.0, 1.0]], np.eye(2), np.eye(1), T=0.1,
+    ...                         n_intervals=5, x0=[1.0, 0.0])
+    >>> data.x_start.shape, bool(np.all(data.cost > 0))
+    ((5, 2), True)
+    """
+    starts = as_float_array("x0", x0)
+    if starts.ndim == 1:
+        starts = starts[None, :]
+    if starts.ndim != 2:
+        raise ShapeError(f"x0 must have shape (n,) or (r, n), got {starts.shape}")
+    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    env = PlantEnvironment(
+        plant, starts[0], B=B, process_noise=process_noise, measurement_noise=measurement_noise,
+        cost_noise=cost_noise, input_bounds=input_bounds, rng=generator, substeps=substeps,
+    )
+    parts = []
+    for start in starts:
+        env.reset(start)
+        parts.append(env.run(K, n_intervals, T, Q, R))
+    return IRLData.concatenate(parts)

@@ -1,0 +1,102 @@
+"""Clarabel backend: the affine LMIs assembled directly into Clarabel's conic form.
+
+Clarabel solves ``min q^T z`` subject to ``A z + s = b``, ``s`` in a product of cones. An LMI
+``F(z) = F0 + sum z_k F_k ⪯ 0`` becomes ``s = svec(-F(z))`` in ``PSDTriangleConeT``, i.e.
+``b = svec(-F0)`` and column ``k`` of ``A`` is ``svec(F_k)``; the gain bound ``G(z) ⪰ 0`` gives
+``b = svec(G0)`` and columns ``-svec(G_k)``. The objective is ``-alpha``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import sparse
+
+from . import FEASIBILITY_TOL, SolverOutcome
+
+__all__ = ["solve"]
+
+
+def _status(raw: str) -> str:
+    if raw == "Solved":
+        return "optimal"
+    if raw.startswith("Almost") and "Infeasible" not in raw:
+        return "inaccurate"
+    if raw in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+        return "infeasible"
+    if raw in ("DualInfeasible", "AlmostDualInfeasible"):
+        return "unbounded"
+    if raw in ("MaxIterations", "MaxTime"):
+        return "iteration_limit"
+    return "error"
+
+
+def solve(
+    lmi,
+    *,
+    max_iter: int = 200,
+    time_limit: float | None = None,
+    tol: float = FEASIBILITY_TOL,
+    verbose: bool = False,
+) -> SolverOutcome:
+    """Solve a :class:`~robustlmi.lmi.PolicyLMI` with Clarabel.
+
+    Parameters
+    ----------
+    lmi : PolicyLMI
+    max_iter : int, optional
+        Interior-point iteration limit (default 200).
+    time_limit : float, optional
+        Seconds; default none.
+    tol : float, optional
+        Feasibility and gap tolerance (default :data:`FEASIBILITY_TOL`).
+    verbose : bool, optional
+        Print Clarabel's log.
+
+    Returns
+    -------
+    SolverOutcome
+    """
+    import clarabel
+
+    from ..lmi import svec
+
+    F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
+    nz = lmi.n_variables
+    scale = lmi.variable_scale()  # solve in z / scale, see PolicyLMI.variable_scale
+    A = np.vstack([svec(F_coefficients).T, -svec(G_coefficients).T]) * scale
+    b = np.concatenate([svec(-F0), svec(G0)])
+    q = np.zeros(nz)
+    q[lmi.m * lmi.n + lmi.variable_names.index("alpha")] = -1.0  # alpha has scale 1
+    cones = [
+        clarabel.PSDTriangleConeT(F0.shape[0]),
+        clarabel.PSDTriangleConeT(G0.shape[0]),
+    ]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = verbose
+    settings.max_iter = int(max_iter)
+    if time_limit is not None:
+        settings.time_limit = float(time_limit)
+    settings.tol_feas = settings.tol_gap_abs = settings.tol_gap_rel = float(tol)
+    start = time.perf_counter()
+    solver = clarabel.DefaultSolver(
+        sparse.csc_matrix((nz, nz)), q, sparse.csc_matrix(A), b, cones, settings
+    )
+    solution = solver.solve()
+    elapsed = time.perf_counter() - start
+    raw = str(solution.status).split(".")[-1]
+    status = _status(raw)
+    z = scale * np.array(solution.x, dtype=float) if status in ("optimal", "inaccurate",
+                                                         "iteration_limit") else None
+    if z is not None and not np.all(np.isfinite(z)):
+        z, status = None, "error"
+    return SolverOutcome(
+        z=z,
+        status=status,
+        raw_status=raw,
+        solver="clarabel",
+        solve_time=elapsed,
+        iterations=int(solution.iterations),
+        tolerance=float(tol),
+    )

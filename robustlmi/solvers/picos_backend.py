@@ -1,0 +1,140 @@
+"""PICOS backend: the paper's LMIs written as printed (with DESIGN's corrections), on CVXOPT.
+
+This backend is the readable model of Theorems 1 and 2. It builds the LMIs from PICOS
+expressions directly, not from :meth:`PolicyLMI.affine_form`, so it is also an independent
+check of the direct Clarabel assembly.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import FEASIBILITY_TOL, SolverOutcome
+
+__all__ = ["solve"]
+
+
+def _status(solution) -> str:
+    claimed = str(solution.claimedStatus)
+    problem = str(solution.problemStatus)
+    primal = str(solution.primalStatus)
+    if "infeasible" in problem and "dual" not in problem:
+        return "infeasible"
+    if problem == "unbounded" or "dual infeasible" in problem:
+        return "unbounded"
+    if claimed == "optimal" and primal in ("optimal", "feasible"):
+        return "optimal"
+    if "premature" in claimed or "iteration" in claimed:
+        return "iteration_limit"
+    if primal in ("optimal", "feasible"):
+        return "inaccurate"
+    return "error"
+
+
+def solve(
+    lmi,
+    *,
+    max_iter: int = 200,
+    tol: float = FEASIBILITY_TOL,
+    verbose: bool = False,
+    cvxopt_solver: str = "cvxopt",
+) -> SolverOutcome:
+    """Solve a :class:`~robustlmi.lmi.PolicyLMI` with PICOS and CVXOPT.
+
+    Parameters
+    ----------
+    lmi : PolicyLMI
+    max_iter : int, optional
+        Iteration limit (default 200).
+    tol : float, optional
+        Absolute/relative/feasibility tolerances (default :data:`FEASIBILITY_TOL`).
+    verbose : bool, optional
+    cvxopt_solver : str, optional
+        PICOS solver name, default ``"cvxopt"``.
+
+    Returns
+    -------
+    SolverOutcome
+    """
+    import picos
+
+    n, m = lmi.n, lmi.m
+    I_n = np.eye(n)
+    B = picos.Constant("B", lmi.B)
+    P_hat = picos.Constant("P_hat", lmi.P_hat)
+    # Scaled variables (see PolicyLMI.variable_scale): K = k_s * K_tilde, gamma = g_s * tilde.
+    scale = dict(zip(("K",) + lmi.variable_names, np.r_[lmi.variable_scale()[0],
+                                                       lmi.variable_scale()[m * n:]],
+                     strict=True))
+    K_tilde = picos.RealVariable("K", (m, n))
+    alpha = picos.RealVariable("alpha")
+    gamma2_tilde = picos.RealVariable("gamma2")
+    K = scale["K"] * K_tilde
+    gamma2 = scale["gamma2"] * gamma2_tilde
+    K_i = lmi.K_current
+    BKi = lmi.B @ K_i
+    problem = picos.Problem()
+    PBK = P_hat * B * K
+    if lmi.mode == "general":
+        gamma1_tilde = picos.RealVariable("gamma1") if lmi.uses_gamma1 else None
+        gamma1 = scale["gamma1"] * gamma1_tilde if lmi.uses_gamma1 else None
+        # M of Eq. (20) and U of Eq. (19)
+        M = lmi.M0 + lmi.beta**2 * gamma2 * I_n
+        if gamma1 is not None:
+            M = M + gamma1 * (BKi.T @ BKi)
+        U = M - PBK - PBK.T + alpha * lmi.H
+        if gamma1 is not None:
+            stability = picos.block(
+                [
+                    [U, (B * K).T, lmi.beta * I_n],
+                    [B * K, -gamma2 * I_n, 0],
+                    [lmi.beta * I_n, 0, -gamma1 * I_n],
+                ]
+            )
+        else:
+            stability = picos.block([[U, (B * K).T], [B * K, -gamma2 * I_n]])
+    else:
+        gamma1 = None
+        CCt = lmi.C @ lmi.C.T
+        # V of Theorem 2 (M already holds H_i)
+        V = lmi.M0 + gamma2 * CCt - PBK - PBK.T + alpha * lmi.H
+        stability = picos.block([[V, (B * K).T], [B * K, -gamma2 * I_n]])
+    problem.add_constraint(stability << 0)
+    problem.add_constraint(picos.block([[lmi.zeta * I_n, K.T], [K, np.eye(m)]]) >> 0)
+    problem.set_objective("max", alpha)
+    problem.options.solver = cvxopt_solver
+    problem.options.verbosity = 1 if verbose else 0
+    problem.options.max_iterations = int(max_iter)
+    problem.options.abs_prim_fsb_tol = float(tol)
+    problem.options.abs_dual_fsb_tol = float(tol)
+    problem.options.rel_ipm_opt_tol = float(tol)
+    problem.options.primals = None  # return whatever the solver has instead of raising
+    start = time.perf_counter()
+    try:
+        solution = problem.solve()
+    except Exception as exc:  # noqa: BLE001 - any backend failure becomes an outcome
+        return SolverOutcome(
+            z=None,
+            status="error",
+            raw_status=f"{type(exc).__name__}: {exc}",
+            solver="picos",
+            solve_time=time.perf_counter() - start,
+            tolerance=float(tol),
+        )
+    elapsed = time.perf_counter() - start
+    status = _status(solution)
+    raw = f"{solution.claimedStatus}/{solution.problemStatus}/{solution.primalStatus}"
+    values = [K_tilde.value, alpha.value, gamma2_tilde.value]
+    values += [gamma1_tilde.value] if gamma1 is not None else []
+    if status in ("infeasible", "unbounded", "error") or any(v is None for v in values):
+        return SolverOutcome(None, status if status != "optimal" else "error", raw, "picos",
+                             elapsed, tolerance=float(tol))
+    K_value = scale["K"] * np.array(K_tilde.value, dtype=float).reshape(m, n)
+    z = lmi.pack(K_value, alpha.value,
+                 scale["gamma1"] * gamma1_tilde.value if gamma1 is not None else 0.0,
+                 scale["gamma2"] * gamma2_tilde.value)
+    info = solution.info if isinstance(getattr(solution, "info", None), dict) else {}
+    return SolverOutcome(z, status, raw, "picos", elapsed, tolerance=float(tol),
+                         info={"iterations": info.get("iterations")})

@@ -1,0 +1,394 @@
+"""The actor: certified robust policy updates (Theorems 1 and 2) and the optimal-RL baseline.
+
+:func:`robust_policy_update` solves the LMI of the chosen mode for a new gain ``K_{i+1}`` and the
+largest decay rate ``alpha`` such that ``V = x^T P x`` satisfies ``Vdot + alpha V <= 0`` along
+``xdot = (A - B K_{i+1}) x`` for *every* ``P`` in the box ``P_hat ± D``. The matrix ``A`` never
+enters: the Lyapunov identity of the current gain eliminates it (Lemma 1).
+
+Nothing the backend returns is trusted. After every solve the decay rate is recomputed exactly
+for the returned ``(K, gamma1, gamma2)`` from the Schur complement, and the assembled LMI is
+checked by its eigenvalues. A gain is returned only with its certificate (DESIGN erratum 9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
+from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
+from .lmi import ALPHA_BOUNDS, MODES, PolicyLMI
+from .solvers import SOLVERS, default_solver, solve_lmi
+
+__all__ = [
+    "PolicyUpdateResult",
+    "robust_policy_update",
+    "optimal_policy_update",
+    "default_gain_bound",
+]
+
+#: Back-off applied to the exact decay rate before it is reported (relative).
+_ALPHA_BACKOFF = 1e-9
+
+
+@dataclass(frozen=True)
+class PolicyUpdateResult:
+    """Outcome of a policy update, in the style of :class:`scipy.optimize.OptimizeResult`.
+
+    Attributes
+    ----------
+    K : ndarray, shape (m, n)
+        The new gain when ``success`` is True; otherwise the input gain, unchanged.
+    decay_rate : float
+        Certified ``alpha`` (``nan`` for the optimal-RL baseline, which has no certificate).
+    gamma1, gamma2 : float
+        Multipliers of Lemma 2 at the solution (``nan`` where not used).
+    success : bool
+        Whether a new, certified gain is returned.
+    status : str
+        ``"certified"``, ``"optimal_rl"``, ``"box_not_positive_definite"``, ``"infeasible"``,
+        ``"decay_rate_too_small"``, ``"verification_failed"`` or ``"solver_failed"``.
+    message : str
+        Human-readable explanation, with the numbers behind a refusal.
+    solver : str
+        Backend that produced the candidate (``"closed-form"`` for the baseline).
+    mode : str
+        ``"general"``, ``"frequent"`` or ``"optimal"``.
+    sign_pattern : ndarray or None
+        Frequent mode: the orthant ``s`` (``±1``) on which the certificate holds.
+    K_previous : ndarray
+        The gain ``K_i`` the update started from.
+    solver_status, solver_decay_rate : str, float
+        What the backend itself reported.
+    max_eigenvalue : float
+        Largest eigenvalue of the assembled stability LMI at the reported point (``<= 0`` up to
+        ``verify_tol`` when certified).
+    verify_tol : float
+        Tolerance of that check, tied to the backend's feasibility tolerance.
+    gain_norm, gain_bound : float
+        ``||K||_2`` of the candidate and the bound imposed.
+    beta, margin : float
+        Worst-case norm of ``dP`` and ``λ_min(P_hat) - beta``.
+    alpha_bound : str
+        The ``alpha dP`` bound used.
+    solve_time : float
+        Seconds in the backend.
+    """
+
+    K: np.ndarray
+    decay_rate: float
+    gamma1: float
+    gamma2: float
+    success: bool
+    status: str
+    message: str
+    solver: str
+    mode: str
+    K_previous: np.ndarray = field(repr=False)
+    sign_pattern: np.ndarray | None = None
+    solver_status: str = ""
+    solver_decay_rate: float = float("nan")
+    max_eigenvalue: float = float("nan")
+    verify_tol: float = float("nan")
+    gain_norm: float = float("nan")
+    gain_bound: float = float("nan")
+    beta: float = float("nan")
+    margin: float = float("nan")
+    alpha_bound: str = "paper"
+    solve_time: float = 0.0
+
+    @property
+    def certified(self) -> bool:
+        """True for a successful robust update (a gain with its LMI certificate)."""
+        return self.success and self.status == "certified"
+
+
+def default_gain_bound(K, P_hat, B, R) -> float:
+    """The default bound on ``||K_{i+1}||_2``.
+
+    Twice the larger of ``||K_i||_2`` and the norm of the nominal optimal-RL gain
+    ``R^{-1} B^T P_hat``: the update may at most double the size of the gain it starts from or
+    of the gain the nominal estimate suggests. The bound is essential (DESIGN erratum 6): without
+    it the achievable ``alpha`` grows without bound with the gain as ``D -> 0``.
+    """
+    nominal = np.linalg.solve(R, B.T @ P_hat)
+    size = max(np.linalg.norm(K, 2), np.linalg.norm(nominal, 2))
+    return 2.0 * size if size > 0 else 1.0
+
+
+def _validate(plant, K, P_hat, D, Q, R):
+    B = input_matrix(plant)
+    n, m = B.shape
+    K = as_matrix("K", K, (m, n))
+    P_hat = as_symmetric("P_hat", P_hat, n)
+    D = as_symmetric("D", D, n)
+    if np.any(D < 0):
+        raise InvalidInputError(f"D must be elementwise non-negative (min {D.min():.3g})")
+    Q = as_symmetric("Q", Q, n, psd="psd")
+    R = as_symmetric("R", R, m, psd="pd")
+    return B, K, P_hat, D, Q, R
+
+
+def _refuse(K, status, message, mode, *, solver="", **extra) -> PolicyUpdateResult:
+    return PolicyUpdateResult(
+        K=K.copy(), decay_rate=float("nan"), gamma1=float("nan"), gamma2=float("nan"),
+        success=False, status=status, message=message, solver=solver, mode=mode,
+        K_previous=K.copy(), **extra,
+    )
+
+
+def robust_policy_update(
+    plant,
+    K,
+    P_hat,
+    D,
+    Q,
+    R,
+    *,
+    mode: str = "general",
+    gain_bound: float | None = None,
+    x=None,
+    solver: str | None = None,
+    alpha_bound: str = "paper",
+    alpha_tol: float = 1e-6,
+    solver_options: dict | None = None,
+) -> PolicyUpdateResult:
+    r"""Certified robust policy update of Ngo & Godtliebsen (Theorems 1 and 2).
+
+    Parameters
+    ----------
+    plant : control.StateSpace or array_like
+        The plant, or its input matrix ``B`` of shape ``(n, m)``. Only ``B`` is read.
+    K : array_like, shape (m, n)
+        Current gain ``K_i`` (``u = -K x``, as in :func:`control.lqr`), the gain whose value
+        kernel ``P_hat ± D`` estimates.
+    P_hat : array_like, shape (n, n)
+        Symmetric estimate of the value kernel of ``K``.
+    D : array_like, shape (n, n)
+        Symmetric, elementwise non-negative radius: the true ``P`` satisfies
+        ``|P - P_hat| <= D`` elementwise.
+    Q, R : array_like
+        Cost weights (``Q ⪰ 0`` of shape ``(n, n)``, ``R ≻ 0`` of shape ``(m, m)``), the same
+        used by the critic.
+    mode : {"general", "frequent"}, optional
+        ``"general"`` (Theorem 1, any sign pattern) or ``"frequent"`` (Theorem 2, valid while
+        the state stays in the closed orthant of ``x``).
+    gain_bound : float, optional
+        Bound on ``||K_{i+1}||_2``; the LMI ``[[gain_bound² I, K^T], [K, I]] ⪰ 0``. Default
+        :func:`default_gain_bound`.
+    x : array_like, shape (n,), optional
+        Current state; required in frequent mode, where its sign pattern fixes the orthant.
+    solver : {"clarabel", "picos"}, optional
+        Backend. ``None`` picks Clarabel for ``n <= 12`` and PICOS + CVXOPT above.
+    alpha_bound : {"paper", "young", "tight"}, optional
+        Bound on the ``alpha dP`` term; ``"paper"`` (default) is the printed one, the others are
+        tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
+    alpha_tol : float, optional
+        A decay rate at or below this is not a strict decrease: no update (default 1e-6).
+    solver_options : dict, optional
+        Passed to the backend (``max_iter``, ``tol``, ``verbose``, ...).
+
+    Returns
+    -------
+    PolicyUpdateResult
+        With ``success=True``, the new ``K`` and its certified ``decay_rate``; otherwise
+        ``success=False``, ``K`` the input gain unchanged, and ``message`` saying why.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidInputError, InputTypeError
+        For inconsistent shapes, NaN or infinite entries, an asymmetric ``P_hat`` or ``D``, a
+        negative entry of ``D``, an unknown ``mode``, ``solver`` or ``alpha_bound``,
+        ``gain_bound <= 0``, or a missing ``x`` in frequent mode.
+    NotPositiveDefiniteError
+        If ``P_hat`` is not positive definite: it cannot be the value kernel of a stabilising
+        gain.
+
+    Notes
+    -----
+    General mode maximises ``alpha`` subject to (DESIGN errata 4-6)
+
+    .. math::
+        \begin{bmatrix} U & K^T B^T & \beta I \\ B K & -\gamma_2 I & 0 \\
+        \beta I & 0 & -\gamma_1 I \end{bmatrix} \preceq 0, \qquad
+        \begin{bmatrix} \zeta I & K^T \\ K & I \end{bmatrix} \succeq 0,
+
+    with ``U`` of Eq. (19), ``M`` of Eq. (20), ``H`` of Eq. (21), ``beta = ||D||_2`` and
+    ``zeta = gain_bound**2``; its Schur complement is the condition of Theorem 1,
+
+    .. math::
+        M - \hat P B K - K^T B^T \hat P + \alpha H + \frac{1}{\gamma_2} K^T B^T B K
+        + \frac{\beta^2}{\gamma_1} I \preceq 0 .
+
+    Frequent mode replaces the worst-case norm by the ``maximize`` bounds on the orthant of
+    ``x`` (Theorem 2). Before solving, ``λ_min(P_hat) > beta`` is required so that every ``P``
+    in the box is positive definite (DESIGN erratum 8). After solving, the decay rate reported
+    is the exact largest ``alpha`` for the returned ``(K, gamma1, gamma2)`` — the smallest
+    generalised eigenvalue of ``(-S_0, H)`` for the Schur complement ``S_0 + alpha H`` —
+    and the assembled LMI is checked by eigenvalues against a tolerance of ten times the
+    backend's feasibility tolerance, scaled by the size of the LMI's entries.
+
+    References
+    ----------
+    Ngo & Godtliebsen, *Data-Driven Robust Control Using Reinforcement Learning*, Section 2.2,
+    Theorems 1 and 2.
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> from robustlmi import analysis
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> plant = control.ss(A, B, np.eye(2), 0)
+    >>> K0 = np.array([[3.0, 2.0]]); Q = np.eye(2); R = np.eye(1)
+    >>> P = analysis.value_kernel(A, B, K0, Q, R)
+    >>> res = robust_policy_update(plant, K0, P, 0.01 * np.abs(P), Q, R)
+    >>> res.success, res.decay_rate > 0
+    (True, True)
+    >>> bool(analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-8)
+    True
+    """
+    B, K, P_hat, D, Q, R = _validate(plant, K, P_hat, D, Q, R)
+    n = B.shape[0]
+    if mode not in MODES:
+        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
+    if solver is not None and solver not in SOLVERS:
+        raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {solver!r}")
+    if alpha_bound not in ALPHA_BOUNDS:
+        raise InvalidInputError(f"alpha_bound must be one of {ALPHA_BOUNDS}, got {alpha_bound!r}")
+    alpha_tol = as_positive_scalar("alpha_tol", alpha_tol, allow_zero=True)
+    if mode == "frequent":
+        if x is None:
+            raise InvalidInputError("x is required when mode='frequent' (it fixes the orthant)")
+        x = as_float_array("x", x, ndim=1)
+        if x.shape != (n,):
+            raise ShapeError(f"x must have shape ({n},), got {x.shape}")
+    elif x is not None:
+        x = as_float_array("x", x, ndim=1)
+    if gain_bound is None:
+        gain_bound = default_gain_bound(K, P_hat, B, R)
+    gain_bound = as_positive_scalar("gain_bound", gain_bound)
+    eig_min = float(np.linalg.eigvalsh(P_hat)[0])
+    if eig_min <= 0:
+        raise NotPositiveDefiniteError(
+            f"P_hat must be positive definite (smallest eigenvalue {eig_min:.4g}); an indefinite "
+            "estimate cannot be the value kernel of a stabilising gain"
+        )
+    backend = default_solver(n) if solver is None else solver
+
+    lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
+                    alpha_bound=alpha_bound)
+    common = dict(beta=lmi.beta, margin=eig_min - lmi.beta, gain_bound=gain_bound,
+                  alpha_bound=alpha_bound, sign_pattern=lmi.sign_pattern)
+    # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box.
+    if eig_min <= lmi.beta:
+        return _refuse(
+            K, "box_not_positive_definite",
+            f"lambda_min(P_hat) = {eig_min:.4g} <= beta = {lmi.beta:.4g}: the box P_hat ± D "
+            "contains matrices that are not positive definite, so no certificate is possible. "
+            "Collect more or better-excited data to shrink D.",
+            mode, solver=backend, **common,
+        )
+
+    outcome = solve_lmi(lmi, backend, **(solver_options or {}))
+    common.update(solver_status=outcome.status, solve_time=outcome.solve_time)
+    if outcome.z is None:
+        status = "infeasible" if outcome.status == "infeasible" else "solver_failed"
+        return _refuse(
+            K, status,
+            f"{backend} returned no usable point (status {outcome.raw_status}); K unchanged.",
+            mode, solver=backend, **common,
+        )
+    K_new, alpha_solver, gamma1, gamma2 = lmi.unpack(outcome.z)
+    alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2)
+    alpha = alpha_exact - _ALPHA_BACKOFF * max(1.0, abs(alpha_exact))
+    F = lmi.stability_matrix(K_new, alpha, gamma1, gamma2) if np.isfinite(alpha) else None
+    scale = max(1.0, float(np.max(np.abs(F)))) if F is not None else 1.0
+    verify_tol = 10.0 * outcome.tolerance * scale
+    max_eig = float(np.linalg.eigvalsh(F)[-1]) if F is not None else float("inf")
+    gain_norm = float(np.linalg.norm(K_new, 2))
+    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries
+    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
+    gain_ok = gain_eig >= -10.0 * outcome.tolerance * max(1.0, lmi.zeta)
+    common.update(solver_decay_rate=float(alpha_solver), max_eigenvalue=max_eig,
+                  verify_tol=verify_tol, gain_norm=gain_norm)
+    if not (np.isfinite(alpha) and max_eig <= verify_tol and gain_ok):
+        return _refuse(
+            K, "verification_failed",
+            f"{backend} (status {outcome.raw_status}) returned a point that does not verify: "
+            f"exact alpha {alpha_exact:.4g}, largest LMI eigenvalue {max_eig:.3g} (tol "
+            f"{verify_tol:.2g}), ||K|| = {gain_norm:.4g} vs bound {gain_bound:.4g}.",
+            mode, solver=backend, **common,
+        )
+    if alpha <= alpha_tol:
+        status = "infeasible" if outcome.status == "infeasible" else "decay_rate_too_small"
+        return _refuse(
+            K, "decay_rate_too_small" if status != "infeasible" else status,
+            f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
+            "no strict decrease can be certified for this box, so K is unchanged.",
+            mode, solver=backend, **common,
+        )
+    note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
+    where = "" if mode == "general" else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}"
+    return PolicyUpdateResult(
+        K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),
+        gamma2=float(gamma2), success=True, status="certified",
+        message=f"certified decay rate {alpha:.6g} for every P in the box{where}{note}",
+        solver=backend, mode=mode, K_previous=K.copy(), **common,
+    )
+
+
+def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
+    r"""The optimal-RL baseline (Vrabie et al.): Kleinman's step ``K = R^{-1} B^T P_hat``.
+
+    Parameters
+    ----------
+    plant : control.StateSpace or array_like
+        The plant or its input matrix ``B``.
+    P_hat : array_like, shape (n, n)
+        Symmetric estimate of the value kernel.
+    R : array_like, shape (m, m)
+        Positive definite input weight.
+
+    Returns
+    -------
+    PolicyUpdateResult
+        ``success=True``, ``status="optimal_rl"`` and ``decay_rate=nan``: the step carries no
+        certificate, which is the point of comparison with :func:`robust_policy_update`.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidInputError
+        For bad shapes, non-finite entries, an asymmetric ``P_hat`` or a ``R`` that is not
+        positive definite.
+
+    Notes
+    -----
+    .. math:: K_{i+1} = R^{-1} B^T \hat P_i .
+
+    With the exact ``P`` this is policy iteration and converges to the LQR gain; with a noisy
+    ``P_hat`` it may destabilise the loop.
+
+    References
+    ----------
+    D. Vrabie, K. Vamvoudakis, F. Lewis, *Optimal Adaptive Control and Differential Games by
+    Reinforcement Learning Principles*, IET, 2013.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> res = optimal_policy_update(np.array([[0.0], [1.0]]), np.eye(2), np.eye(1))
+    >>> res.K.tolist()
+    [[0.0, 1.0]]
+    """
+    B = input_matrix(plant)
+    n, m = B.shape
+    P_hat = as_symmetric("P_hat", P_hat, n)
+    R = as_symmetric("R", R, m, psd="pd")
+    K = np.linalg.solve(R, B.T @ P_hat)
+    return PolicyUpdateResult(
+        K=K, decay_rate=float("nan"), gamma1=float("nan"), gamma2=float("nan"), success=True,
+        status="optimal_rl", message="K = R^-1 B^T P_hat (no certificate)",
+        solver="closed-form", mode="optimal", K_previous=np.full((m, n), np.nan),
+        gain_norm=float(np.linalg.norm(K, 2)),
+    )

@@ -1,0 +1,114 @@
+"""The learning loop on a noisy 2-state plant: robust RL keeps every accepted loop stable,
+optimal RL can destabilise it, and the loop survives faults with its history."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from robustlmi.exceptions import InvalidInputError
+from robustlmi.learning import learn
+from robustlmi.simulate import PlantEnvironment
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+import learning_demo  # noqa: E402
+
+
+def test_robust_rl_accepts_only_stabilising_certified_gains():
+    accepted = 0
+    for seed in range(4):
+        history = learning_demo.run_one("robust", seed, learning_demo.REGIMES["rich"])
+        for record in history.records:
+            if not record.accepted:
+                assert np.array_equal(record.K_next, record.K) and record.message
+                continue
+            accepted += 1
+            assert record.true_stable
+            assert record.decay_rate > 0
+            if record.box_covered:
+                assert record.certificate_residual <= 1e-7 * np.abs(record.P_hat).max()
+    assert accepted >= 4  # learning happens, it is not only refusals
+
+
+def test_optimal_rl_destabilises_with_scarce_noisy_data():
+    """The paper's comparison: with the same scarce data the Kleinman step goes unstable."""
+    destabilised = 0
+    for seed in range(3):
+        robust = learning_demo.run_one("robust", seed, learning_demo.REGIMES["scarce"])
+        optimal = learning_demo.run_one("optimal", seed, learning_demo.REGIMES["scarce"])
+        assert all(r.true_stable for r in robust.records if r.accepted)
+        destabilised += any(r.accepted and not r.true_stable for r in optimal.records)
+    assert destabilised >= 1
+
+
+def _env(seed=0, **kwargs):
+    A, B = learning_demo.A, learning_demo.B
+    return PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0], rng=seed, **kwargs)
+
+
+def _restart(seed, count=12, amplitude=3.0):
+    rng = np.random.default_rng(seed)
+
+    def restart(iteration):
+        angle = rng.uniform(0, 2 * np.pi, count)
+        return amplitude * np.c_[np.cos(angle), np.sin(angle)]
+
+    return restart
+
+
+def test_frequent_mode_falls_back_when_the_orthant_is_left():
+    history = learn(_env(1, measurement_noise=0.01), learning_demo.K0, learning_demo.Q,
+                    learning_demo.R, n_iterations=6, n_intervals=6, T=0.2, mode="frequent",
+                    restart=_restart(3))
+    frequent = [r for r in history.records if r.accepted and r.mode == "frequent"]
+    assert frequent, "no frequent-mode update was accepted"
+    assert all(r.sign_pattern is not None for r in frequent)
+    # episodes restart at random angles, so the orthant is left and the loop reports it
+    assert any(r.orthant_exit for r in history.records)
+    assert all(r.true_stable for r in history.records if r.accepted)
+
+
+def test_keyboard_interrupt_returns_history():
+    def stop(record):
+        if record.iteration == 2:
+            raise KeyboardInterrupt
+
+    history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=10,
+                    n_intervals=6, T=0.2, restart=_restart(0), callback=stop)
+    assert history.interrupted and len(history.records) == 3
+
+
+def test_fixed_policy_and_json_history():
+    history = learn(_env(measurement_noise=0.02), learning_demo.K0, learning_demo.Q,
+                    learning_demo.R, n_iterations=2, n_intervals=6, T=0.2, method="fixed",
+                    restart=_restart(0))
+    assert history.n_accepted == 0 and np.array_equal(history.K, learning_demo.K0)
+    assert all(r.box_covered is not None for r in history.records if r.P_hat is not None)
+    text = json.dumps(history.to_dict())
+    assert json.loads(text)["records"][0]["status"] == "fixed"
+
+
+def test_critic_refusal_is_recorded_not_raised():
+    # one trajectory of 3 intervals cannot identify 3 coefficients (N must exceed p)
+    history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
+                    n_intervals=3, T=0.1)
+    assert [r.status for r in history.records] == ["critic_refused"] * 2
+    assert "n(n+1)/2" in history.records[0].message
+
+
+def test_saturated_intervals_are_dropped():
+    history = learn(_env(input_bounds=(-2.0, 2.0)), learning_demo.K0, learning_demo.Q,
+                    learning_demo.R, n_iterations=1, n_intervals=8, T=0.2,
+                    restart=_restart(0, count=4, amplitude=1.0))
+    assert history.records[0].n_dropped_saturated > 0
+
+
+def test_bad_method_is_rejected():
+    with pytest.raises(InvalidInputError, match="method must be"):
+        learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
+              n_intervals=6, T=0.1, method="greedy")

@@ -1,0 +1,371 @@
+"""The actor: certificates on the true plant, backend agreement, closed forms, refusals."""
+
+from __future__ import annotations
+
+import control
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from robustlmi import analysis, optimal_policy_update, robust_policy_update
+from robustlmi.exceptions import (
+    InputTypeError,
+    InvalidInputError,
+    NonFiniteError,
+    NotPositiveDefiniteError,
+    ShapeError,
+)
+from robustlmi.intervals import sign_pattern, worst_case_norm
+from robustlmi.lmi import PolicyLMI
+
+from .conftest import random_plant
+
+
+def covering_box(rng, P, fraction):
+    """A box P_hat ± D containing the true P, with beta = fraction * lambda_min(P).
+
+    D is shaped like |P| plus a floor; P_hat = P + dP for a random dP in the box, so
+    lambda_min(P_hat) >= (1 - fraction) lambda_min(P) > beta for fraction < 1/2.
+    """
+    n = P.shape[0]
+    D = np.abs(P) + 0.1 * np.abs(P).max() * np.ones((n, n))
+    D *= fraction * np.linalg.eigvalsh(P)[0] / worst_case_norm(D)
+    U = rng.uniform(-1, 1, (n, n))
+    U = np.triu(U) + np.triu(U, 1).T
+    return P + U * D, D
+
+
+def instances(rng, count, sizes=((2, 1), (3, 1), (3, 2), (4, 2))):
+    for k in range(count):
+        n, m = sizes[k % len(sizes)]
+        A, B, K = random_plant(rng, n, m)
+        Q = np.diag(rng.uniform(0.5, 2.0, n))
+        R = np.diag(rng.uniform(0.5, 2.0, m))
+        P = analysis.value_kernel(A, B, K, Q, R)
+        P_hat, D = covering_box(rng, P, rng.choice([0.01, 0.1, 0.3]))
+        yield A, B, K, Q, R, P, P_hat, D
+
+
+def test_general_certificate_holds_on_true_plant(rng):
+    """Theorem 1: for every accepted update, P(A-BK+) + (A-BK+)^T P + alpha P ⪯ 0 for the
+    true P of K, whenever the box covers P."""
+    accepted = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 24):
+        res = robust_policy_update(B, K, P_hat, D, Q, R)
+        if not res.success:
+            assert np.array_equal(res.K, K) and res.message
+            continue
+        accepted += 1
+        scale = np.linalg.norm(P, 2) * (1 + np.linalg.norm(A - B @ res.K, 2))
+        assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-7 * scale
+        assert analysis.is_stabilizing(A, B, res.K)
+        assert res.gain_norm <= res.gain_bound * (1 + 1e-6)
+    assert accepted >= 16  # the test must exercise the certificate, not only refusals
+
+
+def plant_with_kernel(rng, P, B, K, W):
+    """A plant A' whose value kernel for K is exactly P: A' - BK = P^{-1}(-W/2 + S), S skew.
+
+    Then P(A'-BK) + (A'-BK)^T P = -W + S + S^T = -W, the Lyapunov identity of Lemma 1.
+    """
+    n = P.shape[0]
+    S = rng.standard_normal((n, n))
+    S = S - S.T
+    closed = np.linalg.solve(P, -0.5 * W + S)
+    return closed + B @ K
+
+
+@pytest.mark.parametrize("mode", ["general", "frequent"])
+def test_certificate_holds_for_every_plant_consistent_with_the_box(rng, mode):
+    """Theorems 1-2 are robust: any P in the box may be the true one. For box members P'
+    (random and vertices) build plants A' whose value kernel for K_i is P', and check the
+    certificate of the one returned gain on each."""
+    checked = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 8, sizes=((2, 1), (3, 1), (3, 2))):
+        n = A.shape[0]
+        x = rng.standard_normal(n)
+        res = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x)
+        if not res.success:
+            continue
+        W = Q + K.T @ R @ K
+        for trial in range(20):
+            signs = rng.choice([-1.0, 1.0], (n, n)) if trial % 2 else rng.uniform(-1, 1, (n, n))
+            signs = np.triu(signs) + np.triu(signs, 1).T
+            P_member = P_hat + signs * D
+            assert np.linalg.eigvalsh(P_member)[0] > 0  # lambda_min(P_hat) > beta
+            A_member = plant_with_kernel(rng, P_member, B, K, W)
+            assert np.allclose(analysis.value_kernel(A_member, B, K, Q, R), P_member)
+            closed = A_member - B @ res.K
+            Wc = P_member @ closed + closed.T @ P_member + res.decay_rate * P_member
+            if mode == "general":
+                assert np.linalg.eigvalsh(Wc)[-1] <= 1e-7 * np.abs(Wc).max()
+            else:
+                z = res.sign_pattern * np.abs(rng.standard_normal((500, n)))
+                assert np.all(np.einsum("ki,ij,kj->k", z, Wc, z)
+                              <= 1e-7 * np.abs(Wc).max() * np.sum(z**2, axis=1))
+            checked += 1
+    assert checked >= 60
+
+
+def test_frequent_certificate_holds_on_the_orthant(rng):
+    accepted = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 16):
+        n = A.shape[0]
+        x = rng.standard_normal(n)
+        res = robust_policy_update(B, K, P_hat, D, Q, R, mode="frequent", x=x)
+        if not res.success:
+            assert np.array_equal(res.K, K)
+            continue
+        accepted += 1
+        assert np.array_equal(res.sign_pattern, sign_pattern(x))
+        closed = A - B @ res.K
+        W = P @ closed + closed.T @ P + res.decay_rate * P
+        z = res.sign_pattern * np.abs(rng.standard_normal((4000, n)))
+        z = np.vstack([z, res.sign_pattern * np.eye(n)])  # the orthant's extreme rays
+        values = np.einsum("ki,ij,kj->k", z, W, z)
+        assert np.all(values <= 1e-7 * np.abs(W).max() * np.sum(z**2, axis=1))
+    assert accepted >= 8
+
+
+def test_frequent_mode_can_refuse_what_only_holds_off_orthant(rng):
+    """The frequent certificate is orthant-local: its K need not satisfy the general bound."""
+    A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1, sizes=((2, 1),)))
+    res = robust_policy_update(B, K, P_hat, D, Q, R, mode="frequent", x=np.array([1.0, -1.0]))
+    assert res.mode == "frequent" and res.sign_pattern.tolist() == [1.0, -1.0]
+
+
+@pytest.mark.parametrize("mode", ["general", "frequent"])
+def test_backends_agree_on_alpha(rng, mode):
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 6):
+        x = rng.standard_normal(A.shape[0])
+        a = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, solver="clarabel")
+        b = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, solver="picos")
+        assert a.success == b.success
+        if a.success:
+            assert np.isclose(a.decay_rate, b.decay_rate, rtol=1e-5, atol=0)
+
+
+def cvxpy_reference_alpha(B, K_i, P_hat, D, Q, R, gain_bound, mode="general", x=None):
+    """Theorems 1-2 written from scratch in cvxpy (independent of robustlmi.lmi)."""
+    n, m = B.shape
+    I = np.eye(n)
+    beta = np.linalg.norm(D, 2)
+    K = cp.Variable((m, n))
+    alpha = cp.Variable()
+    g2 = cp.Variable(nonneg=True)
+    base = -Q - K_i.T @ R @ K_i + P_hat @ B @ K_i + K_i.T @ B.T @ P_hat
+    PBK = P_hat @ B @ K
+    if mode == "general":
+        g1 = cp.Variable(nonneg=True)
+        U = (base + g1 * (K_i.T @ B.T @ B @ K_i) + beta**2 * g2 * I - PBK - PBK.T
+             + alpha * (P_hat + (beta**2 / 2 + 1) * I))
+        F = cp.bmat([[U, (B @ K).T, beta * I],
+                     [B @ K, -g2 * I, np.zeros((n, n))],
+                     [beta * I, np.zeros((n, n)), -g1 * I]])
+    else:
+        s = np.where(x >= 0, 1.0, -1.0)
+        S = np.outer(s, s)
+        C = D * S
+        G = B @ K_i
+        # H_i entry (a, b): bound of (dP G + G^T dP)_ab by brute force over coefficients
+        H = np.zeros((n, n))
+        for i in range(n):
+            for j in range(i, n):
+                E = np.zeros((n, n))
+                E[i, j] = E[j, i] = 1.0
+                H += np.abs(E @ G + G.T @ E) * D[i, j]
+        H = H * S
+        V = (base + H + g2 * (C @ C.T) - PBK - PBK.T
+             + alpha * (P_hat + 0.5 * C @ C.T + I))
+        F = cp.bmat([[V, (B @ K).T], [B @ K, -g2 * I]])
+    Fs = 0.5 * (F + F.T)
+    Gb = cp.bmat([[gain_bound**2 * I, K.T], [K, np.eye(m)]])
+    problem = cp.Problem(cp.Maximize(alpha), [Fs << 0, 0.5 * (Gb + Gb.T) >> 0])
+    problem.solve(solver=cp.CLARABEL)
+    return problem.status, alpha.value
+
+
+@pytest.mark.parametrize("mode", ["general", "frequent"])
+def test_alpha_matches_independent_cvxpy_formulation(rng, mode):
+    checked = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 6):
+        x = rng.standard_normal(A.shape[0])
+        bound = 1.5 * np.linalg.norm(K, 2)
+        res = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, gain_bound=bound)
+        status, alpha = cvxpy_reference_alpha(B, K, P_hat, D, Q, R, bound, mode, x)
+        if res.success:
+            assert status == "optimal"
+            assert np.isclose(res.decay_rate, alpha, rtol=1e-5, atol=0)
+            checked += 1
+        else:
+            assert status != "optimal" or alpha <= 1e-6
+    assert checked >= 3
+
+
+def test_scalar_closed_form():
+    """n = m = 1: the optimum over gamma1, gamma2 and |K| <= g is explicit (AM-GM):
+    alpha* = [q + r k^2 - 2 p b k - 2 beta |b k| + 2 |b| g (p - beta)] / (p + beta^2/2 + 1)."""
+    b, k, p, beta, q, r, g = 1.5, 0.8, 2.0, 0.1, 1.0, 0.5, 3.0
+    res = robust_policy_update(np.array([[b]]), np.array([[k]]), np.array([[p]]),
+                               np.array([[beta]]), np.array([[q]]), np.array([[r]]),
+                               gain_bound=g)
+    expected = (q + r * k**2 - 2 * p * b * k - 2 * beta * abs(b * k) + 2 * abs(b) * g
+                * (p - beta)) / (p + beta**2 / 2 + 1)
+    assert res.success
+    assert np.isclose(res.decay_rate, expected, rtol=1e-6)
+    assert np.isclose(res.K[0, 0], g, rtol=1e-6)
+    assert np.isclose(res.gamma1, beta / abs(b * k), rtol=1e-3)
+
+
+@pytest.mark.parametrize("mode", ["general", "frequent"])
+def test_tighter_alpha_bounds_never_give_smaller_alpha(rng, mode):
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 8):
+        x = rng.standard_normal(A.shape[0])
+        alphas = []
+        for option in ("paper", "young", "tight"):
+            res = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, alpha_bound=option)
+            alphas.append(res.decay_rate if res.success else 0.0)
+            if res.success:  # the tighter certificate is still true on the true plant
+                closed = A - B @ res.K
+                W = P @ closed + closed.T @ P + res.decay_rate * P
+                z = rng.standard_normal((2000, A.shape[0]))
+                if mode == "frequent":
+                    z = res.sign_pattern * np.abs(z)
+                values = np.einsum("ki,ij,kj->k", z, W, z)
+                assert np.all(values <= 1e-7 * np.abs(W).max() * np.sum(z**2, axis=1))
+        assert alphas[0] <= alphas[1] * (1 + 1e-6) + 1e-9
+        assert alphas[1] <= alphas[2] * (1 + 1e-6) + 1e-9
+
+
+def test_reported_alpha_is_the_exact_alpha_of_the_returned_gain(rng):
+    A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1))
+    res = robust_policy_update(B, K, P_hat, D, Q, R)
+    lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=res.gain_bound)
+    F = lmi.stability_matrix(res.K, res.decay_rate, res.gamma1, res.gamma2)
+    assert np.linalg.eigvalsh(F)[-1] <= 0
+    F_more = lmi.stability_matrix(res.K, res.decay_rate * 1.001 + 1e-6, res.gamma1, res.gamma2)
+    assert np.linalg.eigvalsh(F_more)[-1] > 0  # a slightly larger alpha is not certified
+
+
+def test_affine_form_reproduces_assembly(rng):
+    A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1, sizes=((3, 2),)))
+    for mode in ("general", "frequent"):
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=2.0, x=np.ones(3))
+        F0, Fk, G0, Gk = lmi.affine_form()
+        z = rng.standard_normal(lmi.n_variables)
+        K_z, a, g1, g2 = lmi.unpack(z)
+        assert np.allclose(F0 + np.tensordot(z, Fk, 1), lmi.stability_matrix(K_z, a, g1, g2))
+        assert np.allclose(G0 + np.tensordot(z, Gk, 1), lmi.gain_matrix(K_z))
+        assert np.allclose(Fk, np.swapaxes(Fk, 1, 2))
+
+
+def test_zero_radius_drops_the_third_block(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    res = robust_policy_update(B, K, P, np.zeros((2, 2)), Q, R, gain_bound=6.0)
+    assert res.success and np.isnan(res.gamma1)
+    assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-8 * np.abs(P).max()
+
+
+def test_refusals_keep_the_gain(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    wide = robust_policy_update(B, K, P, np.full((2, 2), 10.0), Q, R)
+    assert not wide.success and wide.status == "box_not_positive_definite"
+    assert np.array_equal(wide.K, K) and "beta" in wide.message
+    # A tiny gain bound cannot stabilise the unstable open loop: no positive decay rate
+    tiny = robust_policy_update(B, K, P, 0.001 * np.abs(P), Q, R, gain_bound=1e-3)
+    assert not tiny.success and np.array_equal(tiny.K, K)
+    assert tiny.status in ("infeasible", "decay_rate_too_small")
+
+
+def test_inaccurate_solver_is_verified_or_refused(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    for solver in ("clarabel", "picos"):
+        for iterations in (1, 2, 3):
+            res = robust_policy_update(B, K, P, 0.01 * np.abs(P), Q, R, solver=solver,
+                                       solver_options={"max_iter": iterations})
+            if res.success:  # a truncated solve may be used only with its certificate
+                assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-8
+            else:
+                assert np.array_equal(res.K, K) and res.message
+
+
+def test_statespace_plant_is_accepted(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    sys = control.ss(A, B, np.eye(2), 0)
+    a = robust_policy_update(sys, K, P, 0.01 * np.abs(P), Q, R)
+    b = robust_policy_update(B, K, P, 0.01 * np.abs(P), Q, R)
+    assert np.isclose(a.decay_rate, b.decay_rate)
+    with pytest.raises(InvalidInputError, match="continuous-time"):
+        robust_policy_update(control.ss(A, B, np.eye(2), 0, dt=0.1), K, P, 0 * P, Q, R)
+
+
+def test_bad_inputs_raise_typed_errors(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    D = 0.01 * np.abs(P)
+    call = robust_policy_update
+    with pytest.raises(ShapeError, match="K must have shape"):
+        call(B, np.ones((2, 2)), P, D, Q, R)
+    with pytest.raises(ShapeError, match="P_hat"):
+        call(B, K, np.eye(3), D, Q, R)
+    with pytest.raises(NonFiniteError, match="P_hat"):
+        call(B, K, np.array([[np.nan, 0], [0, 1.0]]), D, Q, R)
+    with pytest.raises(InvalidInputError, match="P_hat must be symmetric"):
+        call(B, K, P + np.array([[0, 1.0], [0, 0]]), D, Q, R)
+    with pytest.raises(NotPositiveDefiniteError, match="P_hat must be positive definite"):
+        call(B, K, np.diag([1.0, -1.0]), D, Q, R)
+    with pytest.raises(InvalidInputError, match="D must be elementwise non-negative"):
+        call(B, K, P, -D, Q, R)
+    with pytest.raises(InvalidInputError, match="x is required"):
+        call(B, K, P, D, Q, R, mode="frequent")
+    with pytest.raises(InvalidInputError, match="mode must be"):
+        call(B, K, P, D, Q, R, mode="sometimes")
+    with pytest.raises(InvalidInputError, match="solver must be"):
+        call(B, K, P, D, Q, R, solver="mosek")
+    with pytest.raises(InvalidInputError, match="gain_bound must be > 0"):
+        call(B, K, P, D, Q, R, gain_bound=0.0)
+    with pytest.raises(InvalidInputError, match="gain_bound must be > 0"):
+        call(B, K, P, D, Q, R, gain_bound=-1.0)
+    with pytest.raises(InputTypeError, match="gain_bound must be a real number"):
+        call(B, K, P, D, Q, R, gain_bound="big")
+    with pytest.raises(InvalidInputError, match="R must be positive definite"):
+        call(B, K, P, D, Q, np.zeros((1, 1)))
+    with pytest.raises(InvalidInputError, match="alpha_bound"):
+        call(B, K, P, D, Q, R, alpha_bound="loose")
+    with pytest.raises(ShapeError, match="x must have shape"):
+        call(B, K, P, D, Q, R, mode="frequent", x=np.ones(3))
+    with pytest.raises(InputTypeError, match="plant"):
+        call("plant", K, P, D, Q, R)
+
+
+def test_optimal_policy_update_is_kleinman_step(rng):
+    A, B, K = random_plant(rng, 3, 2)
+    Q, R = np.eye(3), np.diag([1.0, 2.0])
+    P = analysis.value_kernel(A, B, K, Q, R)
+    res = optimal_policy_update(B, P, R)
+    assert np.allclose(R @ res.K, B.T @ P)
+    assert res.success and res.status == "optimal_rl" and np.isnan(res.decay_rate)
+    # policy iteration from exact kernels converges to the LQR gain (Kleinman)
+    for _ in range(12):
+        K = optimal_policy_update(B, analysis.value_kernel(A, B, K, Q, R), R).K
+    K_lqr, _, _ = control.lqr(A, B, Q, R)
+    assert np.allclose(K, K_lqr, rtol=1e-8)
+
+
+def test_beta_is_reported(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    D = 0.01 * np.abs(P)
+    res = robust_policy_update(B, K, P, D, Q, R)
+    assert np.isclose(res.beta, worst_case_norm(D))
+    assert np.isclose(res.margin, np.linalg.eigvalsh(P)[0] - res.beta)
