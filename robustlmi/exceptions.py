@@ -21,6 +21,7 @@ __all__ = [
     "InsufficientDataError",
     "InsufficientExcitationError",
     "SolverError",
+    "SimulationError",
 ]
 
 
@@ -78,3 +79,7 @@ class InsufficientExcitationError(InvalidInputError):
 
 class SolverError(RobustLMIError, RuntimeError):
     """A backend is missing or failed in a way that is not an infeasible or inaccurate solve."""
+
+
+class SimulationError(RobustLMIError, RuntimeError):
+    """A simulated plant could not be integrated (for example its state diverged)."""

@@ -141,6 +141,9 @@ class LearningHistory:
     method, mode : str
     interrupted : bool
         The loop was stopped by ``KeyboardInterrupt``; the records up to then are kept.
+    error : str
+        If the environment failed (for example its state became non-finite), the error; the
+        loop stopped there and the records up to then are kept. Empty otherwise.
     wall_time : float
         Seconds spent in :func:`learn`.
     """
@@ -150,6 +153,7 @@ class LearningHistory:
     mode: str
     records: list = field(default_factory=list)
     interrupted: bool = False
+    error: str = ""
     wall_time: float = 0.0
 
     @property
@@ -184,6 +188,7 @@ class LearningHistory:
             "method": self.method,
             "mode": self.mode,
             "interrupted": self.interrupted,
+            "error": self.error,
             "wall_time": self.wall_time,
             "records": [{k: plain(v) for k, v in asdict(r).items()} for r in self.records],
         }
@@ -220,6 +225,7 @@ def learn(
     restart=None,
     progress: bool = False,
     callback=None,
+    resume: LearningHistory | None = None,
 ) -> LearningHistory:
     r"""Run robust RL, optimal RL or a fixed policy on an environment.
 
@@ -255,6 +261,10 @@ def learn(
         Show a tqdm progress bar.
     callback : callable, optional
         Called as ``callback(record)`` after each iteration.
+    resume : LearningHistory, optional
+        A history returned earlier (for example after an interruption): learning continues
+        from its last gain, ``n_iterations`` more iterations are appended to it, and it is
+        returned. ``K0`` must then equal ``resume.K0``.
 
     Returns
     -------
@@ -287,20 +297,30 @@ def learn(
     if int(n_iterations) < 1 or int(n_intervals) < 1:
         raise InvalidInputError("n_iterations and n_intervals must be >= 1")
     true_A = getattr(env, "true_A", None)
-    history = LearningHistory(K0=K.copy(), method=method, mode=mode)
+    if resume is not None:
+        if not np.allclose(resume.K0, K):
+            raise InvalidInputError("resume: K0 differs from the K0 of the history resumed")
+        history = resume
+        history.interrupted, history.error = False, ""
+        K = history.K.copy()
+    else:
+        history = LearningHistory(K0=K.copy(), method=method, mode=mode)
+    first = len(history.records)
     started = _time.perf_counter()
     # Frequent-mode bookkeeping: the orthant of the gain in force and its fallback gain.
     orthant: np.ndarray | None = None
     fallback: np.ndarray | None = None
     try:
-        for iteration in _progress(range(int(n_iterations)), progress, int(n_iterations)):
-            if restart is not None:
-                K_applied, data, orthant_exit = _collect_episodes(
-                    env, K, n_intervals, T, Q, R, restart(iteration), orthant, fallback
-                )
-            else:
-                K_applied, data, orthant_exit = _collect(env, K, n_intervals, T, Q, R, orthant,
-                                                         fallback)
+        for iteration in _progress(range(first, first + int(n_iterations)), progress,
+                                   int(n_iterations)):
+            try:
+                collected = _collect_window(env, K, n_intervals, T, Q, R, restart, iteration,
+                                            orthant, fallback)
+            except (RobustLMIError, ArithmeticError) as exc:
+                # e.g. the simulated state diverged: keep everything gathered so far
+                history.error = f"iteration {iteration}: {type(exc).__name__}: {exc}"
+                break
+            K_applied, data, orthant_exit = collected
             if orthant_exit:
                 K, orthant, fallback = K_applied, None, None
             record = _iterate(
@@ -321,8 +341,15 @@ def learn(
                 callback(record)
     except KeyboardInterrupt:
         history.interrupted = True
-    history.wall_time = _time.perf_counter() - started
+    history.wall_time += _time.perf_counter() - started
     return history
+
+
+def _collect_window(env, K, n_intervals, T, Q, R, restart, iteration, orthant, fallback):
+    if restart is not None:
+        return _collect_episodes(env, K, n_intervals, T, Q, R, restart(iteration), orthant,
+                                 fallback)
+    return _collect(env, K, n_intervals, T, Q, R, orthant, fallback)
 
 
 def _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound):

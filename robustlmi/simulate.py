@@ -30,7 +30,7 @@ import numpy as np
 from scipy import integrate, linalg
 
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
-from .exceptions import InputTypeError, InvalidInputError, ShapeError
+from .exceptions import InputTypeError, InvalidInputError, ShapeError, SimulationError
 from .intervals import sign_pattern
 
 __all__ = ["IRLData", "PlantEnvironment", "collect_irl_data"]
@@ -331,12 +331,16 @@ class PlantEnvironment:
                 return np.concatenate([dx, [state @ Q @ state + u @ R @ u], u])
 
             grid = np.linspace(t, t + dt, 5)
-            sol = integrate.solve_ivp(
-                augmented, (t, t + dt), np.concatenate([x, [0.0], np.zeros(m)]),
-                method="LSODA", rtol=self.rtol, atol=self.atol, t_eval=grid,
-            )
-            if not sol.success:
-                raise InvalidInputError(f"ODE integration failed at t = {t:.4g}: {sol.message}")
+            with np.errstate(over="ignore", invalid="ignore"):
+                sol = integrate.solve_ivp(
+                    augmented, (t, t + dt), np.concatenate([x, [0.0], np.zeros(m)]),
+                    method="LSODA", rtol=self.rtol, atol=self.atol, t_eval=grid,
+                )
+            if not sol.success or not np.all(np.isfinite(sol.y)):
+                raise SimulationError(
+                    f"ODE integration failed at t = {t:.4g}: {sol.message} (state "
+                    f"{sol.y[:n, -1]})"
+                )
             states = sol.y[:n].T
             if lower is not None:
                 raw = -states @ K.T
@@ -347,7 +351,7 @@ class PlantEnvironment:
             u_integral += sol.y[n + 1 :, -1]
             t += dt
         if not np.all(np.isfinite(x)):
-            raise InvalidInputError(f"the simulated state became non-finite by t = {t:.4g}")
+            raise SimulationError(f"the simulated state became non-finite by t = {t:.4g}")
         return x, cost, saturated, changed, u_integral / T
 
 

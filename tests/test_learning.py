@@ -112,3 +112,30 @@ def test_bad_method_is_rejected():
     with pytest.raises(InvalidInputError, match="method must be"):
         learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
               n_intervals=6, T=0.1, method="greedy")
+
+
+def test_interrupted_run_can_be_resumed():
+    def stop(record):
+        if record.iteration == 1:
+            raise KeyboardInterrupt
+
+    kwargs = dict(n_intervals=6, T=0.2, restart=_restart(0))
+    history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=5,
+                    callback=stop, **kwargs)
+    assert history.interrupted and len(history.records) == 2
+    resumed = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
+                    resume=history, **kwargs)
+    assert resumed is history and not resumed.interrupted
+    assert [r.iteration for r in resumed.records] == [0, 1, 2, 3]
+    assert np.array_equal(resumed.records[2].K, history.records[1].K_next)
+
+
+def test_environment_failure_keeps_the_history():
+    """An open-loop unstable plant under a destabilising gain diverges; the loop stops with
+    the error and keeps what it had."""
+    A, B = learning_demo.A, learning_demo.B
+    env = PlantEnvironment(lambda t, x, u: A @ x + B @ u + x**3, [3.0, 3.0], B=B)  # blows up
+    history = learn(env, np.array([[0.0, 0.0]]), learning_demo.Q, learning_demo.R,
+                    n_iterations=5, n_intervals=6, T=1.0, method="fixed")
+    assert history.error and "iteration" in history.error
+    assert len(history.records) < 5
