@@ -17,8 +17,10 @@ test: $(STAMP)
 	$(PY) -m ruff check robustlmi tests examples
 	$(PY) -m pytest
 
-## make demo: the reproduction studies, writing figures and tables under out/
+## make demo: the glucose reproduction (eight figures, summary.md/json in out/glucose), then
+## the robust-vs-optimal learning demo on a 2-state plant (out/learning_demo.json)
 demo: $(STAMP)
+	$(PY) examples/glucose_reproduction.py --out out/glucose --jobs 2
 	$(PY) examples/learning_demo.py --seeds 50 --json out/learning_demo.json
 
 lint: $(STAMP)

@@ -1,0 +1,764 @@
+"""The paper's glucose–insulin model: parameters, noise cases, meals, simulator, metrics.
+
+The model is Eqs. 25–28 of Ngo & Godtliebsen (Section 2.4):
+
+.. math::
+    \\dot D_1 = A_G D(t) - D_1/\\tau_D, \\qquad
+    \\dot D_2 = D_1/\\tau_D - D_2/\\tau_D,
+
+    \\dot g = -p_1 g - \\chi g + \\frac{D_2}{\\tau_D}\\,\\frac{c}{V_G} + w(t), \\qquad
+    \\dot \\chi = -p_2 \\chi + p_3 V\\,(i(t) - i_b),
+
+with the measured glucose :math:`\\hat g = g + v` and the saturation :math:`u = i - i_b \\ge 0`.
+``g`` is the **deviation** of plasma glucose from the 90 mg/dL target, in mg/dL (DESIGN
+erratum 12). The factor :math:`c / V_G` (mg per mmol over the glucose distribution volume, in
+dL) is the unit conversion the paper omits. Every unit and interpretation choice is argued in
+``docs/glucose.md``; every constant lives in :class:`GlucoseParameters`.
+
+The controller state the learner sees is ``x = [g_meas, chi]`` (mg/dL, 1/min). The learner
+knows ``B = [[0], [p3 V]]``; it does not know the dynamics (``true_A`` is ``None``: the plant is
+nonlinear). The feedback ``u = max(0, -K x_meas)`` is integrated *inside* the ODE
+(continuous time, LSODA), because the χ loop under the initial gain has a pole near
+-72.6/min and a 1-minute sample-and-hold of it is unstable (DESIGN, pitfalls).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from robustlmi.exceptions import InvalidInputError, SimulationError
+from robustlmi.simulate import IRLData
+
+__all__ = [
+    "GlucoseParameters",
+    "UncertaintyCase",
+    "UNCERTAINTY_CASES",
+    "uncertainty_case",
+    "Meal",
+    "DEFAULT_MEALS",
+    "meal_schedule",
+    "K0_STABILISING",
+    "K0_AS_PRINTED",
+    "GlucoseDivergenceError",
+    "GlucoseEnvironment",
+    "Trajectory",
+    "glucose_metrics",
+    "kovatchev_risk",
+    "settling_time",
+    "linearized_A",
+    "IRLData",
+]
+
+#: The initial policy of Section 3.1, in the ``u = -K x`` convention, read so that the loop is
+#: stable: ``u = 0.27 g - 266 chi`` (DESIGN erratum 11).
+K0_STABILISING = np.array([[-0.27, 266.0]])
+
+#: The initial policy read literally from the printed ``u = -K0 x = -0.27 g + 266 chi``:
+#: ``K0 = [0.27, -266]``. Its χ loop has a pole at about +72.6/min.
+K0_AS_PRINTED = np.array([[0.27, -266.0]])
+
+
+@dataclass(frozen=True)
+class GlucoseParameters:
+    """Constants of the glucose–insulin model (paper Table 1) and of its unit reading.
+
+    Parameters
+    ----------
+    p1 : float
+        Glucose effectiveness, 1/min (Table 1: 0.2).
+    p2 : float
+        Decay rate of the interstitial insulin activity, 1/min (Table 1: 0.028; the table
+        calls it "insulin sensitivity").
+    p3 : float
+        Insulin action gain (Table 1: 1e-4, printed "1/min"). Only the product ``p3 * V``
+        enters the model; see Notes.
+    A_G : float
+        Carbohydrate bio-availability, dimensionless fraction (Table 1: 0.8, printed "1/min").
+    tau_D : float
+        Glucose absorption time constant, min (Table 1: 10).
+    V : float
+        "Plasma volume" of Table 1, 2730 (printed in g). Used only in ``p3 * V``.
+    i_b : float
+        Basal plasma insulin, µIU/mL (Table 1: 7.326, printed "µIU/(ml·min)"). The model
+        input is ``u = i - i_b >= 0``; ``i_b`` only offsets the plotted insulin.
+    glucose_volume_dl : float
+        Glucose distribution volume ``V_G`` in dL, not in the paper: 0.16 L/kg × 70 kg =
+        11.2 L = 112 dL (Hovorka et al. 2004, whom the paper cites for the model).
+    target_mg_dl : float
+        Target plasma glucose, mg/dL (Section 3.1: 90). ``g = 0`` is the target.
+    mg_per_mmol : float
+        Molar mass of glucose, mg/mmol (180.16 g/mol gives 180.16 mg/mmol; the
+        concentration conversion mmol/L → mg/dL is ``mg_per_mmol / 10`` = 18.016).
+    carb_mmol_per_g : float
+        Millimoles of glucose per gram of carbohydrate (1000 / 180.16).
+    insulin_action : {"deviation", "absolute"}
+        ``"deviation"`` (default, DESIGN erratum 12) integrates the printed ``-chi g`` with
+        ``g`` the deviation from target, so insulin cannot push glucose below target.
+        ``"absolute"`` uses ``-chi (g + G_target)`` (Bergman's minimal model with the basal
+        term ``p1 (G - G_b)``, ``G_b`` = target), an option for sensitivity studies.
+
+    Notes
+    -----
+    The paper's units do not reconcile (``p3 V (i - i_b)`` in "1/min · g · µIU/(ml·min)"
+    cannot give "1/min²"); we keep the printed numbers, so ``p3 * V = 0.273`` in
+    (1/min²)/(µIU/mL). See ``docs/glucose.md`` for every unit choice and its reason.
+
+    References
+    ----------
+    .. [1] P. D. Ngo and F. Godtliebsen, "Data-Driven Robust Control Using Reinforcement
+       Learning", Table 1 and Eqs. 25–29.
+    .. [2] R. Hovorka et al., "Nonlinear model predictive control of glucose concentration in
+       subjects with type 1 diabetes", Physiol. Meas. 25 (2004) 905–920.
+    """
+
+    p1: float = 0.2
+    p2: float = 0.028
+    p3: float = 1e-4
+    A_G: float = 0.8
+    tau_D: float = 10.0
+    V: float = 2730.0
+    i_b: float = 7.326
+    glucose_volume_dl: float = 112.0
+    target_mg_dl: float = 90.0
+    mg_per_mmol: float = 180.16
+    carb_mmol_per_g: float = 1000.0 / 180.16
+    insulin_action: str = "deviation"
+
+    def __post_init__(self) -> None:
+        for name in ("p1", "p2", "p3", "tau_D", "V", "glucose_volume_dl", "mg_per_mmol"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"{name} must be a positive finite number, got {value!r}")
+        if not (0.0 <= self.A_G <= 1.0):
+            raise InvalidInputError(f"A_G must lie in [0, 1], got {self.A_G!r}")
+        if self.insulin_action not in ("deviation", "absolute"):
+            raise InvalidInputError(
+                f"insulin_action must be 'deviation' or 'absolute', got {self.insulin_action!r}"
+            )
+
+    @property
+    def insulin_gain(self) -> float:
+        """``p3 * V``, the gain from ``u = i - i_b`` to ``d chi / dt``."""
+        return self.p3 * self.V
+
+    @property
+    def B(self) -> np.ndarray:
+        """The input matrix ``[[0], [p3 V]]`` of the controller state ``[g, chi]``."""
+        return np.array([[0.0], [self.insulin_gain]])
+
+    @property
+    def meal_gain(self) -> float:
+        """mg/dL of glucose per mmol appearing in plasma: ``mg_per_mmol / V_G``."""
+        return self.mg_per_mmol / self.glucose_volume_dl
+
+
+def linearized_A(params: GlucoseParameters, g: float = 0.0, chi: float = 0.0) -> np.ndarray:
+    """Jacobian of the ``[g, chi]`` dynamics (no meal, no noise) at ``(g, chi)``.
+
+    Parameters
+    ----------
+    params : GlucoseParameters
+    g : float
+        Glucose deviation from target, mg/dL.
+    chi : float
+        Insulin activity, 1/min.
+
+    Returns
+    -------
+    ndarray, shape (2, 2)
+        ``[[-p1 - chi, -g_act], [0, -p2]]`` with ``g_act = g`` (deviation reading) or
+        ``g + target`` (absolute reading). For analysis and tests only: the learner never
+        sees it.
+    """
+    g_act = g if params.insulin_action == "deviation" else g + params.target_mg_dl
+    return np.array([[-params.p1 - chi, -g_act], [0.0, -params.p2]])
+
+
+@dataclass(frozen=True)
+class UncertaintyCase:
+    """One row of the paper's Table 3.
+
+    Parameters
+    ----------
+    number : int
+        Case number 1–4.
+    process_noise_std : float
+        Standard deviation of ``w(t)``, mg/dL/min, held constant for one noise step.
+    measurement_noise_std : float
+        Standard deviation of ``v(t)``, mg/dL, held constant for one noise step.
+    """
+
+    number: int
+    process_noise_std: float
+    measurement_noise_std: float
+
+
+#: Table 3. The standard deviations are read in the controller's units (mg/dL/min, mg/dL).
+UNCERTAINTY_CASES: dict[int, UncertaintyCase] = {
+    1: UncertaintyCase(1, 0.0, 0.0),
+    2: UncertaintyCase(2, 0.0, 0.002),
+    3: UncertaintyCase(3, 0.1, 0.1),
+    4: UncertaintyCase(4, 0.1, 1.0),
+}
+
+
+def uncertainty_case(case: int | UncertaintyCase) -> UncertaintyCase:
+    """Return the :class:`UncertaintyCase` for a case number 1–4 (or pass one through).
+
+    Raises
+    ------
+    ValueError
+        If the number is not 1, 2, 3 or 4.
+    """
+    if isinstance(case, UncertaintyCase):
+        return case
+    try:
+        return UNCERTAINTY_CASES[int(case)]
+    except (KeyError, ValueError, TypeError):
+        raise InvalidInputError(f"uncertainty case must be 1, 2, 3 or 4, got {case!r}") from None
+
+
+@dataclass(frozen=True)
+class Meal:
+    """One meal: start time (min from the start of the run) and carbohydrate (g)."""
+
+    time_min: float
+    carbs_g: float
+
+
+#: A typical adult day (the paper's Fig. 6 is missing). Time 0 is 06:00: breakfast 07:00 with
+#: 50 g, lunch 12:00 with 70 g, dinner 18:30 with 80 g (200 g/day, about 40 % of a 2000 kcal
+#: diet from carbohydrate).
+DEFAULT_MEALS: tuple[tuple[float, float], ...] = ((60.0, 50.0), (360.0, 70.0), (750.0, 80.0))
+
+
+def meal_schedule(meals: Iterable[tuple[float, float]] | Iterable[Meal]) -> tuple[Meal, ...]:
+    """Normalise a list of ``(time_min, grams)`` pairs (or :class:`Meal`) to sorted meals.
+
+    Raises
+    ------
+    ValueError
+        If a time is negative or a carbohydrate amount is negative or not finite.
+    """
+    out = []
+    for item in meals:
+        meal = item if isinstance(item, Meal) else Meal(float(item[0]), float(item[1]))
+        if not (math.isfinite(meal.time_min) and meal.time_min >= 0):
+            raise InvalidInputError(f"meal time must be a finite non-negative number, got {meal}")
+        if not (math.isfinite(meal.carbs_g) and meal.carbs_g >= 0):
+            raise InvalidInputError(
+                f"meal carbohydrate must be finite and non-negative, got {meal}"
+            )
+        out.append(meal)
+    return tuple(sorted(out, key=lambda m: m.time_min))
+
+
+class GlucoseDivergenceError(SimulationError):
+    """The simulated patient left the model's range (the closed loop diverged).
+
+    Raised by :meth:`GlucoseEnvironment.run` when ``chi`` or ``|g|`` exceeds the
+    environment's limits; the state and trajectory up to that time are kept. A
+    :class:`robustlmi.exceptions.SimulationError` (so also a ``RuntimeError``), which the core
+    loop :func:`robustlmi.learning.learn` records in ``history.error``.
+    """
+
+    def __init__(self, message: str, time: float):
+        super().__init__(message)
+        self.time = time
+
+
+@dataclass
+class Trajectory:
+    """Recorded samples of one simulation (true plant, not the learner's view).
+
+    Attributes
+    ----------
+    t : ndarray
+        Sample times, min.
+    bg_mg_dl : ndarray
+        True plasma glucose, mg/dL (``target + g``).
+    g_measured : ndarray
+        Measured deviation ``g + v`` the controller saw, mg/dL.
+    chi : ndarray
+        Insulin activity, 1/min.
+    u : ndarray
+        Applied insulin above basal ``i - i_b``, µIU/mL (right limit at the sample time).
+    K1, K2 : ndarray
+        Gain in force at each sample.
+    """
+
+    t: list = field(default_factory=list)
+    bg_mg_dl: list = field(default_factory=list)
+    g_measured: list = field(default_factory=list)
+    chi: list = field(default_factory=list)
+    u: list = field(default_factory=list)
+    K1: list = field(default_factory=list)
+    K2: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The samples as a dict of float arrays."""
+        return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+
+
+class GlucoseEnvironment:
+    """The glucose–insulin patient as an environment for integral RL.
+
+    Implements the environment protocol of :func:`robustlmi.learning.learn`: ``B``,
+    ``state()``, ``time()``, ``run(K, n_intervals, T, Q, R)`` and ``true_A`` (``None``).
+
+    Parameters
+    ----------
+    params : GlucoseParameters, optional
+    case : int or UncertaintyCase, default 1
+        Noise case of Table 3.
+    meals : sequence of (time_min, grams), default ()
+        Meals; each is eaten at a constant rate over ``meal_duration_min``.
+    initial_bg_mg_dl : float, default 290
+        Initial plasma glucose (Section 3.1). ``D1 = D2 = chi = 0`` initially.
+    seed : int or None
+        Seed of the noise streams (process and measurement streams are independent and do not
+        depend on the controller, so controllers can be compared on the same noise).
+    noise_step_min : float, default 1.0
+        Both noises are piecewise constant, drawn i.i.d. Gaussian for each step of this length.
+    meal_duration_min : float, default 15.0
+    chi_limit : float, default 10.0
+        Divergence limit for ``chi`` (1/min); 50 times the largest value under the initial gain.
+    g_limit_mg_dl : float, default 2000.0
+        Divergence limit for ``|g|``.
+    rtol, atol : float
+        Integrator tolerances (LSODA).
+
+    Notes
+    -----
+    The feedback uses the *measured* state ``[g + v, chi]`` (``chi`` is measured exactly, as in
+    the paper). The cost ``x^T Q x + u^T R u`` is integrated exactly as extra ODE states, on the
+    measured state and the applied (saturated) input. ``saturated`` flags an interval in which
+    ``-K x`` was negative for any positive length of time (or at an end point);
+    ``sign_changed`` flags an interval in which the *true* ``g`` or ``chi`` crossed zero.
+    """
+
+    n_states = 2
+    n_inputs = 1
+    true_A = None
+
+    def __init__(
+        self,
+        params: GlucoseParameters | None = None,
+        case: int | UncertaintyCase = 1,
+        meals: Sequence[tuple[float, float]] | Sequence[Meal] = (),
+        *,
+        initial_bg_mg_dl: float = 290.0,
+        seed: int | None = None,
+        noise_step_min: float = 1.0,
+        meal_duration_min: float = 15.0,
+        chi_limit: float = 10.0,
+        g_limit_mg_dl: float = 2000.0,
+        rtol: float = 1e-7,
+        atol: float = 1e-9,
+    ) -> None:
+        self.params = params if params is not None else GlucoseParameters()
+        self.case = uncertainty_case(case)
+        self.meals = meal_schedule(meals)
+        if not (noise_step_min > 0 and math.isfinite(noise_step_min)):
+            raise InvalidInputError("noise_step_min must be positive")
+        if not (meal_duration_min > 0 and math.isfinite(meal_duration_min)):
+            raise InvalidInputError("meal_duration_min must be positive")
+        self.noise_step = float(noise_step_min)
+        self.meal_duration = float(meal_duration_min)
+        self.chi_limit = float(chi_limit)
+        self.g_limit = float(g_limit_mg_dl)
+        self.rtol = float(rtol)
+        self.atol = float(atol)
+        self.B = self.params.B
+        seq = np.random.SeedSequence(seed)
+        w_seq, v_seq = seq.spawn(2)
+        self._w_rng = np.random.default_rng(w_seq)
+        self._v_rng = np.random.default_rng(v_seq)
+        self._w = np.zeros(0)
+        self._v = np.zeros(0)
+        # plant state: D1 (mmol), D2 (mmol), g (mg/dL deviation), chi (1/min)
+        g0 = float(initial_bg_mg_dl) - self.params.target_mg_dl
+        self._y = np.array([0.0, 0.0, g0, 0.0])
+        self._t = 0.0
+        self.trajectory = Trajectory()
+        self.insulin_integral = 0.0  # ∫ u dt, µIU/mL·min
+        self.peak_u = 0.0
+        self.diverged_at: float | None = None
+        self._meal_edges = sorted(
+            {m.time_min for m in self.meals} | {m.time_min + self.meal_duration for m in self.meals}
+        )
+        self._K_last: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ noise and meals
+    def _noise_index(self, t: float) -> int:
+        return int(math.floor(t / self.noise_step + 1e-9))
+
+    def _ensure_noise(self, index: int) -> None:
+        if index < self._w.size:
+            return
+        chunk = max(index + 1 - self._w.size, 2048)
+        w = self._w_rng.standard_normal(chunk) * self.case.process_noise_std
+        v = self._v_rng.standard_normal(chunk) * self.case.measurement_noise_std
+        self._w = np.concatenate([self._w, w])
+        self._v = np.concatenate([self._v, v])
+
+    def noise_at(self, t: float) -> tuple[float, float]:
+        """Process and measurement noise ``(w, v)`` in force at time ``t``."""
+        k = self._noise_index(t)
+        self._ensure_noise(k)
+        return float(self._w[k]), float(self._v[k])
+
+    def meal_rate(self, t: float) -> float:
+        """Carbohydrate intake ``D(t)`` in mmol/min at time ``t``."""
+        rate = 0.0
+        for m in self.meals:
+            if m.time_min <= t < m.time_min + self.meal_duration:
+                rate += m.carbs_g * self.params.carb_mmol_per_g / self.meal_duration
+        return rate
+
+    # ------------------------------------------------------------------ protocol
+    def time(self) -> float:
+        """Current time, min."""
+        return self._t
+
+    def true_state(self) -> np.ndarray:
+        """True controller state ``[g, chi]`` (mg/dL deviation, 1/min)."""
+        return self._y[2:4].copy()
+
+    def plant_state(self) -> np.ndarray:
+        """Full plant state ``[D1, D2, g, chi]``."""
+        return self._y.copy()
+
+    def state(self) -> np.ndarray:
+        """Measured controller state ``[g + v, chi]`` at the current time."""
+        _, v = self.noise_at(self._t)
+        return np.array([self._y[2] + v, self._y[3]])
+
+    def _record(self, t: float, y: np.ndarray, v: float, K: np.ndarray) -> None:
+        g_meas = y[2] + v
+        u = max(0.0, -(K[0, 0] * g_meas + K[0, 1] * y[3]))
+        tr = self.trajectory
+        tr.t.append(t)
+        tr.bg_mg_dl.append(self.params.target_mg_dl + y[2])
+        tr.g_measured.append(g_meas)
+        tr.chi.append(y[3])
+        tr.u.append(u)
+        tr.K1.append(K[0, 0])
+        tr.K2.append(K[0, 1])
+        self.peak_u = max(self.peak_u, u)
+
+    def _segment_edges(self, t0: float, t1: float) -> list[float]:
+        edges = [t0]
+        k = self._noise_index(t0) + 1
+        while k * self.noise_step < t1 - 1e-9:
+            edges.append(k * self.noise_step)
+            k += 1
+        edges.extend(e for e in self._meal_edges if t0 + 1e-9 < e < t1 - 1e-9)
+        edges.append(t1)
+        return sorted(set(edges))
+
+    def run(
+        self, K: np.ndarray, n_intervals: int, T: float, Q: np.ndarray, R: np.ndarray
+    ) -> IRLData:
+        """Apply ``u = max(0, -K x_meas)`` for ``n_intervals`` intervals of length ``T``.
+
+        Parameters
+        ----------
+        K : array_like, shape (1, 2)
+            Gain in the ``u = -K x`` convention.
+        n_intervals : int
+            Number of Bellman intervals to record.
+        T : float
+            Interval length, min.
+        Q : array_like, shape (2, 2)
+        R : array_like, shape (1, 1)
+
+        Returns
+        -------
+        IRLData
+            Measured states at interval ends, exact cost integrals, flags.
+
+        Raises
+        ------
+        GlucoseDivergenceError
+            If ``chi`` exceeds ``chi_limit`` or ``|g|`` exceeds ``g_limit_mg_dl``.
+        ValueError
+            On bad shapes or a non-positive ``T`` / ``n_intervals``.
+        """
+        K = np.asarray(K, dtype=float).reshape(1, 2)
+        Q = np.asarray(Q, dtype=float).reshape(2, 2)
+        R = np.asarray(R, dtype=float).reshape(1, 1)
+        n_intervals = int(n_intervals)
+        if n_intervals < 1 or not (T > 0 and math.isfinite(T)):
+            raise InvalidInputError("n_intervals must be >= 1 and T > 0")
+        if not np.all(np.isfinite(K)):
+            raise InvalidInputError("K must be finite")
+        if self.diverged_at is not None:
+            raise GlucoseDivergenceError("the environment has already diverged", self.diverged_at)
+        self._K_last = K
+        p = self.params
+        k1, k2 = float(K[0, 0]), float(K[0, 1])
+        q11, q12, q22, r = (
+            float(Q[0, 0]),
+            float(Q[0, 1] + Q[1, 0]) / 2,
+            float(Q[1, 1]),
+            float(R[0, 0]),
+        )
+        b = p.insulin_gain
+        inv_tau = 1.0 / p.tau_D
+        meal_gain = p.meal_gain
+        offset = 0.0 if p.insulin_action == "deviation" else p.target_mg_dl
+        p1, p2, AG = p.p1, p.p2, p.A_G
+
+        xs = np.empty((n_intervals, 2))
+        xe = np.empty((n_intervals, 2))
+        cost = np.empty(n_intervals)
+        t_start = np.empty(n_intervals)
+        sat = np.zeros(n_intervals, dtype=bool)
+        sgn = np.zeros(n_intervals, dtype=bool)
+        u_mean = np.empty((n_intervals, 1))
+        atol = np.array([1e-6, 1e-6, 1e-7, 1e-11, 1e-9, 1e-12, 1e-12, 1e-12]) * (self.atol / 1e-9)
+
+        for i in range(n_intervals):
+            t0 = self._t
+            t1 = t0 + T
+            t_start[i] = t0
+            xs[i] = self.state()
+            s0 = np.sign(self._y[2:4]) >= 0
+            z = np.zeros(4)  # cost, saturation deficit, ∫u, ∫|K x|
+            ends_saturated = False
+            edges = self._segment_edges(t0, t1)
+            for a, bnd in zip(edges[:-1], edges[1:], strict=False):
+                w, v = self.noise_at(a)
+                D = self.meal_rate(a)
+                self._record(a, self._y, v, K)
+                if -(k1 * (self._y[2] + v) + k2 * self._y[3]) < 0:
+                    ends_saturated = True
+
+                def rhs(_t, y, w=w, v=v, D=D):
+                    g, chi = y[2], y[3]
+                    gm = g + v
+                    kx = k1 * gm + k2 * chi
+                    u = -kx if kx < 0 else 0.0
+                    return (
+                        AG * D - y[0] * inv_tau,
+                        (y[0] - y[1]) * inv_tau,
+                        -p1 * g - chi * (g + offset) + y[1] * inv_tau * meal_gain + w,
+                        -p2 * chi + b * u,
+                        q11 * gm * gm + 2 * q12 * gm * chi + q22 * chi * chi + r * u * u,
+                        kx if kx > 0 else 0.0,
+                        u,
+                        abs(kx),
+                    )
+
+                def ev_g(_t, y):
+                    return y[2]
+
+                def ev_chi(_t, y):
+                    return y[3]
+
+                def ev_div(_t, y):
+                    return min(self.chi_limit - abs(y[3]), self.g_limit - abs(y[2]))
+
+                ev_div.terminal = True
+                # a component that starts exactly at zero would trigger a spurious event
+                events = [e for e, c in ((ev_g, self._y[2]), (ev_chi, self._y[3])) if c != 0.0]
+                events.append(ev_div)
+                y0 = np.concatenate([self._y, z])
+                sol = solve_ivp(
+                    rhs,
+                    (a, bnd),
+                    y0,
+                    method="LSODA",
+                    rtol=self.rtol,
+                    atol=atol,
+                    events=events,
+                )
+                yend = sol.y[:, -1]
+                if any(te.size for te in sol.t_events[:-1]):
+                    sgn[i] = True
+                self._y = yend[:4].copy()
+                z = yend[4:].copy()
+                if sol.status == 1 and sol.t_events[-1].size:
+                    self._t = float(sol.t[-1])
+                    self.insulin_integral += z[2]
+                    self.diverged_at = self._t
+                    self._record(self._t, self._y, v, K)
+                    raise GlucoseDivergenceError(
+                        f"closed loop diverged at t = {self._t:.2f} min "
+                        f"(chi = {self._y[3]:.3g} 1/min, g = {self._y[2]:.3g} mg/dL)",
+                        self._t,
+                    )
+                if not sol.success:  # pragma: no cover - integrator failure
+                    raise RuntimeError(f"integration failed: {sol.message}")
+                # left-limit input at the segment end
+                u_end = -(k1 * (self._y[2] + v) + k2 * self._y[3])
+                self.peak_u = max(self.peak_u, u_end)
+                if u_end < 0:
+                    ends_saturated = True
+            self._t = t1
+            self.insulin_integral += z[2]
+            cost[i] = z[0]
+            u_mean[i, 0] = z[2] / T
+            # saturated: the deficit ∫ max(0, Kx) is not negligible, or an end point saturated
+            sat[i] = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12
+            s1 = np.sign(self._y[2:4]) >= 0
+            if np.any(s0 != s1):
+                sgn[i] = True
+            xe[i] = self.state()
+        return IRLData(
+            x_start=xs,
+            x_end=xe,
+            cost=cost,
+            t_start=t_start,
+            T=float(T),
+            saturated=sat,
+            sign_changed=sgn,
+            u_applied=u_mean,
+        )
+
+    def finish(self) -> Trajectory:
+        """Record the current sample (with the last gain) and return the trajectory."""
+        K = self._K_last if self._K_last is not None else np.zeros((1, 2))
+        if not self.trajectory.t or self.trajectory.t[-1] < self._t:
+            _, v = self.noise_at(self._t)
+            self._record(self._t, self._y, v, K)
+        return self.trajectory
+
+
+# ---------------------------------------------------------------------------- metrics
+def kovatchev_risk(bg_mg_dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kovatchev low and high risk of each glucose value, as simglucose's analysis uses.
+
+    Parameters
+    ----------
+    bg_mg_dl : array_like
+        Plasma glucose in mg/dL (values below 1 are clipped to 1).
+
+    Returns
+    -------
+    rl, rh : ndarray
+        ``f = 1.509 (ln(BG)^1.084 - 5.381)``; ``rl = 10 f^2`` where ``f < 0`` (else 0),
+        ``rh = 10 f^2`` where ``f > 0`` (else 0).
+
+    References
+    ----------
+    .. [1] B. P. Kovatchev et al., "Symmetrization of the blood glucose measurement scale and
+       its applications", Diabetes Care 20 (1997) 1655–1658.
+    """
+    bg = np.maximum(np.asarray(bg_mg_dl, dtype=float), 1.0)
+    f = 1.509 * (np.log(bg) ** 1.084 - 5.381)
+    r = 10.0 * f**2
+    return np.where(f < 0, r, 0.0), np.where(f > 0, r, 0.0)
+
+
+def _time_weights(t: np.ndarray) -> np.ndarray:
+    """Sample-and-hold weights: each sample stands for the time until the next one."""
+    if t.size < 2:
+        return np.ones_like(t)
+    w = np.diff(t)
+    return np.append(w, 0.0)
+
+
+def settling_time(
+    t: np.ndarray, bg: np.ndarray, target: float, band: float = 10.0, until: float | None = None
+) -> float | None:
+    """First time after which ``|bg - target| <= band`` at every later sample up to ``until``.
+
+    Returns ``None`` if the last sample in the window is outside the band.
+    """
+    t = np.asarray(t, dtype=float)
+    bg = np.asarray(bg, dtype=float)
+    if until is not None:
+        keep = t <= until + 1e-9
+        t, bg = t[keep], bg[keep]
+    if t.size == 0:
+        return None
+    out = np.abs(bg - target) > band
+    if out[-1]:
+        return None
+    if not out.any():
+        return float(t[0])
+    last = int(np.nonzero(out)[0][-1])
+    return float(t[last + 1])
+
+
+def glucose_metrics(
+    traj: Trajectory | dict,
+    *,
+    target_mg_dl: float = 90.0,
+    insulin_integral: float | None = None,
+    peak_insulin: float | None = None,
+    first_meal_min: float | None = None,
+    diverged: bool = False,
+    gains: Sequence[np.ndarray] = (),
+) -> dict:
+    """Clinical and control metrics of one run, as a JSON-serialisable dict.
+
+    Parameters
+    ----------
+    traj : Trajectory or dict of arrays
+        ``t`` (min), ``bg_mg_dl`` (true BG) and ``u`` (insulin above basal).
+    target_mg_dl : float
+    insulin_integral : float, optional
+        Exact ``∫ u dt``; if omitted, the sample-and-hold sum of ``u`` is used.
+    peak_insulin : float, optional
+        Exact peak of ``u``; if omitted, the largest sample.
+    first_meal_min : float, optional
+        Settling is measured up to the first meal (if any), else to the end.
+    diverged : bool
+        The run stopped on the divergence limits.
+    gains : sequence of (1, 2) arrays
+        The accepted gains (the ``gains`` key).
+
+    Returns
+    -------
+    dict
+        ``min_bg_mg_dl, max_bg_mg_dl, minutes_below_70, minutes_below_54, tir_70_180_pct,
+        tar_180_pct, lbgi, hbgi, settling_time_min, mean_insulin, peak_insulin, stable,
+        gains`` and ``duration_min``, ``final_bg_mg_dl``, ``diverged``.
+
+    Notes
+    -----
+    Time-based metrics weight each sample by the time to the next one (1-min samples by
+    default). ``stable`` means the run did not diverge and the final BG lies within 10 mg/dL of
+    target, i.e. the loop has returned to rest.
+    """
+    a = (
+        traj.arrays()
+        if isinstance(traj, Trajectory)
+        else {k: np.asarray(v) for k, v in traj.items()}
+    )
+    t, bg, u = a["t"], a["bg_mg_dl"], a["u"]
+    wts = _time_weights(t)
+    duration = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    total = wts.sum() if wts.sum() > 0 else 1.0
+    rl, rh = kovatchev_risk(bg)
+    if insulin_integral is None:
+        insulin_integral = float(np.sum(u * wts))
+    mean_insulin = insulin_integral / duration if duration > 0 else float(u.mean())
+    final_bg = float(bg[-1])
+    stable = (not diverged) and bool(np.all(np.isfinite(bg))) and abs(final_bg - target_mg_dl) <= 10
+    return {
+        "min_bg_mg_dl": float(bg.min()),
+        "max_bg_mg_dl": float(bg.max()),
+        "minutes_below_70": float(np.sum(wts[bg < 70.0])),
+        "minutes_below_54": float(np.sum(wts[bg < 54.0])),
+        "tir_70_180_pct": float(100.0 * np.sum(wts[(bg >= 70.0) & (bg <= 180.0)]) / total),
+        "tar_180_pct": float(100.0 * np.sum(wts[bg > 180.0]) / total),
+        "lbgi": float(np.mean(rl)),
+        "hbgi": float(np.mean(rh)),
+        "settling_time_min": settling_time(t, bg, target_mg_dl, 10.0, first_meal_min),
+        "mean_insulin": float(mean_insulin),
+        "peak_insulin": float(peak_insulin if peak_insulin is not None else u.max()),
+        "stable": bool(stable),
+        "gains": [np.asarray(K, dtype=float).tolist() for K in gains],
+        "duration_min": duration,
+        "final_bg_mg_dl": final_bg,
+        "diverged": bool(diverged),
+    }
