@@ -35,7 +35,7 @@ from .critic import fit_value_function
 from .exceptions import InvalidInputError, RobustLMIError
 from .intervals import sign_pattern
 from .simulate import IRLData
-from .update import optimal_policy_update, robust_policy_update
+from .update import default_gain_bound, optimal_policy_update, robust_policy_update
 
 __all__ = ["Environment", "IterationRecord", "LearningHistory", "learn", "METHODS"]
 
@@ -141,6 +141,8 @@ class LearningHistory:
     method, mode : str
     interrupted : bool
         The loop was stopped by ``KeyboardInterrupt``; the records up to then are kept.
+    gain_bound : float or None
+        The bound on ``||K||_2`` used for the whole run (see :func:`learn`).
     error : str
         If the environment failed (for example its state became non-finite), the error; the
         loop stopped there and the records up to then are kept. Empty otherwise.
@@ -154,6 +156,7 @@ class LearningHistory:
     records: list = field(default_factory=list)
     interrupted: bool = False
     error: str = ""
+    gain_bound: float | None = None
     wall_time: float = 0.0
 
     @property
@@ -189,6 +192,7 @@ class LearningHistory:
             "mode": self.mode,
             "interrupted": self.interrupted,
             "error": self.error,
+            "gain_bound": self.gain_bound,
             "wall_time": self.wall_time,
             "records": [{k: plain(v) for k, v in asdict(r).items()} for r in self.records],
         }
@@ -249,7 +253,10 @@ def learn(
     confidence, joint, quantile : optional
         Passed to :func:`robustlmi.fit_value_function`.
     gain_bound, solver, alpha_bound : optional
-        Passed to :func:`robustlmi.robust_policy_update`.
+        Passed to :func:`robustlmi.robust_policy_update`. When ``gain_bound`` is None it is
+        fixed for the whole run at the first critic estimate, to
+        :func:`robustlmi.update.default_gain_bound` of ``K0`` and that estimate, so that the
+        bound does not grow with the gain.
     drop_saturated : bool, optional
         Leave out of the critic the intervals in which the applied input differed from
         ``-K x`` (they do not satisfy the on-policy Bellman equation). Default True.
@@ -305,6 +312,9 @@ def learn(
         K = history.K.copy()
     else:
         history = LearningHistory(K0=K.copy(), method=method, mode=mode)
+    if gain_bound is None:
+        gain_bound = history.gain_bound  # a resumed run keeps its bound
+    history.gain_bound = gain_bound
     first = len(history.records)
     started = _time.perf_counter()
     # Frequent-mode bookkeeping: the orthant of the gain in force and its fallback gain.
@@ -331,6 +341,11 @@ def learn(
                 orthant_exit=orthant_exit,
             )
             history.records.append(record)
+            if gain_bound is None and record.P_hat is not None and method == "robust":
+                # Fix the default bound once, from K0 and the first estimate, so that it does
+                # not compound (a per-call default could double the gain at every update).
+                gain_bound = default_gain_bound(record.K, record.P_hat, B, R)
+                history.gain_bound = gain_bound
             if record.accepted and record.mode == "frequent":
                 orthant = record.sign_pattern
                 fallback = _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound)

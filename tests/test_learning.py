@@ -139,3 +139,14 @@ def test_environment_failure_keeps_the_history():
                     n_iterations=5, n_intervals=6, T=1.0, method="fixed")
     assert history.error and "iteration" in history.error
     assert len(history.records) < 5
+
+
+def test_default_gain_bound_is_fixed_for_the_run():
+    from robustlmi.update import default_gain_bound
+
+    history = learning_demo.run_one("robust", 0, learning_demo.REGIMES["rich"])
+    first = next(r for r in history.records if r.P_hat is not None)
+    expected = default_gain_bound(learning_demo.K0, first.P_hat, learning_demo.B,
+                                  learning_demo.R)
+    assert np.isclose(history.gain_bound, expected)
+    assert all(np.linalg.norm(K, 2) <= expected * (1 + 1e-6) for K in history.gains)
