@@ -179,8 +179,11 @@ def robust_policy_update(
         :func:`default_gain_bound`.
     x : array_like, shape (n,), optional
         Current state; required in frequent mode, where its sign pattern fixes the orthant.
-    solver : {"clarabel", "picos"}, optional
-        Backend. ``None`` picks Clarabel for ``n <= 12`` and PICOS + CVXOPT above.
+    solver : {"structured", "clarabel", "picos"}, optional
+        Backend. ``None`` (default) uses ``"structured"``, the exact reduction of
+        :mod:`robustlmi.solvers.structured`, which proves its answer on every call and
+        otherwise hands off to Clarabel (``n <= 12``) or PICOS + CVXOPT (``n > 12``); the
+        result's ``solver`` then reads e.g. ``"structured->clarabel"``.
     alpha_bound : {"paper", "young", "tight"}, optional
         Bound on the ``alpha dP`` term; ``"paper"`` (default) is the printed one, the others are
         tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
@@ -291,6 +294,9 @@ def robust_policy_update(
         )
 
     outcome = solve_lmi(lmi, backend, **(solver_options or {}))
+    backend = outcome.solver  # e.g. "structured->clarabel" after a hand-off
+    handoff = outcome.info.get("handoff_reason")
+    handoff_note = f"; structured reduction handed off: {handoff}" if handoff else ""
     common.update(solver_status=outcome.status, solve_time=outcome.solve_time)
     if outcome.z is None:
         status = "infeasible" if outcome.status == "infeasible" else "solver_failed"
@@ -329,6 +335,7 @@ def robust_policy_update(
             mode, solver=backend, **common,
         )
     note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
+    note += handoff_note
     where = "" if mode == "general" else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}"
     return PolicyUpdateResult(
         K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),

@@ -7,17 +7,31 @@ by eigenvalues before it certifies a gain.
 * ``"clarabel"``: the affine LMIs assembled directly into Clarabel's conic form
   (``PSDTriangleConeT``), since PICOS 2.6 has no Clarabel interface.
 * ``"picos"``: the LMIs written in PICOS as printed in the paper, solved by CVXOPT.
+* ``"structured"``: the exact reduction to a search over ``(gamma1, gamma2)``
+  (:mod:`robustlmi.solvers.structured`), which proves its answer optimal on every call by a
+  duality gap, and otherwise hands off to :func:`sdp_solver` and says so.
+
+``solver=None`` uses ``"structured"``: it is exact whenever it answers, and when it cannot
+prove its answer (gain bound active, ``B`` rank deficient, ...) the SDP backend for the size
+answers instead.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..exceptions import InvalidInputError
 
-__all__ = ["SolverOutcome", "SOLVERS", "solve_lmi", "default_solver", "FEASIBILITY_TOL"]
+__all__ = [
+    "SolverOutcome",
+    "SOLVERS",
+    "solve_lmi",
+    "default_solver",
+    "sdp_solver",
+    "FEASIBILITY_TOL",
+]
 
 #: The feasibility tolerance asked of every backend; verification tolerances derive from it.
 FEASIBILITY_TOL = 1e-8
@@ -33,7 +47,7 @@ class SolverOutcome:
         Decision vector (see :meth:`PolicyLMI.pack`), ``None`` when no point was returned.
     status : str
         One of ``"optimal"``, ``"inaccurate"``, ``"infeasible"``, ``"unbounded"``,
-        ``"iteration_limit"``, ``"error"``.
+        ``"iteration_limit"``, ``"error"`` (and ``"handoff"`` inside the structured backend).
     raw_status : str
         The backend's own status text.
     solver : str
@@ -68,17 +82,39 @@ def _picos(lmi, options):
     return solve(lmi, **options)
 
 
-SOLVERS = {"clarabel": _clarabel, "picos": _picos}
+def _structured(lmi, options):
+    from .structured import solve
+
+    outcome = solve(lmi, **options)
+    if outcome.status != "handoff":
+        return outcome
+    name = sdp_solver(lmi.n)
+    sdp_options = {k: v for k, v in options.items() if k != "gap_rtol"}
+    fallback = SOLVERS[name](lmi, sdp_options)
+    return replace(
+        fallback,
+        solver=f"structured->{name}",
+        solve_time=fallback.solve_time + outcome.solve_time,
+        info={**fallback.info, "handoff_reason": outcome.info.get("reason", "")},
+    )
+
+
+SOLVERS = {"clarabel": _clarabel, "picos": _picos, "structured": _structured}
+
+
+def sdp_solver(n: int) -> str:
+    """The SDP backend for ``n`` states: Clarabel up to ``n = 12``, PICOS + CVXOPT above.
+
+    Clarabel's direct assembly is the faster of the two up to about ``n = 12`` (DESIGN.md:
+    40 ms against 110 ms at ``n = 8``, 0.9 s against 0.67 s at ``n = 16``).
+    """
+    return "clarabel" if n <= 12 else "picos"
 
 
 def default_solver(n: int) -> str:
-    """The backend ``solver=None`` uses for ``n`` states.
-
-    Clarabel's direct assembly is the faster of the two SDP backends up to about ``n = 12``
-    (DESIGN.md: 40 ms against 110 ms at ``n = 8``, 0.9 s against 0.67 s at ``n = 16``);
-    PICOS + CVXOPT above that.
-    """
-    return "clarabel" if n <= 12 else "picos"
+    """The backend ``solver=None`` uses: ``"structured"``, which hands off to
+    :func:`sdp_solver` whenever it cannot prove its answer."""
+    return "structured"
 
 
 def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:

@@ -1,0 +1,352 @@
+r"""Structured backend: the exact reduction of the policy-update SDP to a few scalars.
+
+Without the gain bound, the ``K``-dependent part of the Schur complement is minimised in the
+PSD order by completing the square (DESIGN.md, "Structure to exploit"):
+
+.. math::
+    -\hat P B K - K^T B^T \hat P + \frac{1}{\gamma_2} K^T B^T B K
+    \succeq -\gamma_2 \hat P \Pi \hat P, \qquad \Pi = B (B^T B)^{-1} B^T,
+
+with equality at :math:`K^\star = \gamma_2 (B^T B)^{-1} B^T \hat P`. The SDP then collapses to
+
+.. math::
+    \alpha^\star = \max_{\gamma} \lambda_{\min}\bigl(-N(\gamma), H\bigr),
+
+with :math:`N = M_0 + \gamma_1 G + \beta^2 (\gamma_1^{-1} + \gamma_2) I - \gamma_2 J` in general
+mode (:math:`G = K_i^T B^T B K_i`, :math:`J = \hat P \Pi \hat P`) and
+:math:`N = M_0 + \gamma_2 (C C^T - J)` in frequent mode. The objective is concave in
+``gamma``, each evaluation is one symmetric eigenproblem, and the search is a nested
+bracketing on the sign of the (super)gradient in ``log gamma``.
+
+The answer is *proved* optimal for the full SDP, gain bound included, on every call:
+
+* ``gamma2`` is kept at or below ``gain_bound / ||(B^T B)^{-1} B^T P_hat||``, so ``K*`` satisfies
+  the gain bound; if the reduction's maximiser lies beyond, the bound is active and the
+  backend hands off to an SDP solver;
+* a dual certificate ``Z = sum_k w_k v_k v_k^T``, built from the eigenvectors of the smallest
+  eigenvalue at the maximiser with weights that cancel the supergradient, gives an upper
+  bound on the SDP optimum by weak duality; the answer is accepted only when the gap between
+  this bound and the achieved ``alpha`` is below ``GAP_RTOL = 1e-7`` relative (the SDP
+  backends themselves stop at a 1e-8 gap). Otherwise: hand off.
+
+The upper bound is rigorous for the SDP with the gain bound: every feasible point of that SDP
+has ``gamma2 <= Gamma`` (from the ``U`` block with ``||K|| <= gain_bound`` and
+``alpha >= 0``), so the dual function is evaluated over ``0 <= gamma2 <= Gamma``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import linalg, optimize
+
+from . import FEASIBILITY_TOL, SolverOutcome
+
+__all__ = ["solve", "GAP_RTOL"]
+
+#: Relative duality gap below which the reduction's answer is accepted as the SDP optimum.
+GAP_RTOL = 1e-7
+
+
+class _Handoff(Exception):
+    """The reduction cannot prove its answer; the reason is the message."""
+
+
+class _Reduced:
+    """``alpha(gamma) = lambda_min(-N(gamma), H)`` in the Cholesky coordinates of ``H``."""
+
+    def __init__(self, lmi):
+        self.lmi = lmi
+        n = lmi.n
+        B = lmi.B
+        singular = linalg.svdvals(B)
+        if singular[-1] <= 1e-10 * singular[0]:
+            raise _Handoff("B lacks full column rank; the completed square does not apply")
+        self.W = linalg.lstsq(B, np.eye(n))[0] @ lmi.P_hat  # (B^T B)^{-1} B^T P_hat
+        J = lmi.P_hat @ B @ self.W
+        self.J = 0.5 * (J + J.T)
+        self.L = linalg.cholesky(lmi.H, lower=True)
+        self.beta = lmi.beta
+        self.general = lmi.mode == "general"
+        BKi = B @ lmi.K_current
+        self.G = BKi.T @ BKi
+        self.M0 = lmi.M0
+        self.CCt = None if self.general else lmi.C @ lmi.C.T
+        self.A0 = self._transform(-self.M0)
+        self.Jt = self._transform(self.J)
+        if self.general:
+            self.Gt = self._transform(self.G)
+            self.Et = self._transform(np.eye(n))
+        else:
+            self.Dt = self.Jt - self._transform(self.CCt)
+        self.evaluations = 0
+        self.uses_gamma1 = lmi.uses_gamma1
+
+    def _transform(self, X):
+        Y = linalg.solve_triangular(self.L, X, lower=True)
+        Y = linalg.solve_triangular(self.L, Y.T, lower=True)
+        return 0.5 * (Y + Y.T)
+
+    def matrix(self, gamma1, gamma2):
+        """``-N(gamma)`` in the coordinates where ``H = I``."""
+        if not self.general:
+            return self.A0 + gamma2 * self.Dt
+        S = self.A0 + gamma2 * (self.Jt - self.beta**2 * self.Et)
+        if self.uses_gamma1:
+            S = S - gamma1 * self.Gt - (self.beta**2 / gamma1) * self.Et
+        return S
+
+    def evaluate(self, gamma1, gamma2, count: int = 1):
+        """Smallest ``count`` eigenpairs of ``-N`` and the supergradient at the smallest."""
+        self.evaluations += 1
+        values, vectors = linalg.eigh(self.matrix(gamma1, gamma2),
+                                      subset_by_index=[0, count - 1])
+        return values, vectors
+
+    def derivative(self, k, gamma1):
+        """``d(-N)/d gamma_k`` in the ``H = I`` coordinates (``k = 0``: gamma1, 1: gamma2)."""
+        if not self.general:
+            return self.Dt if k == 1 else np.zeros_like(self.Dt)
+        if k == 1:
+            return self.Jt - self.beta**2 * self.Et
+        return -self.Gt + (self.beta**2 / gamma1**2) * self.Et
+
+    def gradient(self, u, gamma1):
+        """``(d alpha / d gamma1, d alpha / d gamma2)`` along the unit eigenvector ``u``."""
+        if not self.general:
+            return 0.0, float(u @ self.Dt @ u)
+        d2 = float(u @ (self.Jt - self.beta**2 * self.Et) @ u)
+        if not self.uses_gamma1:
+            return 0.0, d2
+        d1 = float(u @ (-self.Gt + (self.beta**2 / gamma1**2) * self.Et) @ u)
+        return d1, d2
+
+
+def _bracket_root(func, start, lower_limit, upper_limit):
+    """A bracket ``[a, b]`` of ``log gamma`` with ``func(a) >= 0 >= func(b)`` (func decreasing).
+
+    Returns ``(a, b, fa, fb)``; ``a`` or ``b`` may sit at a limit when the sign does not change
+    inside the range.
+    """
+    a = b = start
+    fa = fb = func(start)
+    step = np.log(10.0)
+    while fa < 0 and a > lower_limit:
+        b, fb = a, fa
+        a = max(a - step, lower_limit)
+        fa = func(a)
+    while fb > 0 and b < upper_limit:
+        a, fa = b, fb
+        b = min(b + step, upper_limit)
+        fb = func(b)
+    return a, b, fa, fb
+
+
+def _maximise_1d(func, start, lower_limit, upper_limit):
+    """Maximiser of a concave function of ``t = log gamma`` from its supergradient sign."""
+    a, b, fa, fb = _bracket_root(func, start, lower_limit, upper_limit)
+    if fa < 0:  # decreasing everywhere in range: maximiser at the lower limit
+        return a, "lower"
+    if fb > 0:  # increasing everywhere in range: maximiser at the upper limit
+        return b, "upper"
+    if fa == 0:
+        return a, "interior"
+    if fb == 0:
+        return b, "interior"
+    return optimize.brentq(func, a, b, xtol=1e-13, rtol=4 * np.finfo(float).eps), "interior"
+
+
+def _search(reduced, gamma2_cap, scale):
+    """Nested maximisation: over ``log gamma1`` inside, ``log gamma2`` outside."""
+    log_cap = np.log(gamma2_cap)
+    limit = 40.0 * np.log(10.0)  # gamma within 1e-40 .. 1e40 of its scale
+
+    def inner(gamma2, start):
+        if not reduced.uses_gamma1:
+            return 1.0
+        def slope(t1):
+            gamma1 = np.exp(t1)
+            _, vectors = reduced.evaluate(gamma1, gamma2)
+            return gamma1 * reduced.gradient(vectors[:, 0], gamma1)[0]
+
+        t1, where = _maximise_1d(slope, start, start - limit, start + limit)
+        if where != "interior":
+            raise _Handoff(f"the gamma1 search ran to its {where} limit")
+        return float(np.exp(t1))
+
+    state = {"t1": np.log(scale["gamma1"])}
+
+    def outer_slope(t2):
+        gamma2 = np.exp(t2)
+        gamma1 = inner(gamma2, state["t1"])
+        state["t1"] = np.log(gamma1)
+        _, vectors = reduced.evaluate(gamma1, gamma2)
+        return gamma2 * reduced.gradient(vectors[:, 0], gamma1)[1]
+
+    start = min(np.log(scale["gamma2"]), log_cap)
+    t2, where = _maximise_1d(outer_slope, start, start - limit, log_cap)
+    if where == "upper":
+        raise _Handoff(
+            "the gain bound is active: the reduction's maximiser needs ||K*|| above gain_bound"
+        )
+    gamma2 = float(np.exp(t2))
+    gamma1 = inner(gamma2, state["t1"])
+    return gamma1, gamma2
+
+
+def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
+    """``Y ⪰ 0``, ``tr Y = 1``, with ``tr(Y U^T dA_k U) = 0`` for both multipliers.
+
+    At a maximiser where the smallest eigenvalue is ``r``-fold, the supergradients are
+    ``{tr(Y U^T (dA/dgamma_k) U)} : Y ⪰ 0, tr Y = 1}``; a ``Y`` that cancels them gives the dual
+    certificate ``Z = L^{-T} U Y U^T L^{-1}``. Found by a tiny feasibility SDP (``r <= 4``);
+    ``None`` when it has no solution (the answer then goes to the gap test with a diagonal
+    ``Y`` from non-negative least squares).
+    """
+    import clarabel
+    from scipy import sparse
+
+    from ..lmi import svec
+
+    r = vectors.shape[1]
+    if r == 1:
+        return np.ones((1, 1))
+    derivatives = []
+    for k, gamma in ((0, gamma1), (1, gamma2)):
+        if k == 0 and not reduced.uses_gamma1:
+            continue
+        Dk = reduced.derivative(k, gamma1)
+        derivatives.append(gamma * (vectors.T @ Dk @ vectors))
+    rows = [svec(0.5 * (M + M.T)) for M in derivatives] + [svec(np.eye(r))]
+    A = np.vstack(rows + [-np.eye(r * (r + 1) // 2)])
+    b = np.r_[np.zeros(len(derivatives)), 1.0, np.zeros(r * (r + 1) // 2)]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    size = r * (r + 1) // 2
+    solver = clarabel.DefaultSolver(
+        sparse.csc_matrix((size, size)), np.zeros(size), sparse.csc_matrix(A), b,
+        [clarabel.ZeroConeT(len(rows)), clarabel.PSDTriangleConeT(r)], settings,
+    )
+    solution = solver.solve()
+    if str(solution.status).split(".")[-1] != "Solved":
+        return None
+    y = np.array(solution.x)
+    rows_idx, cols_idx = np.triu_indices(r)
+    order = np.lexsort((rows_idx, cols_idx))
+    Y = np.zeros((r, r))
+    scale = np.where(rows_idx[order] == cols_idx[order], 1.0, 1.0 / np.sqrt(2.0))
+    Y[rows_idx[order], cols_idx[order]] = y * scale
+    Y = Y + np.triu(Y, 1).T
+    eigenvalues, eigenvectors = np.linalg.eigh(Y)
+    Y = (eigenvectors * np.clip(eigenvalues, 0.0, None)) @ eigenvectors.T
+    return Y / np.trace(Y)
+
+
+def _certificate(reduced, gamma1, gamma2, alpha):
+    """Weak-duality upper bound on the SDP optimum from the eigenvectors at the maximiser."""
+    lmi = reduced.lmi
+    n = lmi.n
+    count = min(n, 4)
+    values, vectors = reduced.evaluate(gamma1, gamma2, count)
+    cluster = values - values[0] <= 1e-6 * max(1.0, abs(values[0]))
+    vectors = vectors[:, cluster]
+    Y = _eigenspace_weights(reduced, vectors, gamma1, gamma2)
+    if Y is None:
+        gradients = np.array([reduced.gradient(vectors[:, k], gamma1)
+                              for k in range(vectors.shape[1])])
+        scaled = gradients * np.array([gamma1, gamma2])
+        weight_row = 1e3 * max(1.0, float(np.abs(scaled).max()))
+        system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
+        weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
+        Y = np.diag(weights / weights.sum())
+    # Z = V Y V^T with V = L^{-T} U, so that tr(Z H) = tr(Y) = 1
+    V = linalg.solve_triangular(reduced.L, vectors, lower=True, trans="T")
+    Z = V @ Y @ V.T
+
+    def trace(X):
+        return float(np.sum(Z * X))
+
+    trace_z = float(np.trace(Z))
+    trace_jz = trace(reduced.J)
+    PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B, 2))
+    bound = -trace(reduced.M0)
+    if reduced.general:
+        if reduced.uses_gamma1:
+            bound -= 2.0 * lmi.beta * np.sqrt(max(trace(reduced.G), 0.0) * trace_z)
+        # sup over 0 <= gamma2 <= Gamma of gamma2 (tr(Z J) - beta^2 tr Z)
+        violation = trace_jz - lmi.beta**2 * trace_z
+        if violation > 0:
+            if lmi.beta == 0:
+                return np.inf
+            eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
+            Gamma = max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
+            bound += violation * Gamma
+    else:
+        # sup over 0 <= gamma2 <= Gamma of gamma2 (tr(Z J) - tr(Z C C^T))
+        violation = trace_jz - trace(reduced.CCt)
+        if violation > 0:
+            top_value, top_vector = np.linalg.eigh(reduced.CCt)
+            if top_value[-1] <= 0:
+                return np.inf
+            x = top_vector[:, -1]
+            Gamma = max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound)
+                        / top_value[-1])
+            bound += violation * Gamma
+    return float(bound)
+
+
+def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
+          **_ignored) -> SolverOutcome:
+    """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
+
+    Parameters
+    ----------
+    lmi : PolicyLMI
+    tol : float, optional
+        Reported feasibility tolerance (the verification in
+        :func:`robustlmi.robust_policy_update` scales from it).
+    gap_rtol : float, optional
+        Largest relative duality gap accepted as proof (default :data:`GAP_RTOL`).
+
+    Returns
+    -------
+    SolverOutcome
+        ``status="optimal"`` with ``info["upper_bound"]`` and ``info["gap"]`` when proved;
+        ``status="handoff"`` with ``info["reason"]`` otherwise (no point is returned).
+
+    Notes
+    -----
+    Options meant for the SDP backends (``max_iter``, ``verbose``, ...) are ignored here and
+    apply to the backend handed off to.
+    """
+    start = time.perf_counter()
+    reduced = None
+    try:
+        reduced = _Reduced(lmi)
+        W_norm = float(np.linalg.norm(reduced.W, 2))
+        gamma2_cap = lmi.gain_bound / W_norm if W_norm > 0 else 1e40
+        scale = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:], strict=True))
+        scale.setdefault("gamma1", 1.0)
+        gamma1, gamma2 = _search(reduced, gamma2_cap, scale)
+        values, vectors = reduced.evaluate(gamma1, gamma2)
+        alpha = float(values[0])
+        upper = _certificate(reduced, gamma1, gamma2, alpha)
+        gap = upper - alpha
+        if not np.isfinite(upper) or gap > gap_rtol * max(1.0, abs(alpha)):
+            raise _Handoff(f"duality gap {gap:.3g} above {gap_rtol:g} relative")
+    except _Handoff as reason:
+        return SolverOutcome(
+            z=None, status="handoff", raw_status=str(reason), solver="structured",
+            solve_time=time.perf_counter() - start, tolerance=float(tol),
+            info={"reason": str(reason),
+                  "evaluations": reduced.evaluations if reduced is not None else 0},
+        )
+    K = gamma2 * reduced.W
+    z = lmi.pack(K, alpha, gamma1 if lmi.uses_gamma1 else 0.0, gamma2)
+    return SolverOutcome(
+        z=z, status="optimal", raw_status=f"proved optimal (duality gap {gap:.2e})",
+        solver="structured", solve_time=time.perf_counter() - start, tolerance=float(tol),
+        iterations=reduced.evaluations,
+        info={"upper_bound": upper, "gap": gap, "evaluations": reduced.evaluations},
+    )
