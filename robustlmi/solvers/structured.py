@@ -104,6 +104,37 @@ class _Reduced:
                                       subset_by_index=[0, count - 1])
         return values, vectors
 
+    def local_model(self, t):
+        """Value, gradient and Hessian of ``alpha`` in ``t = log gamma`` (Newton's model).
+
+        ``t`` is ``(log gamma1, log gamma2)``, or ``(log gamma2,)`` without ``gamma1``. Uses the
+        full eigendecomposition: for a simple smallest eigenvalue ``lambda_0`` with unit
+        eigenvector ``u_0``, ``d lambda_0 = u_0^T dA u_0`` and the second derivative adds
+        ``2 sum_j (u_0^T A_k u_j)(u_j^T A_l u_0) / (lambda_0 - lambda_j)``. Returns ``None``
+        for the Hessian when the smallest eigenvalue is (nearly) multiple: ``alpha`` has a kink.
+        """
+        self.evaluations += 1
+        if self.uses_gamma1:
+            gamma1, gamma2 = np.exp(t)
+        else:
+            gamma1, gamma2 = 1.0, float(np.exp(t[0]))
+        values, vectors = linalg.eigh(self.matrix(gamma1, gamma2))
+        u0 = vectors[:, 0]
+        ks = (0, 1) if self.uses_gamma1 else (1,)
+        gammas = np.array([gamma1, gamma2])[list(ks)]
+        derivs = [self.derivative(k, gamma1) for k in ks]
+        coupling = np.array([vectors.T @ (Dk @ u0) for Dk in derivs])  # (k, j)
+        first = coupling[:, 0]
+        gradient = gammas * first
+        spread = values[1:] - values[0] if values.size > 1 else np.array([np.inf])
+        if spread[0] <= 1e-9 * max(1.0, abs(values[0]), abs(values[-1])):
+            return float(values[0]), gradient, None
+        second = 2.0 * (coupling[:, 1:] / (values[0] - values[1:])) @ coupling[:, 1:].T
+        if self.uses_gamma1:  # d^2 A / d gamma1^2 = -2 beta^2 / gamma1^3 E
+            second[0, 0] += float(u0 @ ((-2.0 * self.beta**2 / gamma1**3) * self.Et) @ u0)
+        hessian = np.outer(gammas, gammas) * second + np.diag(gradient)
+        return float(values[0]), gradient, hessian
+
     def derivative(self, k, gamma1):
         """``d(-N)/d gamma_k`` in the ``H = I`` coordinates (``k = 0``: gamma1, 1: gamma2)."""
         if not self.general:
@@ -155,6 +186,54 @@ def _maximise_1d(func, start, lower_limit, upper_limit):
     if fb == 0:
         return b, "interior"
     return optimize.brentq(func, a, b, xtol=1e-13, rtol=4 * np.finfo(float).eps), "interior"
+
+
+def _newton(reduced, t, log_cap, *, max_iter: int = 60):
+    """Damped Newton ascent on ``alpha(exp(t))``; ``None`` if it does not converge cleanly."""
+    t = np.array(t, dtype=float)
+    value, gradient, hessian = reduced.local_model(t)
+    for _ in range(max_iter):
+        if np.max(np.abs(gradient)) <= 1e-11 * max(1.0, abs(value)):
+            return t
+        if hessian is None:
+            return None
+        curvature = np.linalg.eigvalsh(hessian)
+        if curvature[-1] < 0:
+            step = -np.linalg.solve(hessian, gradient)
+        else:  # not locally concave in log coordinates: a scaled gradient step
+            step = gradient / max(1.0, float(np.abs(curvature).max()))
+        step_length = float(np.max(np.abs(step)))
+        if step_length > 2.0:
+            step *= 2.0 / step_length
+        for _ in range(40):
+            candidate = t + step
+            candidate[-1] = min(candidate[-1], log_cap)
+            new_value, new_gradient, new_hessian = reduced.local_model(candidate)
+            if new_value >= value - 1e-14 * max(1.0, abs(value)):
+                break
+            step *= 0.5
+        else:
+            return None
+        if np.max(np.abs(candidate - t)) <= 1e-15 and np.max(np.abs(new_gradient)) > 1e-8:
+            return None
+        t, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
+    return None
+
+
+def _starting_point(reduced, gamma2_cap, scale):
+    """``log gamma`` to start Newton from: the best of a coarse grid in ``gamma2``."""
+    lmi = reduced.lmi
+    W_norm = float(np.linalg.norm(reduced.W, 2))
+    base2 = float(np.linalg.norm(lmi.K_current, 2)) / W_norm if W_norm > 0 else 1.0
+    if not np.isfinite(base2) or base2 <= 0:
+        base2 = scale["gamma2"]
+    BKi = float(np.linalg.norm(lmi.B @ lmi.K_current, 2))
+    gamma1 = lmi.beta / BKi if (reduced.uses_gamma1 and BKi > 0) else 1.0
+    grid = base2 * 10.0 ** np.arange(-3.0, 3.5, 0.5)
+    grid = grid[grid <= gamma2_cap] if np.any(grid <= gamma2_cap) else np.array([gamma2_cap])
+    values = [reduced.evaluate(gamma1, g)[0][0] for g in grid]
+    gamma2 = float(grid[int(np.argmax(values))])
+    return np.log([gamma1, gamma2]) if reduced.uses_gamma1 else np.log([gamma2])
 
 
 def _search(reduced, gamma2_cap, scale):
@@ -243,12 +322,10 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     return Y / np.trace(Y)
 
 
-def _certificate(reduced, gamma1, gamma2, alpha):
-    """Weak-duality upper bound on the SDP optimum from the eigenvectors at the maximiser."""
-    lmi = reduced.lmi
-    n = lmi.n
-    count = min(n, 4)
-    values, vectors = reduced.evaluate(gamma1, gamma2, count)
+def _dual_matrix(reduced, gamma1, gamma2):
+    """``Z = V Y V^T ⪰ 0`` with ``tr(Z H) = 1`` from the eigenspace at ``(gamma1, gamma2)``."""
+    n = reduced.lmi.n
+    values, vectors = reduced.evaluate(gamma1, gamma2, min(n, 4))
     cluster = values - values[0] <= 1e-6 * max(1.0, abs(values[0]))
     vectors = vectors[:, cluster]
     Y = _eigenspace_weights(reduced, vectors, gamma1, gamma2)
@@ -260,40 +337,77 @@ def _certificate(reduced, gamma1, gamma2, alpha):
         system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
         weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
         Y = np.diag(weights / weights.sum())
-    # Z = V Y V^T with V = L^{-T} U, so that tr(Z H) = tr(Y) = 1
     V = linalg.solve_triangular(reduced.L, vectors, lower=True, trans="T")
-    Z = V @ Y @ V.T
+    return V @ Y @ V.T
 
-    def trace(X):
-        return float(np.sum(Z * X))
 
-    trace_z = float(np.trace(Z))
-    trace_jz = trace(reduced.J)
-    PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B, 2))
-    bound = -trace(reduced.M0)
+def _dual_terms(reduced, Z):
+    """``(value, violation)``: the dual function at ``Z`` is ``value + Gamma max(0, violation)``.
+
+    ``value = -tr(Z M0) - 2 beta sqrt(tr(Z G) tr Z)`` (general) or ``-tr(Z M0)`` (frequent);
+    ``violation`` is the coefficient of ``gamma2`` in the Lagrangian, ``tr(Z (J - beta^2 I))``
+    or ``tr(Z (J - C C^T))``.
+    """
+    lmi = reduced.lmi
+    value = -float(np.sum(Z * reduced.M0))
+    trace_jz = float(np.sum(Z * reduced.J))
     if reduced.general:
+        trace_z = float(np.trace(Z))
         if reduced.uses_gamma1:
-            bound -= 2.0 * lmi.beta * np.sqrt(max(trace(reduced.G), 0.0) * trace_z)
-        # sup over 0 <= gamma2 <= Gamma of gamma2 (tr(Z J) - beta^2 tr Z)
-        violation = trace_jz - lmi.beta**2 * trace_z
-        if violation > 0:
-            if lmi.beta == 0:
-                return np.inf
-            eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
-            Gamma = max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
-            bound += violation * Gamma
-    else:
-        # sup over 0 <= gamma2 <= Gamma of gamma2 (tr(Z J) - tr(Z C C^T))
-        violation = trace_jz - trace(reduced.CCt)
-        if violation > 0:
-            top_value, top_vector = np.linalg.eigh(reduced.CCt)
-            if top_value[-1] <= 0:
-                return np.inf
-            x = top_vector[:, -1]
-            Gamma = max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound)
-                        / top_value[-1])
-            bound += violation * Gamma
-    return float(bound)
+            value -= 2.0 * lmi.beta * np.sqrt(max(float(np.sum(Z * reduced.G)), 0.0) * trace_z)
+        return value, trace_jz - lmi.beta**2 * trace_z
+    return value, trace_jz - float(np.sum(Z * reduced.CCt))
+
+
+def _gamma2_ceiling(reduced):
+    """``Gamma``: no feasible point of the full SDP with ``alpha >= 0`` has ``gamma2 > Gamma``.
+
+    From the ``U`` block (``x^T U x <= 0``) with ``||K|| <= gain_bound`` and ``H ≻ 0``.
+    """
+    lmi = reduced.lmi
+    PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B, 2))
+    if reduced.general:
+        if lmi.beta == 0:
+            return np.inf
+        eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
+        return max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
+    top_value, top_vector = np.linalg.eigh(reduced.CCt)
+    if top_value[-1] <= 0:
+        return np.inf
+    x = top_vector[:, -1]
+    return max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top_value[-1])
+
+
+def _certificate(reduced, gamma1, gamma2, alpha):
+    """Weak-duality upper bound on the SDP optimum, from eigenspaces at or near the maximiser.
+
+    Any ``Z ⪰ 0`` with ``tr(Z H) = 1`` gives a valid bound. The ``gamma2`` coefficient
+    (``violation``) of the Lagrangian must be ``<= 0`` for the bound to be tight; if it is
+    slightly positive at the maximiser (a rounding-level supergradient), the ``Z`` of a point
+    just beyond it in ``gamma2`` is mixed in so that the combination has zero coefficient.
+    """
+    ceiling = _gamma2_ceiling(reduced)
+
+    def bound(value, violation):
+        if violation <= 0:
+            return value
+        return value + violation * ceiling if np.isfinite(ceiling) else np.inf
+
+    Z = _dual_matrix(reduced, gamma1, gamma2)
+    value, violation = _dual_terms(reduced, Z)
+    best = bound(value, violation)
+    if violation > 0:
+        for relative in (1e-10, 1e-8, 1e-6, 1e-4):
+            Z_far = _dual_matrix(reduced, gamma1, gamma2 * (1 + relative))
+            value_far, violation_far = _dual_terms(reduced, Z_far)
+            if violation_far < 0:
+                # aim a little below zero so that rounding cannot leave it positive
+                target = max(violation_far, -1e-9 * abs(violation_far - violation) - 1e-15)
+                theta = (violation_far - target) / (violation_far - violation)  # weight on Z
+                Z_mix = theta * Z + (1 - theta) * Z_far
+                best = min(best, bound(*_dual_terms(reduced, Z_mix)))
+                break
+    return float(best)
 
 
 def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
@@ -328,7 +442,14 @@ def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
         gamma2_cap = lmi.gain_bound / W_norm if W_norm > 0 else 1e40
         scale = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:], strict=True))
         scale.setdefault("gamma1", 1.0)
-        gamma1, gamma2 = _search(reduced, gamma2_cap, scale)
+        log_cap = float(np.log(gamma2_cap))
+        t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
+        at_cap = t is not None and t[-1] >= log_cap - 1e-12
+        if t is not None and not at_cap:
+            gamma1, gamma2 = (np.exp(t) if reduced.uses_gamma1 else (1.0, float(np.exp(t[0]))))
+            gamma1, gamma2 = float(gamma1), float(gamma2)
+        else:  # a kink, the cap, or no convergence: the bracketing search decides
+            gamma1, gamma2 = _search(reduced, gamma2_cap, scale)
         values, vectors = reduced.evaluate(gamma1, gamma2)
         alpha = float(values[0])
         upper = _certificate(reduced, gamma1, gamma2, alpha)
