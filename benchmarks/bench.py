@@ -96,7 +96,7 @@ def bench_updates(sizes, repeats, backends, modes):
                     continue
                 reps = repeats if (limit is None or n <= 8) else max(1, repeats // 3)
 
-                def call(backend=backend, mode=mode):
+                def call(backend=backend, mode=mode, inst=inst, bound=bound):
                     return robust_policy_update(
                         inst["B"], inst["K"], inst["P_hat"], inst["D"], inst["Q"], inst["R"],
                         mode=mode, x=inst["x"], gain_bound=bound, solver=backend)
