@@ -38,6 +38,17 @@ The ``alpha_bound`` option picks the bound on ``alpha dP`` (DESIGN "better by op
 * ``"tight"``: ``alpha beta I`` in general mode, ``alpha C`` (Lemma 3) in frequent mode.
 
 Each option's weight matrix is ``⪯`` the paper's, so it never gives a smaller optimal ``alpha``.
+
+Input saturation (sector condition). When input ``j`` saturates, ``u_j = sat(v_j)`` with
+``v = -K_{i+1} x`` and limits ``lower_j <= 0 <= upper_j``, the applied input is
+``u = Θ v`` with ``Θ = diag(θ)``, ``θ_j ∈ [0, 1]``. ``Vdot + alpha V`` is affine in each
+``θ_j``, so it is ``<= 0`` for every ``θ`` in the box if it is at its vertices: the LMI of the
+mode is imposed at every vertex with ``B K_{i+1}`` replaced by ``B Θ K_{i+1}``, each vertex
+with its own multipliers ``(γ1, γ2)``. The all-saturated vertex ``Θ = 0`` is the open-loop
+condition, still free of ``A`` by the Lyapunov identity of ``K_i`` (as in Theorem 1).
+
+Structural constraints on the gain are linear: elementwise ``lower <= K <= upper`` and
+``A_K vec(K) <= b`` (``vec`` row by row), see :class:`GainConstraints`.
 """
 
 from __future__ import annotations
@@ -49,7 +60,15 @@ from scipy import linalg
 
 from .intervals import maximize, sign_pattern, symmetric_product_radius, worst_case_norm
 
-__all__ = ["PolicyLMI", "ALPHA_BOUNDS", "MODES", "svec", "svec_indices"]
+__all__ = [
+    "PolicyLMI",
+    "GainConstraints",
+    "ALPHA_BOUNDS",
+    "MODES",
+    "saturation_vertices",
+    "svec",
+    "svec_indices",
+]
 
 MODES = ("general", "frequent")
 ALPHA_BOUNDS = ("paper", "young", "tight")
@@ -76,6 +95,81 @@ def svec(X: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class GainConstraints:
+    """Linear constraints on the new gain: ``lower <= K <= upper`` and ``A vec(K) <= b``.
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (m, n), optional
+        Elementwise bounds (``-inf``/``inf`` where free). In the glucose example physiology
+        fixes the signs: ``K[0, 0] <= 0`` (insulin rises with glucose) and ``K[0, 1] >= 0``.
+    A, b : ndarray, optional
+        General inequalities on ``vec(K)`` (row-major), ``A`` of shape ``(p, m n)``.
+
+    Notes
+    -----
+    These encode domain knowledge about admissible gains. They shrink the feasible set, so
+    they can only lower the optimal decay rate; they do not weaken the certificate.
+    """
+
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    A: np.ndarray | None = None
+    b: np.ndarray | None = None
+
+    def rows(self, m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """All constraints as ``G vec(K) <= h`` (infinite bounds dropped)."""
+        size = m * n
+        G_rows, h = [np.zeros((0, size))], [np.zeros(0)]
+        if self.upper is not None:
+            upper = np.broadcast_to(np.asarray(self.upper, float), (m, n)).ravel()
+            finite = np.isfinite(upper)
+            G_rows.append(np.eye(size)[finite])
+            h.append(upper[finite])
+        if self.lower is not None:
+            lower = np.broadcast_to(np.asarray(self.lower, float), (m, n)).ravel()
+            finite = np.isfinite(lower)
+            G_rows.append(-np.eye(size)[finite])
+            h.append(-lower[finite])
+        if self.A is not None:
+            G_rows.append(np.asarray(self.A, float).reshape(-1, size))
+            h.append(np.asarray(self.b, float).ravel())
+        return np.vstack(G_rows), np.concatenate(h)
+
+    def violation(self, K) -> float:
+        """Largest violation ``max(G vec(K) - h)`` (``<= 0`` when satisfied)."""
+        K = np.asarray(K, float)
+        G, h = self.rows(*K.shape)
+        return float(np.max(G @ K.ravel() - h)) if h.size else -np.inf
+
+
+def saturation_vertices(saturating) -> tuple[np.ndarray, ...]:
+    """The vertices ``θ`` of the sector box: nominal ``θ = 1`` first, then every subset of the
+    saturating channels set to 0.
+
+    Parameters
+    ----------
+    saturating : array_like of bool, shape (m,)
+        Which inputs can saturate.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``2^k`` vectors of 0/1 for ``k`` saturating channels.
+    """
+    saturating = np.asarray(saturating, dtype=bool)
+    channels = np.flatnonzero(saturating)
+    vertices = []
+    for mask in range(2 ** channels.size):
+        theta = np.ones(saturating.size)
+        for bit, channel in enumerate(channels):
+            if mask >> bit & 1:
+                theta[channel] = 0.0
+        vertices.append(theta)
+    return tuple(vertices)
+
+
+@dataclass(frozen=True)
 class PolicyLMI:
     """The LMI data of one policy update, in the notation of the paper.
 
@@ -95,6 +189,10 @@ class PolicyLMI:
     x : ndarray, shape (n,), optional
         State fixing the orthant, frequent mode only.
     alpha_bound : {"paper", "young", "tight"}
+    saturating : ndarray of bool, shape (m,), optional
+        Inputs that can saturate (sector condition); default none.
+    constraints : GainConstraints, optional
+        Linear constraints on ``K_{i+1}``.
 
     Notes
     -----
@@ -111,6 +209,9 @@ class PolicyLMI:
     gain_bound: float = 1.0
     x: np.ndarray | None = None
     alpha_bound: str = "paper"
+    saturating: np.ndarray | None = None
+    constraints: GainConstraints | None = None
+    vertices: tuple = field(init=False, repr=False)
     beta: float = field(init=False)
     sign_pattern: np.ndarray | None = field(init=False)
     C: np.ndarray | None = field(init=False, repr=False)
@@ -149,6 +250,9 @@ class PolicyLMI:
                 H = P_hat + 0.5 * CCt + 0.5 * identity
             else:  # Lemma 3 applied to alpha dP directly
                 H = P_hat + C
+        saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
+                      else np.asarray(self.saturating, dtype=bool))
+        object.__setattr__(self, "vertices", saturation_vertices(saturating))
         object.__setattr__(self, "sign_pattern", s)
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "H_i", H_i)
@@ -172,9 +276,26 @@ class PolicyLMI:
         return self.mode == "general" and self.beta > 0
 
     @property
+    def n_vertices(self) -> int:
+        """Number of sector vertices (1 without saturation)."""
+        return len(self.vertices)
+
+    @property
+    def multiplier_names(self) -> tuple[str, ...]:
+        """``("gamma1", "gamma2")`` or ``("gamma2",)``: the multipliers of one vertex."""
+        return ("gamma1", "gamma2") if self.uses_gamma1 else ("gamma2",)
+
+    @property
     def variable_names(self) -> tuple[str, ...]:
-        """Names of the scalar decision variables after the ``m n`` entries of ``K``."""
-        return ("alpha", "gamma1", "gamma2") if self.uses_gamma1 else ("alpha", "gamma2")
+        """Names of the scalar decision variables after the ``m n`` entries of ``K``.
+
+        ``alpha``, then the multipliers of the nominal vertex, then ``gamma1@k``, ``gamma2@k``
+        for the saturated vertices ``k = 1, 2, ...``.
+        """
+        names = ["alpha", *self.multiplier_names]
+        for k in range(1, self.n_vertices):
+            names += [f"{name}@{k}" for name in self.multiplier_names]
+        return tuple(names)
 
     @property
     def n_variables(self) -> int:
@@ -199,29 +320,46 @@ class PolicyLMI:
         b_norm = max(float(np.linalg.norm(self.B, 2)), tiny)
         gain_scale = max(self.gain_bound, tiny)
         spread = self.beta if self.mode == "general" else float(np.linalg.norm(self.C, 2))
-        if spread > 0:
-            gamma2 = b_norm * gain_scale / spread
-        else:
-            gamma2 = 1.0
+        gamma2 = b_norm * gain_scale / spread if spread > 0 else 1.0
         gamma2 = float(np.clip(gamma2, 1e-6, 1e6))
         bki = float(np.linalg.norm(self.B @ self.K_current, 2))
         gamma1 = float(np.clip(self.beta / bki, 1e-6, 1e6)) if bki > 0 and self.beta > 0 else 1.0
-        scalars = {"alpha": 1.0, "gamma1": gamma1, "gamma2": gamma2}
-        tail = [scalars[name] for name in self.variable_names]
+        per_vertex = [gamma1, gamma2] if self.uses_gamma1 else [gamma2]
+        tail = [1.0] + per_vertex * self.n_vertices
         return np.concatenate([np.full(self.m * self.n, gain_scale / np.sqrt(self.m)), tail])
 
-    def pack(self, K, alpha, gamma1, gamma2) -> np.ndarray:
-        """The decision vector ``z`` for the given values."""
-        scalars = {"alpha": alpha, "gamma1": gamma1, "gamma2": gamma2}
-        tail = [float(scalars[name]) for name in self.variable_names]
+    def pack(self, K, alpha, gamma1, gamma2, extra=()) -> np.ndarray:
+        """The decision vector ``z``; ``extra`` holds ``(gamma1, gamma2)`` of further vertices."""
+        def multipliers(g1, g2):
+            return [float(g1), float(g2)] if self.uses_gamma1 else [float(g2)]
+
+        tail = [float(alpha), *multipliers(gamma1, gamma2)]
+        extra = list(extra)
+        for k in range(1, self.n_vertices):
+            g1, g2 = extra[k - 1] if k - 1 < len(extra) else (gamma1, gamma2)
+            tail += multipliers(g1, g2)
         return np.concatenate([np.asarray(K, dtype=float).ravel(), tail])
 
-    def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
-        """``(K, alpha, gamma1, gamma2)`` from ``z``; ``gamma1`` is 0 where it is not used."""
+    def unpack_all(self, z) -> tuple[np.ndarray, float, list[tuple[float, float]]]:
+        """``(K, alpha, [(gamma1, gamma2) per vertex])``; ``gamma1`` is 0 where unused."""
         z = np.asarray(z, dtype=float)
         K = z[: self.m * self.n].reshape(self.m, self.n)
-        values = dict(zip(self.variable_names, z[self.m * self.n :], strict=True))
-        return K, values["alpha"], values.get("gamma1", 0.0), values["gamma2"]
+        rest = z[self.m * self.n :]
+        alpha = float(rest[0])
+        width = len(self.multiplier_names)
+        pairs = []
+        for k in range(self.n_vertices):
+            chunk = rest[1 + k * width : 1 + (k + 1) * width]
+            if width == 2:
+                pairs.append((float(chunk[0]), float(chunk[1])))
+            else:
+                pairs.append((0.0, float(chunk[0])))
+        return K, alpha, pairs
+
+    def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
+        """``(K, alpha, gamma1, gamma2)`` of the nominal vertex; ``gamma1`` is 0 where unused."""
+        K, alpha, pairs = self.unpack_all(z)
+        return K, alpha, pairs[0][0], pairs[0][1]
 
     # ------------------------------------------------------------------ assembly
     @property
@@ -229,12 +367,16 @@ class PolicyLMI:
         """Order of the stability LMI: ``3n`` (general, ``beta > 0``) or ``2n``."""
         return 3 * self.n if self.uses_gamma1 else 2 * self.n
 
-    def stability_matrix(self, K, alpha, gamma1, gamma2) -> np.ndarray:
-        """Assemble the stability LMI ``F`` of the mode at the given values (``F ⪯ 0``)."""
+    def stability_matrix(self, K, alpha, gamma1, gamma2, vertex: int = 0) -> np.ndarray:
+        """Assemble the stability LMI ``F`` of the mode at one sector vertex (``F ⪯ 0``).
+
+        ``vertex = 0`` is the nominal LMI of Theorem 1 or 2; vertex ``k`` replaces ``B K`` by
+        ``B Θ_k K`` (see :func:`saturation_vertices`).
+        """
         n = self.n
         identity = np.eye(n)
         K = np.asarray(K, dtype=float).reshape(self.m, n)
-        BK = self.B @ K
+        BK = self.B @ (self.vertices[vertex][:, None] * K)
         PBK = self.P_hat @ BK
         U = self.M0 - PBK - PBK.T + alpha * self.H
         if self.mode == "general":
@@ -255,6 +397,12 @@ class PolicyLMI:
             F[2 * n :, 2 * n :] = -gamma1 * identity
         return 0.5 * (F + F.T)
 
+    def stability_matrices(self, z) -> list[np.ndarray]:
+        """The stability LMIs of every vertex at ``z``."""
+        K, alpha, pairs = self.unpack_all(z)
+        return [self.stability_matrix(K, alpha, g1, g2, vertex=k)
+                for k, (g1, g2) in enumerate(pairs)]
+
     def gain_matrix(self, K) -> np.ndarray:
         """Assemble ``G = [[zeta I, K^T], [K, I]]`` (``G ⪰ 0`` iff ``||K||_2^2 <= zeta``)."""
         n, m = self.n, self.m
@@ -266,55 +414,69 @@ class PolicyLMI:
         G[:n, n:] = K.T
         return G
 
-    def _evaluate(self, z) -> tuple[np.ndarray, np.ndarray]:
-        K, alpha, gamma1, gamma2 = self.unpack(z)
-        return self.stability_matrix(K, alpha, gamma1, gamma2), self.gain_matrix(K)
+    def linear_constraints(self) -> tuple[np.ndarray, np.ndarray]:
+        """The gain constraints as ``G_lin z <= h`` on the whole decision vector."""
+        if self.constraints is None:
+            return np.zeros((0, self.n_variables)), np.zeros(0)
+        G, h = self.constraints.rows(self.m, self.n)
+        padded = np.zeros((G.shape[0], self.n_variables))
+        padded[:, : self.m * self.n] = G
+        return padded, h
 
-    def affine_form(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Coefficients of ``F(z) = F0 + sum z_k F_k`` and ``G(z) = G0 + sum z_k G_k``.
+    def _evaluate(self, z) -> tuple[list[np.ndarray], np.ndarray]:
+        return self.stability_matrices(z), self.gain_matrix(self.unpack(z)[0])
+
+    def affine_form(self):
+        """Coefficients of ``F_v(z) = F0_v + sum z_k F_{v,k}`` (each vertex ``v``) and of
+        ``G(z) = G0 + sum z_k G_k``.
 
         Returns
         -------
-        F0, F_coefficients, G0, G_coefficients : ndarray
-            ``F_coefficients[k]`` is ``F_k``; shapes ``(d, d)`` and ``(n_variables, d, d)``.
+        F0, F_coefficients : list of ndarray
+            Per vertex: ``(d, d)`` and ``(n_variables, d, d)``. Without saturation each list
+            has one entry.
+        G0, G_coefficients : ndarray
+            The gain-bound LMI.
 
         Notes
         -----
-        Both maps are affine in ``z``, so ``F_k = F(e_k) - F(0)`` exactly; the tests check the
+        All maps are affine in ``z``, so ``F_k = F(e_k) - F(0)`` exactly; the tests check the
         decomposition at random points.
         """
         nz = self.n_variables
         F0, G0 = self._evaluate(np.zeros(nz))
-        F_coefficients = np.empty((nz,) + F0.shape)
+        F_coefficients = [np.empty((nz,) + F.shape) for F in F0]
         G_coefficients = np.empty((nz,) + G0.shape)
         for k in range(nz):
             unit = np.zeros(nz)
             unit[k] = 1.0
             Fk, Gk = self._evaluate(unit)
-            F_coefficients[k] = Fk - F0
+            for v, F in enumerate(Fk):
+                F_coefficients[v][k] = F - F0[v]
             G_coefficients[k] = Gk - G0
         return F0, F_coefficients, G0, G_coefficients
 
     # ------------------------------------------------------------------ certification
-    def schur_complement(self, K, gamma1, gamma2) -> np.ndarray | None:
+    def schur_complement(self, K, gamma1, gamma2, vertex: int = 0) -> np.ndarray | None:
         """``S0`` with ``F(K, alpha, ...) ⪯ 0  <=>  S0 + alpha H ⪯ 0`` (``None`` if undefined).
 
         Notes
         -----
         General mode:
         ``S0 = M - P_hat B K - K^T B^T P_hat + (1/γ2) K^T B^T B K + (β²/γ1) I``, the scalar
-        condition at the end of the proof of Theorem 1. The lower-right blocks ``-γ2 I`` and
-        ``-γ1 I`` must be negative definite for the equivalence, so ``γ1, γ2 > 0`` is needed
-        unless the coupling block vanishes.
+        condition at the end of the proof of Theorem 1 (``K`` replaced by ``Θ K`` at a
+        saturated vertex). The lower-right blocks ``-γ2 I`` and ``-γ1 I`` must be negative
+        definite for the equivalence, so ``γ1, γ2 > 0`` is needed unless the coupling block
+        vanishes.
         """
         n = self.n
         K = np.asarray(K, dtype=float).reshape(self.m, n)
-        BK = self.B @ K
-        base = self.stability_matrix(K, 0.0, gamma1, gamma2)[:n, :n]
-        coupling_tol = 1e-14 * max(1.0, float(np.max(np.abs(BK))))
+        BK = self.B @ (self.vertices[vertex][:, None] * K)
+        base = self.stability_matrix(K, 0.0, gamma1, gamma2, vertex=vertex)[:n, :n]
+        coupling_tol = 1e-14 * max(1.0, float(np.max(np.abs(BK))) if BK.size else 1.0)
         if gamma2 > 0:
             base = base + BK.T @ BK / gamma2
-        elif np.max(np.abs(BK)) > coupling_tol:
+        elif BK.size and np.max(np.abs(BK)) > coupling_tol:
             return None
         if self.uses_gamma1:
             if gamma1 <= 0:
@@ -322,13 +484,19 @@ class PolicyLMI:
             base = base + (self.beta**2 / gamma1) * np.eye(n)
         return 0.5 * (base + base.T)
 
-    def exact_decay_rate(self, K, gamma1, gamma2) -> float:
-        """The largest ``alpha`` with ``F(K, alpha, gamma1, gamma2) ⪯ 0`` for fixed K and γ.
+    def exact_decay_rate(self, K, gamma1, gamma2, extra=()) -> float:
+        """The largest ``alpha`` with every vertex LMI ``⪯ 0`` for fixed ``K`` and multipliers.
 
-        It is the smallest generalised eigenvalue of ``(-S0, H)``, with ``H ≻ 0``; ``-inf``
-        when the Schur complement is undefined.
+        For each vertex it is the smallest generalised eigenvalue of ``(-S0, H)``, with
+        ``H ≻ 0``; the minimum over vertices is returned (``-inf`` when a Schur complement is
+        undefined). ``extra`` holds the ``(gamma1, gamma2)`` of the saturated vertices.
         """
-        S0 = self.schur_complement(K, gamma1, gamma2)
-        if S0 is None:
-            return -np.inf
-        return float(linalg.eigh(-S0, self.H, eigvals_only=True)[0])
+        pairs = [(gamma1, gamma2), *list(extra)]
+        rates = []
+        for vertex in range(self.n_vertices):
+            g1, g2 = pairs[vertex] if vertex < len(pairs) else (gamma1, gamma2)
+            S0 = self.schur_complement(K, g1, g2, vertex=vertex)
+            if S0 is None:
+                return -np.inf
+            rates.append(float(linalg.eigh(-S0, self.H, eigvals_only=True)[0]))
+        return min(rates)

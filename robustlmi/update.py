@@ -18,7 +18,7 @@ import numpy as np
 
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
-from .lmi import ALPHA_BOUNDS, MODES, PolicyLMI
+from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI
 from .solvers import SOLVERS, default_solver, solve_lmi
 
 __all__ = [
@@ -26,6 +26,8 @@ __all__ = [
     "robust_policy_update",
     "optimal_policy_update",
     "default_gain_bound",
+    "saturating_inputs",
+    "as_gain_constraints",
 ]
 
 #: Back-off applied to the exact decay rate before it is reported (relative).
@@ -72,6 +74,11 @@ class PolicyUpdateResult:
         Worst-case norm of ``dP`` and ``λ_min(P_hat) - beta``.
     alpha_bound : str
         The ``alpha dP`` bound used.
+    saturating : ndarray of bool or None
+        Inputs covered by the sector (saturation) certificate.
+    constraint_violation : float
+        Largest violation of the gain constraints by the returned gain (``<= 0`` when met;
+        ``-inf`` without constraints).
     solve_time : float
         Seconds in the backend.
     """
@@ -96,6 +103,8 @@ class PolicyUpdateResult:
     beta: float = float("nan")
     margin: float = float("nan")
     alpha_bound: str = "paper"
+    saturating: np.ndarray | None = None
+    constraint_violation: float = float("-inf")
     solve_time: float = 0.0
 
     @property
@@ -115,6 +124,80 @@ def default_gain_bound(K, P_hat, B, R) -> float:
     nominal = np.linalg.solve(R, B.T @ P_hat)
     size = max(np.linalg.norm(K, 2), np.linalg.norm(nominal, 2))
     return 2.0 * size if size > 0 else 1.0
+
+
+def saturating_inputs(saturation, m: int) -> np.ndarray | None:
+    """Which inputs can saturate, from ``saturation`` (see :func:`robust_policy_update`).
+
+    Parameters
+    ----------
+    saturation : None, tuple or array_like of bool
+        ``None`` (no saturation), ``(lower, upper)`` input limits (scalars or length-``m``
+        arrays, ``±inf`` where unlimited), or a boolean mask of the saturating inputs.
+    m : int
+        Number of inputs.
+
+    Returns
+    -------
+    ndarray of bool or None
+
+    Raises
+    ------
+    InvalidInputError
+        If a limit excludes ``u = 0`` (``lower > 0`` or ``upper < 0``): the sector condition
+        ``u = θ v``, ``θ ∈ [0, 1]``, needs zero to be an admissible input.
+    ShapeError
+        If the sizes disagree with ``m``.
+    """
+    if saturation is None:
+        return None
+    if isinstance(saturation, tuple) and len(saturation) == 2:
+        lower = np.broadcast_to(np.asarray(saturation[0], dtype=float), (m,))
+        upper = np.broadcast_to(np.asarray(saturation[1], dtype=float), (m,))
+        if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+            raise InvalidInputError("saturation limits must not be NaN")
+        if np.any(lower > 0) or np.any(upper < 0):
+            raise InvalidInputError(
+                "saturation limits must satisfy lower <= 0 <= upper for every input: the sector "
+                "condition u = theta * (-K x), theta in [0, 1], needs u = 0 to be admissible"
+            )
+        return np.isfinite(lower) | np.isfinite(upper)
+    mask = np.asarray(saturation)
+    if mask.dtype != bool or mask.shape != (m,):
+        raise ShapeError(
+            f"saturation must be None, (lower, upper) or a boolean mask of shape ({m},)"
+        )
+    return mask.copy()
+
+
+def as_gain_constraints(constraints, m: int, n: int) -> GainConstraints | None:
+    """Validate ``gain_constraints`` (a :class:`~robustlmi.lmi.GainConstraints` or a dict of its
+    fields) against the gain shape ``(m, n)``."""
+    if constraints is None:
+        return None
+    if isinstance(constraints, dict):
+        constraints = GainConstraints(**constraints)
+    if not isinstance(constraints, GainConstraints):
+        raise InvalidInputError("gain_constraints must be a GainConstraints, a dict or None")
+    for name in ("lower", "upper"):
+        value = getattr(constraints, name)
+        if value is not None:
+            array = np.asarray(value, dtype=float)
+            if array.shape not in ((), (m, n)):
+                raise ShapeError(f"gain_constraints.{name} must have shape ({m}, {n})")
+            if np.any(np.isnan(array)):
+                raise InvalidInputError(f"gain_constraints.{name} must not be NaN")
+    if (constraints.A is None) != (constraints.b is None):
+        raise InvalidInputError("gain_constraints.A and gain_constraints.b go together")
+    if constraints.A is not None:
+        A = as_matrix("gain_constraints.A", constraints.A, (None, m * n))
+        as_float_array("gain_constraints.b", constraints.b)
+        if np.asarray(constraints.b).size != A.shape[0]:
+            raise ShapeError("gain_constraints.b must have one entry per row of A")
+    if constraints.lower is not None and constraints.upper is not None:
+        if np.any(np.asarray(constraints.lower, float) > np.asarray(constraints.upper, float)):
+            raise InvalidInputError("gain_constraints.lower must be <= gain_constraints.upper")
+    return constraints
 
 
 def _validate(plant, K, P_hat, D, Q, R):
@@ -152,6 +235,8 @@ def robust_policy_update(
     solver: str | None = None,
     alpha_bound: str = "paper",
     alpha_tol: float = 1e-6,
+    saturation=None,
+    gain_constraints=None,
     solver_options: dict | None = None,
 ) -> PolicyUpdateResult:
     r"""Certified robust policy update of Ngo & Godtliebsen (Theorems 1 and 2).
@@ -189,6 +274,14 @@ def robust_policy_update(
         tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
     alpha_tol : float, optional
         A decay rate at or below this is not a strict decrease: no update (default 1e-6).
+    saturation : None, (lower, upper) or array_like of bool, optional
+        Input limits, or a mask of the inputs that saturate. The certificate then holds for
+        the saturated loop ``u = sat(-K_{i+1} x)``: the LMI is imposed at every vertex of the
+        sector ``u = Θ (-K_{i+1} x)``, ``Θ = diag(θ)``, ``θ_j ∈ [0, 1]`` for the saturating
+        inputs (``2^k`` vertices for ``k`` of them). Needs ``lower <= 0 <= upper``.
+    gain_constraints : GainConstraints or dict, optional
+        Linear constraints on ``K_{i+1}``: ``lower <= K <= upper`` elementwise and
+        ``A vec(K) <= b`` (row-major ``vec``).
     solver_options : dict, optional
         Passed to the backend (``max_iter``, ``tol``, ``verbose``, ...).
 
@@ -277,12 +370,17 @@ def robust_policy_update(
             f"P_hat must be positive definite (smallest eigenvalue {eig_min:.4g}); an indefinite "
             "estimate cannot be the value kernel of a stabilising gain"
         )
+    saturating = saturating_inputs(saturation, B.shape[1])
+    if saturating is not None and saturating.sum() > 6:
+        raise InvalidInputError("saturation: at most 6 saturating inputs (2^6 sector vertices)")
+    constraints = as_gain_constraints(gain_constraints, B.shape[1], n)
     backend = default_solver(n) if solver is None else solver
 
     lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
-                    alpha_bound=alpha_bound)
+                    alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
     common = dict(beta=lmi.beta, margin=eig_min - lmi.beta, gain_bound=gain_bound,
-                  alpha_bound=alpha_bound, sign_pattern=lmi.sign_pattern)
+                  alpha_bound=alpha_bound, sign_pattern=lmi.sign_pattern,
+                  saturating=saturating)
     # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box.
     if eig_min <= lmi.beta:
         return _refuse(
@@ -305,25 +403,32 @@ def robust_policy_update(
             f"{backend} returned no usable point (status {outcome.raw_status}); K unchanged.",
             mode, solver=backend, **common,
         )
-    K_new, alpha_solver, gamma1, gamma2 = lmi.unpack(outcome.z)
-    alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2)
+    K_new, alpha_solver, pairs = lmi.unpack_all(outcome.z)
+    gamma1, gamma2 = pairs[0]
+    alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
     alpha = alpha_exact - _ALPHA_BACKOFF * max(1.0, abs(alpha_exact))
-    F = lmi.stability_matrix(K_new, alpha, gamma1, gamma2) if np.isfinite(alpha) else None
-    scale = max(1.0, float(np.max(np.abs(F)))) if F is not None else 1.0
+    if np.isfinite(alpha):
+        matrices = lmi.stability_matrices(lmi.pack(K_new, alpha, gamma1, gamma2, pairs[1:]))
+        scale = max(1.0, max(float(np.max(np.abs(F))) for F in matrices))
+        max_eig = max(float(np.linalg.eigvalsh(F)[-1]) for F in matrices)
+    else:
+        scale, max_eig = 1.0, float("inf")
     verify_tol = 10.0 * outcome.tolerance * scale
-    max_eig = float(np.linalg.eigvalsh(F)[-1]) if F is not None else float("inf")
     gain_norm = float(np.linalg.norm(K_new, 2))
     # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries
     gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
     gain_ok = gain_eig >= -10.0 * outcome.tolerance * max(1.0, lmi.zeta)
+    violation = constraints.violation(K_new) if constraints is not None else float("-inf")
+    constraint_ok = violation <= 10.0 * outcome.tolerance * max(1.0, float(np.abs(K_new).max()))
     common.update(solver_decay_rate=float(alpha_solver), max_eigenvalue=max_eig,
-                  verify_tol=verify_tol, gain_norm=gain_norm)
-    if not (np.isfinite(alpha) and max_eig <= verify_tol and gain_ok):
+                  verify_tol=verify_tol, gain_norm=gain_norm, constraint_violation=violation)
+    if not (np.isfinite(alpha) and max_eig <= verify_tol and gain_ok and constraint_ok):
         return _refuse(
             K, "verification_failed",
             f"{backend} (status {outcome.raw_status}) returned a point that does not verify: "
             f"exact alpha {alpha_exact:.4g}, largest LMI eigenvalue {max_eig:.3g} (tol "
-            f"{verify_tol:.2g}), ||K|| = {gain_norm:.4g} vs bound {gain_bound:.4g}.",
+            f"{verify_tol:.2g}), ||K|| = {gain_norm:.4g} vs bound {gain_bound:.4g}, gain "
+            f"constraint violation {violation:.3g}.",
             mode, solver=backend, **common,
         )
     if alpha <= alpha_tol:
@@ -337,6 +442,8 @@ def robust_policy_update(
     note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
     note += handoff_note
     where = "" if mode == "general" else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}"
+    if saturating is not None and saturating.any():
+        where += f" and every saturation of inputs {np.flatnonzero(saturating).tolist()}"
     return PolicyUpdateResult(
         K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),
         gamma2=float(gamma2), success=True, status="certified",

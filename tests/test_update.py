@@ -254,9 +254,10 @@ def test_affine_form_reproduces_assembly(rng):
         F0, Fk, G0, Gk = lmi.affine_form()
         z = rng.standard_normal(lmi.n_variables)
         K_z, a, g1, g2 = lmi.unpack(z)
-        assert np.allclose(F0 + np.tensordot(z, Fk, 1), lmi.stability_matrix(K_z, a, g1, g2))
+        assert np.allclose(F0[0] + np.tensordot(z, Fk[0], 1),
+                           lmi.stability_matrix(K_z, a, g1, g2))
         assert np.allclose(G0 + np.tensordot(z, Gk, 1), lmi.gain_matrix(K_z))
-        assert np.allclose(Fk, np.swapaxes(Fk, 1, 2))
+        assert np.allclose(Fk[0], np.swapaxes(Fk[0], 1, 2))
 
 
 def test_zero_radius_drops_the_third_block(plant2):

@@ -3,7 +3,9 @@
 Clarabel solves ``min q^T z`` subject to ``A z + s = b``, ``s`` in a product of cones. An LMI
 ``F(z) = F0 + sum z_k F_k ⪯ 0`` becomes ``s = svec(-F(z))`` in ``PSDTriangleConeT``, i.e.
 ``b = svec(-F0)`` and column ``k`` of ``A`` is ``svec(F_k)``; the gain bound ``G(z) ⪰ 0`` gives
-``b = svec(G0)`` and columns ``-svec(G_k)``. The objective is ``-alpha``.
+``b = svec(G0)`` and columns ``-svec(G_k)``. The objective is ``-alpha``. Each sector vertex
+(input saturation) has its own PSD cone, and the linear gain constraints ``G_lin z <= h`` a
+``NonnegativeConeT``.
 """
 
 from __future__ import annotations
@@ -65,14 +67,20 @@ def solve(
     F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
     nz = lmi.n_variables
     scale = lmi.variable_scale()  # solve in z / scale, see PolicyLMI.variable_scale
-    A = np.vstack([svec(F_coefficients).T, -svec(G_coefficients).T]) * scale
-    b = np.concatenate([svec(-F0), svec(G0)])
+    G_lin, h_lin = lmi.linear_constraints()
+    # one PSD cone per sector vertex (s = svec(-F_v(z))), the gain bound, then G_lin z <= h
+    blocks = [svec(Fk).T for Fk in F_coefficients] + [-svec(G_coefficients).T]
+    offsets = [svec(-F) for F in F0] + [svec(G0)]
+    cones = [clarabel.PSDTriangleConeT(F.shape[0]) for F in F0]
+    cones.append(clarabel.PSDTriangleConeT(G0.shape[0]))
+    if h_lin.size:
+        blocks.append(G_lin)
+        offsets.append(h_lin)
+        cones.append(clarabel.NonnegativeConeT(h_lin.size))
+    A = np.vstack(blocks) * scale
+    b = np.concatenate(offsets)
     q = np.zeros(nz)
     q[lmi.m * lmi.n + lmi.variable_names.index("alpha")] = -1.0  # alpha has scale 1
-    cones = [
-        clarabel.PSDTriangleConeT(F0.shape[0]),
-        clarabel.PSDTriangleConeT(G0.shape[0]),
-    ]
     settings = clarabel.DefaultSettings()
     settings.verbose = verbose
     settings.max_iter = int(max_iter)

@@ -62,46 +62,54 @@ def solve(
 
     n, m = lmi.n, lmi.m
     I_n = np.eye(n)
-    B = picos.Constant("B", lmi.B)
     P_hat = picos.Constant("P_hat", lmi.P_hat)
     # Scaled variables (see PolicyLMI.variable_scale): K = k_s * K_tilde, gamma = g_s * tilde.
-    scale = dict(zip(("K",) + lmi.variable_names, np.r_[lmi.variable_scale()[0],
-                                                       lmi.variable_scale()[m * n:]],
-                     strict=True))
+    scale_vector = lmi.variable_scale()
+    k_scale = scale_vector[0]
+    tail_scale = dict(zip(lmi.variable_names, scale_vector[m * n :], strict=True))
     K_tilde = picos.RealVariable("K", (m, n))
     alpha = picos.RealVariable("alpha")
-    gamma2_tilde = picos.RealVariable("gamma2")
-    K = scale["K"] * K_tilde
-    gamma2 = scale["gamma2"] * gamma2_tilde
+    K = k_scale * K_tilde
     K_i = lmi.K_current
     BKi = lmi.B @ K_i
     problem = picos.Problem()
-    PBK = P_hat * B * K
-    if lmi.mode == "general":
-        gamma1_tilde = picos.RealVariable("gamma1") if lmi.uses_gamma1 else None
-        gamma1 = scale["gamma1"] * gamma1_tilde if lmi.uses_gamma1 else None
-        # M of Eq. (20) and U of Eq. (19)
-        M = lmi.M0 + lmi.beta**2 * gamma2 * I_n
-        if gamma1 is not None:
-            M = M + gamma1 * (BKi.T @ BKi)
-        U = M - PBK - PBK.T + alpha * lmi.H
-        if gamma1 is not None:
-            stability = picos.block(
-                [
-                    [U, (B * K).T, lmi.beta * I_n],
-                    [B * K, -gamma2 * I_n, 0],
-                    [lmi.beta * I_n, 0, -gamma1 * I_n],
-                ]
-            )
+    multipliers = {}
+    for vertex, theta in enumerate(lmi.vertices):
+        suffix = "" if vertex == 0 else f"@{vertex}"
+        gamma2_tilde = picos.RealVariable("gamma2" + suffix)
+        multipliers["gamma2" + suffix] = gamma2_tilde
+        gamma2 = tail_scale["gamma2" + suffix] * gamma2_tilde
+        BK = picos.Constant("B_theta", lmi.B * theta[None, :]) * K  # B Θ K, the sector vertex
+        PBK = P_hat * BK
+        if lmi.mode == "general":
+            # M of Eq. (20) and U of Eq. (19)
+            M = lmi.M0 + lmi.beta**2 * gamma2 * I_n
+            if lmi.uses_gamma1:
+                gamma1_tilde = picos.RealVariable("gamma1" + suffix)
+                multipliers["gamma1" + suffix] = gamma1_tilde
+                gamma1 = tail_scale["gamma1" + suffix] * gamma1_tilde
+                M = M + gamma1 * (BKi.T @ BKi)
+            U = M - PBK - PBK.T + alpha * lmi.H
+            if lmi.uses_gamma1:
+                stability = picos.block(
+                    [
+                        [U, BK.T, lmi.beta * I_n],
+                        [BK, -gamma2 * I_n, 0],
+                        [lmi.beta * I_n, 0, -gamma1 * I_n],
+                    ]
+                )
+            else:
+                stability = picos.block([[U, BK.T], [BK, -gamma2 * I_n]])
         else:
-            stability = picos.block([[U, (B * K).T], [B * K, -gamma2 * I_n]])
-    else:
-        gamma1 = None
-        CCt = lmi.C @ lmi.C.T
-        # V of Theorem 2 (M already holds H_i)
-        V = lmi.M0 + gamma2 * CCt - PBK - PBK.T + alpha * lmi.H
-        stability = picos.block([[V, (B * K).T], [B * K, -gamma2 * I_n]])
-    problem.add_constraint(stability << 0)
+            CCt = lmi.C @ lmi.C.T
+            # V of Theorem 2 (M already holds H_i)
+            V = lmi.M0 + gamma2 * CCt - PBK - PBK.T + alpha * lmi.H
+            stability = picos.block([[V, BK.T], [BK, -gamma2 * I_n]])
+        problem.add_constraint(stability << 0)
+    G_lin, h_lin = lmi.linear_constraints()
+    if h_lin.size:
+        vec_K = K.T.vec  # column-major vec of K^T = row-major vec of K
+        problem.add_constraint(picos.Constant("G_lin", G_lin[:, : m * n]) * vec_K <= h_lin)
     problem.add_constraint(picos.block([[lmi.zeta * I_n, K.T], [K, np.eye(m)]]) >> 0)
     problem.set_objective("max", alpha)
     problem.options.solver = cvxopt_solver
@@ -126,15 +134,15 @@ def solve(
     elapsed = time.perf_counter() - start
     status = _status(solution)
     raw = f"{solution.claimedStatus}/{solution.problemStatus}/{solution.primalStatus}"
-    values = [K_tilde.value, alpha.value, gamma2_tilde.value]
-    values += [gamma1_tilde.value] if gamma1 is not None else []
+    values = [K_tilde.value, alpha.value] + [v.value for v in multipliers.values()]
     if status in ("infeasible", "unbounded", "error") or any(v is None for v in values):
         return SolverOutcome(None, status if status != "optimal" else "error", raw, "picos",
                              elapsed, tolerance=float(tol))
-    K_value = scale["K"] * np.array(K_tilde.value, dtype=float).reshape(m, n)
-    z = lmi.pack(K_value, alpha.value,
-                 scale["gamma1"] * gamma1_tilde.value if gamma1 is not None else 0.0,
-                 scale["gamma2"] * gamma2_tilde.value)
+    tail = [float(alpha.value)] + [
+        tail_scale[name] * float(multipliers[name].value) for name in lmi.variable_names[1:]
+    ]
+    z = np.concatenate([k_scale * np.array(K_tilde.value, dtype=float).reshape(m, n).ravel(),
+                        tail])
     info = solution.info if isinstance(getattr(solution, "info", None), dict) else {}
     return SolverOutcome(z, status, raw, "picos", elapsed, tolerance=float(tol),
                          info={"iterations": info.get("iterations")})

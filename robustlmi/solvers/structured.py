@@ -56,14 +56,17 @@ class _Handoff(Exception):
 class _Reduced:
     """``alpha(gamma) = lambda_min(-N(gamma), H)`` in the Cholesky coordinates of ``H``."""
 
-    def __init__(self, lmi):
+    def __init__(self, lmi, saturated_vertex: bool = False):
         self.lmi = lmi
         n = lmi.n
         B = lmi.B
-        singular = linalg.svdvals(B)
-        if singular[-1] <= 1e-10 * singular[0]:
-            raise _Handoff("B lacks full column rank; the completed square does not apply")
-        self.W = linalg.lstsq(B, np.eye(n))[0] @ lmi.P_hat  # (B^T B)^{-1} B^T P_hat
+        if saturated_vertex:  # Θ = 0: no K in the LMI, so no completed square
+            self.W = np.zeros((lmi.m, n))
+        else:
+            singular = linalg.svdvals(B)
+            if singular[-1] <= 1e-10 * singular[0]:
+                raise _Handoff("B lacks full column rank; the completed square does not apply")
+            self.W = linalg.lstsq(B, np.eye(n))[0] @ lmi.P_hat  # (B^T B)^{-1} B^T P_hat
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
         self.L = linalg.cholesky(lmi.H, lower=True)
@@ -265,13 +268,9 @@ def _search(reduced, gamma2_cap, scale):
 
     start = min(np.log(scale["gamma2"]), log_cap)
     t2, where = _maximise_1d(outer_slope, start, start - limit, log_cap)
-    if where == "upper":
-        raise _Handoff(
-            "the gain bound is active: the reduction's maximiser needs ||K*|| above gain_bound"
-        )
     gamma2 = float(np.exp(t2))
     gamma1 = inner(gamma2, state["t1"])
-    return gamma1, gamma2
+    return gamma1, gamma2, where == "upper"
 
 
 def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
@@ -410,6 +409,29 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     return float(best)
 
 
+def _solve_reduced(reduced, gain_bound, lmi):
+    """Maximiser, value and certified upper bound of one reduced problem."""
+    W_norm = float(np.linalg.norm(reduced.W, 2))
+    gamma2_cap = gain_bound / W_norm if W_norm > 0 else 1e40
+    gamma2_cap = min(gamma2_cap, 1e40)
+    scale = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:], strict=True))
+    scale.setdefault("gamma1", 1.0)
+    log_cap = float(np.log(gamma2_cap))
+    t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
+    at_cap = t is not None and t[-1] >= log_cap - 1e-12
+    if t is not None and not at_cap:
+        gamma = np.exp(t)
+        gamma1, gamma2 = (float(gamma[0]), float(gamma[1])) if reduced.uses_gamma1 else (
+            1.0, float(gamma[0]))
+    else:  # a kink, the cap, or no convergence: the bracketing search decides
+        gamma1, gamma2, at_cap = _search(reduced, gamma2_cap, scale)
+    values, _ = reduced.evaluate(gamma1, gamma2)
+    alpha = float(values[0])
+    # at the cap the point is feasible (a lower bound) but its optimality is not shown
+    upper = np.inf if at_cap else _certificate(reduced, gamma1, gamma2, alpha)
+    return gamma1, gamma2, alpha, upper, at_cap
+
+
 def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
           **_ignored) -> SolverOutcome:
     """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
@@ -437,25 +459,34 @@ def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
     start = time.perf_counter()
     reduced = None
     try:
+        if lmi.n_vertices > 2 or (lmi.n_vertices == 2 and lmi.m > 1):
+            raise _Handoff("sector vertices with several inputs couple K across vertices")
         reduced = _Reduced(lmi)
-        W_norm = float(np.linalg.norm(reduced.W, 2))
-        gamma2_cap = lmi.gain_bound / W_norm if W_norm > 0 else 1e40
-        scale = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:], strict=True))
-        scale.setdefault("gamma1", 1.0)
-        log_cap = float(np.log(gamma2_cap))
-        t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
-        at_cap = t is not None and t[-1] >= log_cap - 1e-12
-        if t is not None and not at_cap:
-            gamma1, gamma2 = (np.exp(t) if reduced.uses_gamma1 else (1.0, float(np.exp(t[0]))))
-            gamma1, gamma2 = float(gamma1), float(gamma2)
-        else:  # a kink, the cap, or no convergence: the bracketing search decides
-            gamma1, gamma2 = _search(reduced, gamma2_cap, scale)
-        values, vectors = reduced.evaluate(gamma1, gamma2)
-        alpha = float(values[0])
-        upper = _certificate(reduced, gamma1, gamma2, alpha)
+        gamma1, gamma2, alpha, upper, at_cap = _solve_reduced(reduced, lmi.gain_bound, lmi)
+        K = gamma2 * reduced.W
+        extra = []
+        if lmi.n_vertices == 2:
+            # m = 1 with one saturating input: the vertex Θ = 0 has no K and shares only alpha,
+            # so the optimum is min(nominal optimum, saturated-vertex optimum). If the nominal
+            # point (even one held at the gain bound) reaches the saturated vertex's optimum,
+            # that optimum is attained and its certificate alone proves it.
+            saturated = _Reduced(lmi, saturated_vertex=True)
+            g1_sat, g2_sat, alpha_sat, upper_sat, _ = _solve_reduced(saturated, np.inf, lmi)
+            reduced.evaluations += saturated.evaluations
+            extra = [(g1_sat, g2_sat)]
+            if alpha >= alpha_sat:
+                alpha, upper = alpha_sat, upper_sat
+            else:
+                upper = min(upper, upper_sat)
+        if at_cap and upper == np.inf:
+            raise _Handoff(
+                "the gain bound is active: the reduction's maximiser needs ||K*|| above gain_bound"
+            )
         gap = upper - alpha
         if not np.isfinite(upper) or gap > gap_rtol * max(1.0, abs(alpha)):
             raise _Handoff(f"duality gap {gap:.3g} above {gap_rtol:g} relative")
+        if lmi.constraints is not None and lmi.constraints.violation(K) > 0:
+            raise _Handoff("the reduction's optimal gain violates the gain constraints")
     except _Handoff as reason:
         return SolverOutcome(
             z=None, status="handoff", raw_status=str(reason), solver="structured",
@@ -463,8 +494,7 @@ def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
             info={"reason": str(reason),
                   "evaluations": reduced.evaluations if reduced is not None else 0},
         )
-    K = gamma2 * reduced.W
-    z = lmi.pack(K, alpha, gamma1 if lmi.uses_gamma1 else 0.0, gamma2)
+    z = lmi.pack(K, alpha, gamma1 if lmi.uses_gamma1 else 0.0, gamma2, extra)
     return SolverOutcome(
         z=z, status="optimal", raw_status=f"proved optimal (duality gap {gap:.2e})",
         solver="structured", solve_time=time.perf_counter() - start, tolerance=float(tol),

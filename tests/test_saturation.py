@@ -1,0 +1,161 @@
+"""Saturation-aware certificates (sector vertices) and structural gain constraints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from robustlmi import analysis, robust_policy_update
+from robustlmi.exceptions import InvalidInputError, ShapeError
+from robustlmi.lmi import GainConstraints, PolicyLMI, saturation_vertices
+
+from .test_update import covering_box
+
+
+def stable_plant(rng, n, m):
+    """Open-loop stable (so the all-saturated vertex can be certified) with a gain K."""
+    while True:
+        A = rng.standard_normal((n, n))
+        A -= (np.max(np.linalg.eigvals(A).real) + rng.uniform(0.2, 1.0)) * np.eye(n)
+        B = rng.standard_normal((n, m))
+        K = 0.3 * rng.standard_normal((m, n))
+        if analysis.is_stabilizing(A, B, K):
+            return A, B, K
+
+
+def instance(rng, n=2, m=1, fraction=0.05):
+    A, B, K = stable_plant(rng, n, m)
+    Q, R = np.eye(n), np.eye(m)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    P_hat, D = covering_box(rng, P, fraction)
+    return A, B, K, Q, R, P, P_hat, D
+
+
+def test_vertices():
+    vertices = saturation_vertices([True, False, True])
+    assert len(vertices) == 4 and vertices[0].tolist() == [1, 1, 1]
+    assert {tuple(v) for v in vertices} == {(1, 1, 1), (0, 1, 1), (1, 1, 0), (0, 1, 0)}
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "picos", "structured"])
+def test_sector_certificate_holds_at_every_vertex_on_true_plant(rng, solver):
+    """With u = theta (-K x), theta in [0, 1], Vdot + alpha V is affine in theta: the
+    certificate must hold for the true P at theta = 0 and theta = 1."""
+    accepted = 0
+    for _ in range(6):
+        A, B, K, Q, R, P, P_hat, D = instance(rng, n=3)
+        res = robust_policy_update(B, K, P_hat, D, Q, R, saturation=(0.0, np.inf),
+                                   solver=solver)
+        if not res.success:
+            assert np.array_equal(res.K, K)
+            continue
+        accepted += 1
+        for theta in (0.0, 0.5, 1.0):
+            residual = analysis.certificate_residual(A, B, theta * res.K, P, res.decay_rate)
+            assert residual <= 1e-7 * np.abs(P).max() * 10
+        assert "saturation" in res.message
+    assert accepted >= 3
+
+
+def test_saturated_loop_decays_at_the_certified_rate(rng):
+    """Simulate u = max(0, -K x) on the true plant: V = x^T P x decays like exp(-alpha t)."""
+    A, B, K, Q, R, P, P_hat, D = instance(rng, n=2)
+    res = robust_policy_update(B, K, P_hat, D, Q, R, saturation=(0.0, np.inf))
+    assert res.success
+
+    def rhs(t, x):
+        return A @ x + B @ np.maximum(0.0, -res.K @ x)
+
+    for _ in range(5):
+        x0 = rng.standard_normal(2)
+        sol = integrate.solve_ivp(rhs, (0, 10), x0, rtol=1e-10, atol=1e-12, max_step=0.01)
+        V = np.einsum("it,ij,jt->t", sol.y, P, sol.y)
+        assert np.all(V * np.exp(res.decay_rate * sol.t) <= V[0] * (1 + 1e-6))
+
+
+def test_saturation_never_gives_a_larger_rate(rng):
+    for _ in range(5):
+        A, B, K, Q, R, P, P_hat, D = instance(rng, n=3, m=2)
+        plain = robust_policy_update(B, K, P_hat, D, Q, R, solver="clarabel")
+        sat = robust_policy_update(B, K, P_hat, D, Q, R, solver="clarabel",
+                                   saturation=(np.zeros(2), np.full(2, np.inf)))
+        if sat.success:
+            assert plain.success
+            assert sat.decay_rate <= plain.decay_rate * (1 + 1e-6)
+            lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=sat.gain_bound,
+                            saturating=np.array([True, True]))
+            assert lmi.n_vertices == 4
+
+
+def test_backends_agree_with_saturation(rng):
+    for _ in range(4):
+        A, B, K, Q, R, P, P_hat, D = instance(rng, n=3)
+        results = [robust_policy_update(B, K, P_hat, D, Q, R, solver=name,
+                                        saturation=(0.0, np.inf))
+                   for name in ("clarabel", "picos", "structured")]
+        assert len({r.success for r in results}) == 1
+        if results[0].success:
+            rates = [r.decay_rate for r in results]
+            assert np.allclose(rates, rates[0], rtol=1e-5)
+
+
+def test_unstable_open_loop_cannot_be_certified_under_saturation(plant2):
+    """The all-saturated vertex is the open loop: an unstable A admits no certificate."""
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    res = robust_policy_update(B, K, P, 0.001 * np.abs(P), Q, R, saturation=(-1.0, 1.0))
+    assert not res.success and np.array_equal(res.K, K)
+    assert robust_policy_update(B, K, P, 0.001 * np.abs(P), Q, R).success
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "picos", "structured"])
+def test_sign_constraints_are_respected(rng, solver):
+    checked = 0
+    for _ in range(6):
+        A, B, K, Q, R, P, P_hat, D = instance(rng, n=2)
+        free = robust_policy_update(B, K, P_hat, D, Q, R, solver="clarabel")
+        if not free.success:
+            continue
+        # forbid the sign the unconstrained optimum takes in its largest entry
+        j = int(np.argmax(np.abs(free.K[0])))
+        upper = np.full((1, 2), np.inf)
+        lower = np.full((1, 2), -np.inf)
+        if free.K[0, j] > 0:
+            upper[0, j] = 0.0
+        else:
+            lower[0, j] = 0.0
+        res = robust_policy_update(B, K, P_hat, D, Q, R, solver=solver,
+                                   gain_constraints=GainConstraints(lower=lower, upper=upper))
+        if res.success:
+            checked += 1
+            assert res.constraint_violation <= 1e-7
+            assert np.all(res.K <= upper + 1e-7) and np.all(res.K >= lower - 1e-7)
+            assert res.decay_rate <= free.decay_rate * (1 + 1e-6)
+            assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-6
+    assert checked >= 2
+
+
+def test_general_linear_constraint(rng):
+    A, B, K, Q, R, P, P_hat, D = instance(rng, n=2)
+    constraints = {"A": np.array([[1.0, 1.0]]), "b": np.array([0.1])}
+    res = robust_policy_update(B, K, P_hat, D, Q, R, gain_constraints=constraints,
+                               solver="clarabel")
+    if res.success:
+        assert res.K.sum() <= 0.1 + 1e-7
+
+
+def test_bad_saturation_and_constraints(plant2):
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    D = 0.01 * np.abs(P)
+    with pytest.raises(InvalidInputError, match="lower <= 0 <= upper"):
+        robust_policy_update(B, K, P, D, Q, R, saturation=(0.5, 1.0))
+    with pytest.raises(ShapeError, match="saturation must be"):
+        robust_policy_update(B, K, P, D, Q, R, saturation=np.array([True, False]))
+    with pytest.raises(ShapeError, match="gain_constraints.lower"):
+        robust_policy_update(B, K, P, D, Q, R, gain_constraints={"lower": np.zeros((2, 2))})
+    with pytest.raises(InvalidInputError, match="go together"):
+        robust_policy_update(B, K, P, D, Q, R, gain_constraints={"A": np.ones((1, 2))})
