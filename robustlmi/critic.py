@@ -37,6 +37,7 @@ from .intervals import IntervalMatrix, worst_case_norm
 __all__ = [
     "ValueFunctionEstimate",
     "fit_value_function",
+    "regress_value_kernel",
     "quadratic_basis",
     "basis_pairs",
     "vech_to_symmetric",
@@ -45,7 +46,31 @@ __all__ = [
 
 
 def basis_pairs(n: int) -> list[tuple[int, int]]:
-    """The state-index pairs ``(i, j)``, ``i <= j``, of the quadratic basis, in its order."""
+    """The state-index pairs ``(i, j)``, ``i <= j``, of the quadratic basis, in its order.
+
+    Parameters
+    ----------
+    n : int
+        Number of states.
+
+    Returns
+    -------
+    list of tuple of int
+        The ``n (n + 1) / 2`` pairs, row by row of the upper triangle: the order of the
+        coefficients ``w`` and of :func:`quadratic_basis`.
+
+    Raises
+    ------
+    TypeError
+        If ``n`` is not an integer.
+
+    Examples
+    --------
+    >>> basis_pairs(2)
+    [(0, 0), (0, 1), (1, 1)]
+    >>> len(basis_pairs(4)) == 4 * 5 // 2
+    True
+    """
     return [(i, j) for i in range(n) for j in range(i, n)]
 
 
@@ -60,6 +85,11 @@ def quadratic_basis(x) -> np.ndarray:
     -------
     ndarray, shape (n (n + 1) / 2,) or (N, n (n + 1) / 2)
         ``x_i x_j`` for ``i <= j``, off-diagonal products multiplied by 2.
+
+    Raises
+    ------
+    ValueError
+        If ``x`` cannot be converted to a float array (ragged or non-numeric input).
 
     Examples
     --------
@@ -79,13 +109,67 @@ def quadratic_basis(x) -> np.ndarray:
 
 
 def symmetric_to_vech(P) -> np.ndarray:
-    """The upper-triangle entries of ``P`` in the order of :func:`basis_pairs`."""
+    """The upper-triangle entries of ``P`` in the order of :func:`basis_pairs`.
+
+    Parameters
+    ----------
+    P : array_like, shape (n, n)
+        A symmetric matrix (only its upper triangle is read).
+
+    Returns
+    -------
+    w : ndarray, shape (n (n + 1) / 2,)
+        ``P_ij`` for ``i <= j``; the coefficient vector of the weighted basis.
+
+    Raises
+    ------
+    IndexError
+        If ``P`` is not two-dimensional with at least as many columns as rows.
+    ValueError
+        If ``P`` cannot be converted to a float array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[2.0, 0.5], [0.5, 1.0]])
+    >>> symmetric_to_vech(P).tolist()
+    [2.0, 0.5, 1.0]
+    >>> bool(np.array_equal(vech_to_symmetric(symmetric_to_vech(P), 2), P))  # round trip
+    True
+    """
     P = np.asarray(P, dtype=float)
     return P[np.triu_indices(P.shape[0])]
 
 
 def vech_to_symmetric(w, n: int) -> np.ndarray:
-    """Rebuild the symmetric ``(n, n)`` matrix whose upper triangle is ``w``."""
+    """Rebuild the symmetric ``(n, n)`` matrix whose upper triangle is ``w``.
+
+    Parameters
+    ----------
+    w : array_like, shape (n (n + 1) / 2,)
+        Upper-triangle entries in the order of :func:`basis_pairs`.
+    n : int
+        Number of states.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        The symmetric matrix; also used to place the interval radii into ``D``.
+
+    Raises
+    ------
+    ShapeError
+        If ``w`` does not have ``n (n + 1) / 2`` entries.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> M = vech_to_symmetric([1.0, 2.0, 3.0], 2)
+    >>> M.tolist()
+    [[1.0, 2.0], [2.0, 3.0]]
+    >>> bool(np.array_equal(M, M.T))
+    True
+    """
     w = np.asarray(w, dtype=float)
     if w.shape != (n * (n + 1) // 2,):
         raise ShapeError(f"w must have shape ({n * (n + 1) // 2},), got {w.shape}")
@@ -132,6 +216,15 @@ class ValueFunctionEstimate:
         Basis pairs ``(i, j)`` that dominate the weakest singular direction.
     residuals : ndarray, shape (N,)
         Least-squares residuals ``Y - X w``.
+    lack_of_fit_pvalue : float
+        p-value of the held-out lack-of-fit test (``nan`` without held-out intervals): small
+        values mean the held-out intervals do not satisfy the fitted Bellman equation, e.g.
+        because the data break the model's assumptions (saturation, nonlinearity, offset).
+    n_holdout : int
+        Number of held-out intervals.
+    variance_pvalue : float
+        p-value of the residual variance against a known noise level (``nan`` when none was
+        given); small values mean the residuals are larger than the noise explains.
     """
 
     P_hat: np.ndarray
@@ -150,6 +243,9 @@ class ValueFunctionEstimate:
     singular_values: np.ndarray = field(repr=False)
     weak_directions: list = field(default_factory=list)
     residuals: np.ndarray = field(default=None, repr=False)
+    lack_of_fit_pvalue: float = float("nan")
+    n_holdout: int = 0
+    variance_pvalue: float = float("nan")
 
     @property
     def interval(self) -> IntervalMatrix:
@@ -190,6 +286,8 @@ def fit_value_function(
     quantile: str = "normal",
     rank_tol: float | None = None,
     max_condition: float | None = None,
+    holdout: float = 0.0,
+    noise_variance: float | None = None,
 ) -> ValueFunctionEstimate:
     r"""Estimate the value kernel ``P`` of the current gain from IRL data, with intervals.
 
@@ -212,6 +310,16 @@ def fit_value_function(
         Relative singular-value threshold for the rank; default ``max(N, p) * eps``.
     max_condition : float, optional
         If given, a condition number above it is treated as insufficient excitation.
+    holdout : float, optional
+        Fraction of the intervals (the last ones) held out of the fit for a lack-of-fit test:
+        their standardised prediction residuals ``e / sqrt(sigma2 (1 + x^T (X^T X)^{-1} x))``
+        are compared with the t distribution (``lack_of_fit_pvalue``). Default 0: no test.
+    noise_variance : float, optional
+        Known variance of the noise on each row's cost. The residual variance must agree
+        with it: ``variance_pvalue`` is the upper-tail probability of
+        ``(N - p) sigma2 / noise_variance`` under chi-square with ``N - p`` degrees of
+        freedom. A misspecified model (saturated on-policy data, a nonlinear plant) inflates
+        ``sigma2`` however consistent it looks within the sample.
 
     Returns
     -------
@@ -263,18 +371,84 @@ def fit_value_function(
     True
     """
     x_start, x_end, cost = _check_inputs(x_start, x_end, cost)
+    n = x_start.shape[1]
+    X = quadratic_basis(x_start) - quadratic_basis(x_end)
+    return regress_value_kernel(X, cost, n, confidence=confidence, joint=joint,
+                                quantile=quantile, rank_tol=rank_tol,
+                                max_condition=max_condition, holdout=holdout,
+                                noise_variance=noise_variance)
+
+
+def regress_value_kernel(
+    X,
+    Y,
+    n: int,
+    *,
+    confidence: float = 0.95,
+    joint: bool = False,
+    quantile: str = "normal",
+    rank_tol: float | None = None,
+    max_condition: float | None = None,
+    holdout: float = 0.0,
+    noise_variance: float | None = None,
+) -> ValueFunctionEstimate:
+    """Least squares ``X w ≈ Y`` for the weighted-vech coefficients of a value kernel.
+
+    The engine behind :func:`fit_value_function` and
+    :func:`robustlmi.offpolicy.fit_value_function_offpolicy`: column equilibration, rank and
+    conditioning checks, QR solve, per-coefficient or joint intervals, and the optional
+    held-out lack-of-fit test. Parameters are those of :func:`fit_value_function`; ``X`` has
+    ``n (n + 1) / 2`` columns in the order of :func:`basis_pairs`.
+
+    Parameters
+    ----------
+    X : array_like, shape (N, n (n + 1) / 2)
+        Regressor, one row per interval (for on-policy IRL,
+        ``quadratic_basis(x_start) - quadratic_basis(x_end)``).
+    Y : array_like, shape (N,)
+        Right-hand side (for on-policy IRL, the cost integrals).
+    n : int
+        Number of states.
+    confidence, joint, quantile, rank_tol, max_condition, holdout : optional
+        As in :func:`fit_value_function`.
+
+    Returns
+    -------
+    ValueFunctionEstimate
+
+    Raises
+    ------
+    InsufficientDataError, InsufficientExcitationError, InvalidInputError
+        As :func:`fit_value_function`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P = np.array([[2.0, 0.3], [0.3, 1.0]])
+    >>> x0 = np.random.default_rng(0).standard_normal((10, 2)); x1 = 0.5 * x0
+    >>> X = quadratic_basis(x0) - quadratic_basis(x1)
+    >>> est = regress_value_kernel(X, X @ symmetric_to_vech(P), 2)
+    >>> bool(np.allclose(est.P_hat, P))
+    True
+    """
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
     if not 0.0 < float(confidence) < 1.0:
         raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
     if quantile not in ("normal", "t"):
         raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
-    N, n = x_start.shape
+    if not 0.0 <= float(holdout) < 0.5:
+        raise InvalidInputError(f"holdout must lie in [0, 0.5), got {holdout}")
     p = n * (n + 1) // 2
+    n_holdout = int(round(float(holdout) * X.shape[0]))
+    X_out, Y_out = X[X.shape[0] - n_holdout :], Y[Y.shape[0] - n_holdout :]
+    X, Y = X[: X.shape[0] - n_holdout], Y[: Y.shape[0] - n_holdout]
+    N = X.shape[0]
     if N <= p:
         raise InsufficientDataError(
             f"need more than n(n+1)/2 = {p} intervals for n = {n} states, got N = {N}"
+            + (f" after holding out {n_holdout}" if n_holdout else "")
         )
-    X = quadratic_basis(x_start) - quadratic_basis(x_end)
-    Y = cost
     pairs = basis_pairs(n)
 
     # Equilibrate the columns so that rank and conditioning do not depend on state units.
@@ -328,6 +502,20 @@ def fit_value_function(
     w_radius = q * np.sqrt(tau * sigma2)
     P_hat = vech_to_symmetric(w, n)
     D = vech_to_symmetric(w_radius, n)
+    pvalue = float("nan")
+    if n_holdout:
+        # standardised prediction residuals of the held-out rows ~ t(dof) under the model;
+        # their sum of squares / n_holdout ~ F(n_holdout, dof) (approximately, independent)
+        leverage = np.sum((X_out / safe_norm @ r_inverse) ** 2, axis=1)
+        scaled = (Y_out - X_out @ w) / np.sqrt(sigma2 * (1.0 + leverage)) if sigma2 > 0 else (
+            np.where(np.isclose(Y_out, X_out @ w), 0.0, np.inf))
+        statistic = float(np.mean(scaled**2))
+        pvalue = float(stats.f.sf(statistic, n_holdout, dof)) if np.isfinite(statistic) else 0.0
+    variance_pvalue = float("nan")
+    if noise_variance is not None:
+        if not noise_variance > 0:
+            raise InvalidInputError(f"noise_variance must be > 0, got {noise_variance}")
+        variance_pvalue = float(stats.chi2.sf(dof * sigma2 / float(noise_variance), dof))
     return ValueFunctionEstimate(
         P_hat=P_hat,
         D=D,
@@ -345,4 +533,7 @@ def fit_value_function(
         singular_values=singular_values,
         weak_directions=weak_directions,
         residuals=residuals,
+        lack_of_fit_pvalue=pvalue,
+        n_holdout=n_holdout,
+        variance_pvalue=variance_pvalue,
     )

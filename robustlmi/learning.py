@@ -34,12 +34,22 @@ from ._validation import as_matrix, as_symmetric
 from .critic import fit_value_function
 from .exceptions import InvalidInputError, RobustLMIError
 from .intervals import sign_pattern
+from .offpolicy import fit_value_function_offpolicy
 from .simulate import IRLData
 from .update import default_gain_bound, optimal_policy_update, robust_policy_update
 
-__all__ = ["Environment", "IterationRecord", "LearningHistory", "learn", "METHODS"]
+__all__ = [
+    "Environment",
+    "IterationRecord",
+    "LearningHistory",
+    "learn",
+    "METHODS",
+    "CRITICS",
+    "plot_diagnostics",
+]
 
 METHODS = ("robust", "optimal", "fixed")
+CRITICS = ("on-policy", "off-policy")
 
 
 @runtime_checkable
@@ -50,6 +60,34 @@ class Environment(Protocol):
     current time; ``run(K, n_intervals, T, Q, R)`` applies ``u = -K x`` and returns
     :class:`~robustlmi.simulate.IRLData`. An optional attribute ``true_A`` (``None`` when
     unknown) enables the model-based checks in the history.
+
+    Attributes
+    ----------
+    B : ndarray, shape (n, m)
+        The input matrix known to the learner.
+    true_A : ndarray or None, optional
+        The true state matrix, for evaluation only; ``None`` or absent when unknown.
+
+    Methods
+    -------
+    state()
+        The current measured state, shape ``(n,)``.
+    time()
+        The current time.
+    run(K, n_intervals, T, Q, R)
+        Apply ``u = -K x`` for ``n_intervals`` intervals of length ``T`` and return their
+        :class:`~robustlmi.simulate.IRLData`.
+    reset(x0), optional
+        Restart from ``x0``; needed for episodic learning (``restart=`` of :func:`learn`).
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> from robustlmi.simulate import PlantEnvironment
+    >>> env = PlantEnvironment(control.ss([[0.0, 1.0], [1.0, -1.0]], [[0.0], [1.0]],
+    ...                                   np.eye(2), 0), [1.0, 0.0])
+    >>> isinstance(env, Environment)
+    True
     """
 
     B: np.ndarray
@@ -102,6 +140,16 @@ class IterationRecord:
     certificate_residual : float or None
         ``λ_max(P(A - B K_next) + (A - B K_next)^T P + alpha P)`` for the true ``P`` of ``K``
         (``<= 0`` means the certificate holds on the true plant).
+    critic : str
+        ``"on-policy"`` or ``"off-policy"``.
+    saturated_share : float
+        Share of the window's intervals in which the input saturated.
+    weak_directions : list of tuple
+        State pairs ``(i, j)`` of the least excited direction of the critic's regressor.
+    lack_of_fit_pvalue : float
+        p-value of the critic's held-out test (``nan`` without ``holdout``).
+    variance_pvalue : float
+        p-value of the residual variance against ``noise_variance`` (``nan`` without it).
     """
 
     iteration: int
@@ -127,6 +175,11 @@ class IterationRecord:
     true_stable: bool | None = None
     box_covered: bool | None = None
     certificate_residual: float | None = None
+    critic: str = "on-policy"
+    saturated_share: float = 0.0
+    weak_directions: list = field(default_factory=list)
+    lack_of_fit_pvalue: float = float("nan")
+    variance_pvalue: float = float("nan")
 
 
 @dataclass
@@ -230,6 +283,16 @@ def learn(
     progress: bool = False,
     callback=None,
     resume: LearningHistory | None = None,
+    critic: str = "on-policy",
+    saturation=None,
+    gain_constraints=None,
+    holdout: float = 0.0,
+    noise_variance: float | None = None,
+    min_fit_pvalue: float = 0.0,
+    max_condition: float | None = None,
+    max_saturated_share: float = 1.0,
+    accumulate: bool = False,
+    max_buffer: int | None = None,
 ) -> LearningHistory:
     r"""Run robust RL, optimal RL or a fixed policy on an environment.
 
@@ -272,6 +335,31 @@ def learn(
         A history returned earlier (for example after an interruption): learning continues
         from its last gain, ``n_iterations`` more iterations are appended to it, and it is
         returned. ``K0`` must then equal ``resume.K0``.
+    critic : {"on-policy", "off-policy"}, optional
+        ``"on-policy"`` (default, the paper's critic, on the intervals whose input was exactly
+        ``-K x``) or ``"off-policy"`` (:func:`robustlmi.offpolicy.fit_value_function_offpolicy`,
+        valid for any applied input: saturated, probed; needs the recorded integrals).
+    saturation, gain_constraints : optional
+        Passed to :func:`robustlmi.robust_policy_update`: the sector certificate for input
+        limits, and linear constraints on the gain.
+    holdout : float, optional
+        Fraction of each window held out for the critic's lack-of-fit test.
+    noise_variance : float, optional
+        Known noise variance of each interval's cost, for the critic's residual-variance test.
+    min_fit_pvalue : float, optional
+        Refuse the update (``status="lack_of_fit"``) when the held-out test's or the
+        residual-variance test's p-value is below this; default 0 (no check).
+    max_condition : float, optional
+        Refuse (``"critic_refused"``) when the regressor's condition number exceeds this.
+    max_saturated_share : float, optional
+        On-policy critic: refuse (``"saturation_share"``) when a larger share of the window's
+        intervals saturated; default 1 (only drop them).
+    accumulate : bool, optional
+        Data buffer: keep the intervals collected under the same gain across windows, and
+        call the critic on all of them, until the gain changes. Default False.
+    max_buffer : int, optional
+        Largest number of buffered intervals (oldest dropped first); default
+        ``10 * n_intervals``.
 
     Returns
     -------
@@ -291,11 +379,31 @@ def learn(
     References
     ----------
     Ngo & Godtliebsen, Section 2.4, "Robust reinforcement learning algorithm".
+
+    Examples
+    --------
+    Three iterations of robust RL on a plant that is unstable in open loop, with episodes
+    from four initial states and slightly noisy measurements:
+
+    >>> import control, numpy as np
+    >>> from robustlmi.simulate import PlantEnvironment
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0],
+    ...                        measurement_noise=0.001, rng=0)
+    >>> starts = np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0], [2.0, 2.0]])
+    >>> history = learn(env, [[3.0, 2.0]], np.eye(2), np.eye(1), n_iterations=3,
+    ...                 n_intervals=5, T=0.2, restart=lambda iteration: starts)
+    >>> len(history.records), history.n_accepted
+    (3, 3)
+    >>> all(r.status == "certified" and r.true_stable for r in history.records)
+    True
     """
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
     if mode not in ("general", "frequent"):
         raise InvalidInputError(f"mode must be 'general' or 'frequent', got {mode!r}")
+    if critic not in CRITICS:
+        raise InvalidInputError(f"critic must be one of {CRITICS}, got {critic!r}")
     B = as_matrix("env.B", env.B)
     n, m = B.shape
     K = as_matrix("K0", K0, (m, n))
@@ -320,6 +428,8 @@ def learn(
     # Frequent-mode bookkeeping: the orthant of the gain in force and its fallback gain.
     orthant: np.ndarray | None = None
     fallback: np.ndarray | None = None
+    buffer: list[IRLData] = []  # intervals under the current gain, when accumulating
+    buffer_gain: np.ndarray | None = None
     try:
         for iteration in _progress(range(first, first + int(n_iterations)), progress,
                                    int(n_iterations)):
@@ -333,14 +443,25 @@ def learn(
             K_applied, data, orthant_exit = collected
             if orthant_exit:
                 K, orthant, fallback = K_applied, None, None
-            record = _iterate(
-                iteration, env, B, K, Q, R, data, true_A,
-                method=method, mode=mode, confidence=confidence, joint=joint,
-                quantile=quantile, gain_bound=gain_bound, solver=solver,
-                alpha_bound=alpha_bound, drop_saturated=drop_saturated,
-                orthant_exit=orthant_exit,
-            )
+            if accumulate and buffer and np.array_equal(buffer_gain, K) and not orthant_exit:
+                window = IRLData.concatenate([*buffer, data])
+                cap = max_buffer if max_buffer is not None else 10 * int(n_intervals)
+                if len(window) > cap:
+                    window = window.select(np.arange(len(window)) >= len(window) - cap)
+            else:
+                window = data
+            options = dict(method=method, mode=mode, confidence=confidence, joint=joint,
+                           quantile=quantile, gain_bound=gain_bound, solver=solver,
+                           alpha_bound=alpha_bound, drop_saturated=drop_saturated,
+                           critic=critic, saturation=saturation,
+                           gain_constraints=gain_constraints, holdout=holdout,
+                           noise_variance=noise_variance, min_fit_pvalue=min_fit_pvalue,
+                           max_condition=max_condition,
+                           max_saturated_share=max_saturated_share)
+            record = _iterate(iteration, env, B, K, Q, R, window, true_A,
+                              orthant_exit=orthant_exit, **options)
             history.records.append(record)
+            buffer, buffer_gain = ([window], K.copy()) if not record.accepted else ([], None)
             if gain_bound is None and record.P_hat is not None and method == "robust":
                 # Fix the default bound once, from K0 and the first estimate, so that it does
                 # not compound (a per-call default could double the gain at every update).
@@ -416,48 +537,87 @@ def _collect_episodes(env, K, n_intervals, T, Q, R, starts, orthant, fallback):
 
 
 def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confidence, joint,
-             quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit):
+             quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit, critic,
+             saturation, gain_constraints, holdout, noise_variance, min_fit_pvalue,
+             max_condition, max_saturated_share):
     now = float(env.time())
-    base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit)
-    usable = data
-    dropped = 0
-    if drop_saturated and np.any(data.saturated):
-        dropped = int(np.sum(data.saturated))
-        usable = data.select(~data.saturated)
+    base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit,
+                critic=critic)
     true_P = None
     if true_A is not None and analysis.is_stabilizing(true_A, B, K):
         true_P = analysis.value_kernel(true_A, B, K, Q, R)
+    refused = dict(K_next=K.copy(), accepted=False,
+                   **_true_fields(true_A, B, K, None, None, float("nan"), None))
+    usable, dropped = data, 0
+    saturated_share = float(np.mean(data.saturated)) if len(data) else 0.0
+    base["saturated_share"] = saturated_share
+    if critic == "on-policy":
+        off = ~data.on_policy
+        if drop_saturated and np.any(off):
+            dropped = int(np.sum(off))
+            usable = data.select(~off)
+        if saturated_share > max_saturated_share:
+            return IterationRecord(
+                **base, **refused, status="saturation_share", mode=method,
+                n_samples=len(usable), n_dropped_saturated=dropped,
+                message=f"{saturated_share:.0%} of the intervals saturated (limit "
+                        f"{max_saturated_share:.0%}): the on-policy Bellman data describe "
+                        "another closed loop. Use critic='off-policy'.")
+    elif not data.has_integrals:
+        raise InvalidInputError("critic='off-policy' needs an environment that records "
+                                "xx_integral and xu_integral")
+    statistics = dict(confidence=confidence, joint=joint, quantile=quantile,
+                      max_condition=max_condition, holdout=holdout,
+                      noise_variance=noise_variance)
     try:
-        estimate = fit_value_function(usable.x_start, usable.x_end, usable.cost,
-                                      confidence=confidence, joint=joint, quantile=quantile)
+        if critic == "on-policy":
+            estimate = fit_value_function(usable.x_start, usable.x_end, usable.cost,
+                                          **statistics)
+        else:
+            estimate = fit_value_function_offpolicy(
+                usable.x_start, usable.x_end, usable.xx_integral, usable.xu_integral, K, Q, R,
+                B, **statistics)
     except RobustLMIError as exc:
-        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="critic_refused",
-                               message=str(exc), n_samples=len(usable),
-                               n_dropped_saturated=dropped, mode=method,
-                               rank=getattr(exc, "rank", -1),
-                               **_true_fields(true_A, B, K, None, None, float("nan"), None))
+        return IterationRecord(**base, **refused, status="critic_refused", message=str(exc),
+                               n_samples=len(usable), n_dropped_saturated=dropped,
+                               mode=method, rank=getattr(exc, "rank", -1),
+                               weak_directions=list(getattr(exc, "weak_directions", [])))
     fit = dict(P_hat=estimate.P_hat, D=estimate.D, beta=estimate.beta, margin=estimate.margin,
                rank=estimate.rank, condition_number=estimate.condition_number,
-               n_samples=estimate.n_samples, n_dropped_saturated=dropped)
+               n_samples=estimate.n_samples, n_dropped_saturated=dropped,
+               weak_directions=estimate.weak_directions,
+               lack_of_fit_pvalue=estimate.lack_of_fit_pvalue,
+               variance_pvalue=estimate.variance_pvalue)
     covered = None if true_P is None else estimate.covers(true_P)
+    kept = _true_fields(true_A, B, K, true_P, covered, float("nan"), K)
     if method == "fixed":
         return IterationRecord(**base, K_next=K.copy(), accepted=False, status="fixed",
-                               message="fixed policy: no update", mode="fixed", **fit,
-                               **_true_fields(true_A, B, K, true_P, covered, float("nan"), K))
+                               message="fixed policy: no update", mode="fixed", **fit, **kept)
     if method == "optimal":
         result = optimal_policy_update(B, estimate.P_hat, R)
         return IterationRecord(**base, K_next=result.K, accepted=True, status=result.status,
                                message=result.message, mode="optimal", **fit,
                                **_true_fields(true_A, B, K, true_P, covered, float("nan"),
                                               result.K))
+    pvalues = {"held-out": estimate.lack_of_fit_pvalue,
+               "residual variance": estimate.variance_pvalue}
+    failed = {name: p for name, p in pvalues.items() if np.isfinite(p) and p < min_fit_pvalue}
+    if failed:
+        detail = ", ".join(f"{name} p = {p:.3g}" for name, p in failed.items())
+        return IterationRecord(
+            **base, K_next=K.copy(), accepted=False, status="lack_of_fit", mode=mode, **fit,
+            **kept,
+            message=f"the data do not fit the Bellman equation ({detail} < {min_fit_pvalue:g}):"
+                    " they break the model's assumptions (saturation, nonlinearity, offset), "
+                    "so nothing is certified.")
     try:
         result = robust_policy_update(B, K, estimate.P_hat, estimate.D, Q, R, mode=mode,
                                       gain_bound=gain_bound, x=env.state(), solver=solver,
-                                      alpha_bound=alpha_bound)
+                                      alpha_bound=alpha_bound, saturation=saturation,
+                                      gain_constraints=gain_constraints)
     except RobustLMIError as exc:  # e.g. P_hat not positive definite
         return IterationRecord(**base, K_next=K.copy(), accepted=False, status="actor_refused",
-                               message=str(exc), mode=mode, **fit,
-                               **_true_fields(true_A, B, K, true_P, covered, float("nan"), K))
+                               message=str(exc), mode=mode, **fit, **kept)
     return IterationRecord(
         **base, K_next=result.K, accepted=result.success, status=result.status,
         message=result.message, decay_rate=result.decay_rate, mode=mode,
@@ -476,3 +636,68 @@ def _true_fields(true_A, B, K, true_P, covered, alpha, K_next):
         residual = analysis.certificate_residual(true_A, B, K_next, true_P, alpha)
     return dict(true_eigenvalues=eigenvalues, true_stable=bool(np.max(eigenvalues.real) < 0),
                 box_covered=covered, certificate_residual=residual)
+
+
+def plot_diagnostics(history: LearningHistory, path=None, *, title: str | None = None):
+    """Plot why updates were accepted or refused: excitation and the box margin over time.
+
+    Parameters
+    ----------
+    history : LearningHistory
+    path : str or Path, optional
+        Where to save a PNG; the figure is returned either way.
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Top: the regressor's condition number (log scale; missing where the critic refused).
+        Bottom: the margin ``λ_min(P_hat) - beta`` (symmetric log scale; an update needs it
+        positive), with accepted updates marked.
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed (``pip install robustlmi[plot]``).
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> from robustlmi.simulate import PlantEnvironment
+    >>> env = PlantEnvironment(control.ss([[0.0, 1.0], [1.0, -1.0]], [[0.0], [1.0]],
+    ...                                   np.eye(2), 0), [3.0, 0.0], measurement_noise=0.001,
+    ...                        rng=0)
+    >>> starts = np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0], [2.0, 2.0]])
+    >>> history = learn(env, [[3.0, 2.0]], np.eye(2), np.eye(1), n_iterations=2,
+    ...                 n_intervals=5, T=0.2, restart=lambda iteration: starts)
+    >>> figure = plot_diagnostics(history)
+    >>> len(figure.axes)  # condition number on top, margin below
+    2
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    times = np.array([r.time for r in history.records], dtype=float)
+    condition = np.array([r.condition_number for r in history.records], dtype=float)
+    margin = np.array([r.margin for r in history.records], dtype=float)
+    accepted = np.array([r.accepted for r in history.records], dtype=bool)
+    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    top.semilogy(times, condition, "o-", ms=3)
+    top.set_ylabel("condition number")
+    top.grid(True, alpha=0.3)
+    bottom.plot(times, margin, "o-", ms=3, label="λ_min(P_hat) − β")
+    bottom.plot(times[accepted], margin[accepted], "g^", ms=8, label="accepted update")
+    bottom.axhline(0.0, color="k", lw=0.8)
+    bottom.set_yscale("symlog", linthresh=1e-3)
+    bottom.set_ylabel("margin")
+    bottom.set_xlabel("time")
+    bottom.legend(loc="best")
+    bottom.grid(True, alpha=0.3)
+    figure.suptitle(title or f"{history.method} RL: excitation and certificate margin")
+    figure.tight_layout()
+    if path is not None:
+        figure.savefig(path, dpi=110)
+    return figure

@@ -24,7 +24,7 @@ Noise model (documented choice, not the paper's, which does not specify one):
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy import integrate, linalg
@@ -56,6 +56,16 @@ class IRLData:
         The sign pattern of the true state changed within the interval.
     u_applied : ndarray, shape (N, m), optional
         Mean applied input over each interval, where recorded.
+    xx_integral : ndarray, shape (N, n, n), optional
+        ``∫ x x^T dt`` over each interval (true state), for the off-policy critic.
+    xu_integral : ndarray, shape (N, n, m), optional
+        ``∫ x u^T dt`` with the applied input.
+    uu_integral : ndarray, shape (N, m, m), optional
+        ``∫ u u^T dt``.
+    x_integral : ndarray, shape (N, n), optional
+        ``∫ x dt``, with which the data can be shifted to another operating point.
+    probed : ndarray of bool, shape (N,), optional
+        A probing signal was added to ``-K x`` in the interval.
     """
 
     x_start: np.ndarray
@@ -66,35 +76,76 @@ class IRLData:
     saturated: np.ndarray
     sign_changed: np.ndarray
     u_applied: np.ndarray | None = None
+    xx_integral: np.ndarray | None = None
+    xu_integral: np.ndarray | None = None
+    uu_integral: np.ndarray | None = None
+    x_integral: np.ndarray | None = None
+    probed: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.cost.shape[0])
 
+    @property
+    def on_policy(self) -> np.ndarray:
+        """Rows in which the applied input was exactly ``-K x`` (no saturation, no probing)."""
+        probed = np.zeros(len(self), dtype=bool) if self.probed is None else self.probed
+        return ~(self.saturated | probed)
+
+    @property
+    def has_integrals(self) -> bool:
+        """Whether the integrals needed by the off-policy critic were recorded."""
+        return self.xx_integral is not None and self.xu_integral is not None
+
     def select(self, mask) -> IRLData:
         """The rows where ``mask`` is True."""
         mask = np.asarray(mask, dtype=bool)
-        return IRLData(
-            self.x_start[mask], self.x_end[mask], self.cost[mask], self.t_start[mask], self.T,
-            self.saturated[mask], self.sign_changed[mask],
-            None if self.u_applied is None else self.u_applied[mask],
-        )
+        values = {}
+        for item in fields(self):
+            value = getattr(self, item.name)
+            values[item.name] = value if item.name == "T" or value is None else value[mask]
+        return IRLData(**values)
 
     @staticmethod
     def concatenate(parts: list[IRLData]) -> IRLData:
         """Stack several batches with the same ``T``."""
         if not parts:
             raise InvalidInputError("parts must hold at least one IRLData")
-        u_parts = [p.u_applied for p in parts]
-        return IRLData(
-            np.vstack([p.x_start for p in parts]),
-            np.vstack([p.x_end for p in parts]),
-            np.concatenate([p.cost for p in parts]),
-            np.concatenate([p.t_start for p in parts]),
-            parts[0].T,
-            np.concatenate([p.saturated for p in parts]),
-            np.concatenate([p.sign_changed for p in parts]),
-            None if any(u is None for u in u_parts) else np.vstack(u_parts),
-        )
+        values = {"T": parts[0].T}
+        for item in fields(IRLData):
+            if item.name == "T":
+                continue
+            pieces = [getattr(p, item.name) for p in parts]
+            values[item.name] = (None if any(v is None for v in pieces)
+                                 else np.concatenate(pieces, axis=0))
+        return IRLData(**values)
+
+    def shifted(self, offset) -> IRLData:
+        """The same data in the deviation ``x - offset`` from an operating point.
+
+        Needs ``x_integral`` (and shifts ``xx_integral``/``xu_integral`` exactly):
+        ``∫(x - c)(x - c)^T = XX - c ∫x^T - ∫x c^T + T c c^T`` and
+        ``∫(x - c) u^T = XU - c ∫u^T``. The cost is left as recorded; recompute it from the
+        integrals with the weights of the shifted problem where needed.
+        """
+        c = as_float_array("offset", offset, ndim=1)
+        if c.shape != (self.x_start.shape[1],):
+            raise ShapeError(f"offset must have shape ({self.x_start.shape[1]},)")
+        values = {item.name: getattr(self, item.name) for item in fields(self)}
+        values["x_start"] = self.x_start - c
+        values["x_end"] = self.x_end - c
+        if self.x_integral is not None:
+            xi = self.x_integral
+            if self.xx_integral is not None:
+                values["xx_integral"] = (self.xx_integral - c[None, :, None] * xi[:, None, :]
+                                         - xi[:, :, None] * c[None, None, :]
+                                         + self.T * np.outer(c, c)[None])
+            if self.xu_integral is not None and self.u_applied is not None:
+                u_int = self.u_applied * self.T
+                values["xu_integral"] = self.xu_integral - c[None, :, None] * u_int[:, None, :]
+            values["x_integral"] = xi - self.T * c
+        elif self.xx_integral is not None:
+            raise InvalidInputError("shifting the integrals needs x_integral")
+        return IRLData(**values)
 
 
 def _noise_vector(name: str, value, n: int) -> np.ndarray:
@@ -132,6 +183,9 @@ class PlantEnvironment:
         Sub-steps per interval for noise and sign checks (default 10).
     rtol, atol : float, optional
         ``solve_ivp`` tolerances.
+    probing : callable, optional
+        A probing signal ``p(t)`` added to the policy, ``u = sat(-K x + p(t))`` (see
+        :mod:`robustlmi.probing`). Probed data need the off-policy critic.
 
     Attributes
     ----------
@@ -155,6 +209,7 @@ class PlantEnvironment:
         substeps: int = 10,
         rtol: float = 1e-9,
         atol: float = 1e-12,
+        probing=None,
     ) -> None:
         import control
 
@@ -187,8 +242,10 @@ class PlantEnvironment:
         self.cost_noise = as_positive_scalar("cost_noise", cost_noise, allow_zero=True)
         if input_bounds is not None:
             lower, upper = input_bounds
-            lower = np.broadcast_to(as_float_array("input_bounds[0]", lower), (m,)).copy()
-            upper = np.broadcast_to(as_float_array("input_bounds[1]", upper), (m,)).copy()
+            lower = np.broadcast_to(np.asarray(lower, dtype=float), (m,)).copy()
+            upper = np.broadcast_to(np.asarray(upper, dtype=float), (m,)).copy()
+            if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+                raise InvalidInputError("input_bounds must not be NaN (use ±inf where unlimited)")
             if np.any(lower > upper):
                 raise InvalidInputError("input_bounds: lower must be <= upper")
             input_bounds = (lower, upper)
@@ -198,6 +255,9 @@ class PlantEnvironment:
             raise InvalidInputError(f"substeps must be >= 1, got {substeps}")
         self.substeps = int(substeps)
         self.rtol, self.atol = float(rtol), float(atol)
+        if probing is not None and not callable(probing):
+            raise InputTypeError("probing must be a callable p(t) -> (m,) array, or None")
+        self.probing = probing
         self._measured = self._measure(self._x)
 
     # ------------------------------------------------------------------ protocol
@@ -222,7 +282,7 @@ class PlantEnvironment:
         self._measured = self._measure(self._x)
 
     def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
-        """Apply ``u = -K x`` for ``n_intervals`` intervals of length ``T`` and record them.
+        """Apply ``u = -K x`` (plus probing) for ``n_intervals`` intervals and record them.
 
         Parameters
         ----------
@@ -235,6 +295,7 @@ class PlantEnvironment:
         Returns
         -------
         IRLData
+            With the integrals ``∫xx^T``, ``∫xu^T``, ``∫uu^T`` and ``∫x`` of every interval.
         """
         n, m = self.B.shape
         K = as_matrix("K", K, (m, n))
@@ -246,29 +307,36 @@ class PlantEnvironment:
         exact = (
             self.true_A is not None
             and self.input_bounds is None
+            and self.probing is None
             and not np.any(self.process_noise > 0)
         )
-        step = self._exact_step(K, Q, R, T) if exact else self._ode_step
-        starts, ends, costs, times, saturated, changed, inputs = [], [], [], [], [], [], []
+        step = self._exact_step(K, T) if exact else self._ode_step
+        rows = []
         for _ in range(int(n_intervals)):
             x_true_start, measured_start = self._x, self._measured
-            x_end, cost, sat, sign_change, u_mean = step(K, Q, R, T)
+            x_end, integrals, sat, sign_change = step(K, T)
             self._x = x_end
             self._measured = self._measure(x_end)
-            starts.append(measured_start)
-            ends.append(self._measured)
-            costs.append(cost)
-            times.append(self._t)
-            saturated.append(sat)
-            changed.append(sign_change or np.any(sign_pattern(x_true_start) != sign_pattern(x_end)))
-            inputs.append(u_mean)
+            changed = sign_change or bool(np.any(sign_pattern(x_true_start)
+                                                 != sign_pattern(x_end)))
+            rows.append((measured_start, self._measured, self._t, sat, changed, integrals))
             self._t += T
-        cost_array = np.array(costs)
+        XX = np.array([r[5]["xx"] for r in rows])
+        XU = np.array([r[5]["xu"] for r in rows])
+        UU = np.array([r[5]["uu"] for r in rows])
+        # cost = ∫ x^T Q x + u^T R u = tr(Q XX) + tr(R UU)
+        cost = np.einsum("ij,kji->k", Q, XX) + np.einsum("ij,kji->k", R, UU)
         if self.cost_noise > 0:
-            cost_array = cost_array + self.cost_noise * self.rng.standard_normal(cost_array.shape)
+            cost = cost + self.cost_noise * self.rng.standard_normal(cost.shape)
         return IRLData(
-            np.array(starts), np.array(ends), cost_array, np.array(times), T,
-            np.array(saturated, dtype=bool), np.array(changed, dtype=bool), np.array(inputs),
+            x_start=np.array([r[0] for r in rows]), x_end=np.array([r[1] for r in rows]),
+            cost=cost, t_start=np.array([r[2] for r in rows]), T=T,
+            saturated=np.array([r[3] for r in rows], dtype=bool),
+            sign_changed=np.array([r[4] for r in rows], dtype=bool),
+            u_applied=np.array([r[5]["u"] for r in rows]) / T,
+            xx_integral=XX, xu_integral=XU, uu_integral=UU,
+            x_integral=np.array([r[5]["x"] for r in rows]),
+            probed=np.full(len(rows), self.probing is not None),
         )
 
     # ------------------------------------------------------------------ internals
@@ -277,63 +345,75 @@ class PlantEnvironment:
             return x + self.measurement_noise * self.rng.standard_normal(x.shape)
         return x.copy()
 
-    def _exact_step(self, K, Q, R, T):
-        """Exact propagation of the linear closed loop (Van Loan's block exponential)."""
+    def _exact_step(self, K, T):
+        """Exact propagation of the linear closed loop by block exponentials (Van Loan)."""
         closed = self.true_A - self.B @ K
         n = closed.shape[0]
-        weight = Q + K.T @ R @ K
+        transition = linalg.expm(closed * T)
         block = np.zeros((2 * n, 2 * n))
-        block[:n, :n] = -closed.T
-        block[:n, n:] = weight
-        block[n:, n:] = closed
-        expo = linalg.expm(block * T)
-        transition = expo[n:, n:]
-        gramian = transition.T @ expo[:n, n:]  # ∫_0^T e^{A_cl^T s} W e^{A_cl s} ds
-        gramian = 0.5 * (gramian + gramian.T)
+        block[:n, :n] = closed
+        block[:n, n:] = np.eye(n)
+        mean_operator = linalg.expm(block * T)[:n, n:]  # ∫_0^T e^{A_cl s} ds
         sub_transition = linalg.expm(closed * (T / self.substeps))
-        # ∫ x dt over the interval, for the mean applied input: A_cl^{-1}(Φ - I) x when invertible
-        def step(K_, Q_, R_, T_):
+
+        def gramian(x):
+            # ∫_0^T e^{A_cl s} x x^T e^{A_cl^T s} ds, Van Loan with F = A_cl^T
+            vl = np.zeros((2 * n, 2 * n))
+            vl[:n, :n] = -closed
+            vl[:n, n:] = np.outer(x, x)
+            vl[n:, n:] = closed.T
+            expo = linalg.expm(vl * T)
+            G = expo[n:, n:].T @ expo[:n, n:]
+            return 0.5 * (G + G.T)
+
+        def step(K_, T_):
             x = self._x
-            cost = float(x @ gramian @ x)
+            XX = gramian(x)
             s0 = sign_pattern(x)
             z, changed = x, False
             for _ in range(self.substeps):
                 z = sub_transition @ z
                 changed = changed or bool(np.any(sign_pattern(z) != s0))
-            x_end = transition @ x
-            u_mean = -K @ (0.5 * (x + x_end))  # trapezoid estimate, for reporting only
-            return x_end, cost, False, changed, u_mean
+            x_int = mean_operator @ x
+            integrals = dict(xx=XX, xu=-XX @ K.T, uu=K @ XX @ K.T, x=x_int, u=-K @ x_int)
+            return transition @ x, integrals, False, changed
 
         return step
 
-    def _ode_step(self, K, Q, R, T):
+    def _ode_step(self, K, T):
         n, m = self.B.shape
         lower, upper = self.input_bounds if self.input_bounds is not None else (None, None)
-        rhs = self._rhs
+        rhs, probing = self._rhs, self.probing
 
-        def control_law(x):
-            u = -K @ x
-            return u if lower is None else np.clip(u, lower, upper)
+        def applied(tau, x):
+            v = -K @ x
+            if probing is not None:
+                v = v + probing(tau)
+            return v if lower is None else np.clip(v, lower, upper)
 
         x = self._x
         t = self._t
         dt = T / self.substeps
-        cost, saturated, changed = 0.0, False, False
+        saturated, changed = False, False
         s0 = sign_pattern(x)
-        u_integral = np.zeros(m)
+        sizes = (n, n * n, n * m, m * m, n, m)
+        offsets = np.cumsum((0,) + sizes)
+        totals = np.zeros(offsets[-1] - n)
         for _ in range(self.substeps):
             w = self.process_noise * self.rng.standard_normal(n)
 
             def augmented(tau, z, w=w):
                 state = z[:n]
-                u = control_law(state)
+                u = applied(tau, state)
                 dx = np.asarray(rhs(tau, state, u), dtype=float) + w
-                return np.concatenate([dx, [state @ Q @ state + u @ R @ u], u])
+                return np.concatenate([dx, np.outer(state, state).ravel(),
+                                       np.outer(state, u).ravel(), np.outer(u, u).ravel(),
+                                       state, u])
 
             grid = np.linspace(t, t + dt, 5)
             with np.errstate(over="ignore", invalid="ignore"):
                 sol = integrate.solve_ivp(
-                    augmented, (t, t + dt), np.concatenate([x, [0.0], np.zeros(m)]),
+                    augmented, (t, t + dt), np.concatenate([x, np.zeros(totals.size)]),
                     method="LSODA", rtol=self.rtol, atol=self.atol, t_eval=grid,
                 )
             if not sol.success or not np.all(np.isfinite(sol.y)):
@@ -344,15 +424,20 @@ class PlantEnvironment:
             states = sol.y[:n].T
             if lower is not None:
                 raw = -states @ K.T
+                if probing is not None:
+                    raw = raw + np.array([probing(tau) for tau in sol.t])
                 saturated = saturated or bool(np.any((raw < lower) | (raw > upper)))
             changed = changed or bool(np.any(np.where(states >= 0, 1.0, -1.0) != s0))
             x = sol.y[:n, -1]
-            cost += float(sol.y[n, -1])
-            u_integral += sol.y[n + 1 :, -1]
+            totals += sol.y[n:, -1]
             t += dt
         if not np.all(np.isfinite(x)):
             raise SimulationError(f"the simulated state became non-finite by t = {t:.4g}")
-        return x, cost, saturated, changed, u_integral / T
+        parts = np.split(totals, offsets[2:-1] - n)
+        XX = parts[0].reshape(n, n)
+        integrals = dict(xx=0.5 * (XX + XX.T), xu=parts[1].reshape(n, m),
+                         uu=parts[2].reshape(m, m), x=parts[3], u=parts[4])
+        return x, integrals, saturated, changed
 
 
 def collect_irl_data(
@@ -371,6 +456,7 @@ def collect_irl_data(
     input_bounds=None,
     rng=None,
     substeps: int = 10,
+    probing=None,
 ) -> IRLData:
     r"""Simulate ``u = -K x`` on a plant and return integral-RL samples.
 
@@ -390,7 +476,7 @@ def collect_irl_data(
         One initial state, or ``r`` of them: ``r * n_intervals`` rows are returned.
     B : array_like, optional
         Input matrix, required when ``plant`` is a callable.
-    process_noise, measurement_noise, cost_noise, input_bounds, substeps
+    process_noise, measurement_noise, cost_noise, input_bounds, substeps, probing
         See :class:`PlantEnvironment`.
     rng : numpy.random.Generator or int, optional
         Noise source (seeded for reproducibility).
@@ -430,6 +516,7 @@ def collect_irl_data(
     env = PlantEnvironment(
         plant, starts[0], B=B, process_noise=process_noise, measurement_noise=measurement_noise,
         cost_noise=cost_noise, input_bounds=input_bounds, rng=generator, substeps=substeps,
+        probing=probing,
     )
     parts = []
     for start in starts:

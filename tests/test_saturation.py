@@ -159,3 +159,49 @@ def test_bad_saturation_and_constraints(plant2):
         robust_policy_update(B, K, P, D, Q, R, gain_constraints={"lower": np.zeros((2, 2))})
     with pytest.raises(InvalidInputError, match="go together"):
         robust_policy_update(B, K, P, D, Q, R, gain_constraints={"A": np.ones((1, 2))})
+
+
+def _saturating_case():
+    """An open-loop stable 2-state plant under one-sided saturation u >= 0 (seeded family
+    member; seed 25 of the construction below), with six episode starts."""
+    import control
+
+    from robustlmi.simulate import PlantEnvironment
+
+    rng = np.random.default_rng(25)
+    A = rng.standard_normal((2, 2))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.1) * np.eye(2)
+    B = rng.standard_normal((2, 1))
+    K = 0.5 * rng.standard_normal((1, 2))
+    starts = 2 * rng.standard_normal((6, 2))
+    plant = control.ss(A, B, np.eye(2), 0)
+
+    def env():
+        return PlantEnvironment(plant, starts[0], input_bounds=(0.0, np.inf), rng=25)
+
+    return A, B, K, starts, env
+
+
+def test_saturated_onpolicy_data_break_the_old_certificate_and_the_new_path_holds():
+    """Issue 9's synthetic case. The paper's path (on-policy critic fed the saturated
+    intervals, nominal LMI) certifies decay rates that are false on the true plant; the
+    saturation-aware path (off-policy critic, sector LMI) certifies only what holds, at both
+    sector vertices."""
+    from robustlmi.learning import learn
+
+    A, B, K, starts, env = _saturating_case()
+    Q, R = np.eye(2), np.eye(1)
+    kw = dict(n_iterations=3, n_intervals=6, T=0.3, restart=lambda i: starts)
+    old = learn(env(), K, Q, R, drop_saturated=False, **kw)
+    false_certificates = [r for r in old.records
+                          if r.accepted and r.certificate_residual > 1e-6]
+    assert false_certificates, [(r.status, r.certificate_residual) for r in old.records]
+    assert all(r.saturated_share > 0.5 for r in old.records)
+    new = learn(env(), K, Q, R, critic="off-policy", saturation=(0.0, np.inf), **kw)
+    accepted = [r for r in new.records if r.accepted]
+    assert accepted
+    for r in accepted:
+        P = analysis.value_kernel(A, B, r.K, Q, R)
+        for theta in (0.0, 1.0):
+            residual = analysis.certificate_residual(A, B, theta * r.K_next, P, r.decay_rate)
+            assert residual <= 1e-7 * np.abs(P).max()

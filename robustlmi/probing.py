@@ -1,0 +1,113 @@
+"""Probing signals that excite the plant while a policy is evaluated.
+
+A probing signal ``p(t)`` is added to the policy's input, ``u = sat(-K x + p(t))``. On-policy
+integral RL then no longer satisfies its Bellman equation (the data describe ``-K x + p``,
+not ``-K x``), so probing goes with the *off-policy* critic
+(:func:`robustlmi.offpolicy.fit_value_function_offpolicy`), which holds for any input.
+
+Two classic designs are provided, each with a hard amplitude bound:
+
+* :class:`SumOfSinusoids`: ``sum_k a_k sin(w_k t + phi_k)`` with random phases, scaled so that
+  ``|p_j(t)| <= amplitude_j`` for all ``t``;
+* :class:`PRBS`: a pseudo-random binary sequence ``±amplitude`` held for ``hold`` time units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._validation import as_float_array, as_positive_scalar
+from .exceptions import InvalidInputError
+
+__all__ = ["ProbingSignal", "SumOfSinusoids", "PRBS"]
+
+
+class ProbingSignal:
+    """Base class: a callable ``p(t) -> ndarray (m,)`` with ``|p_j(t)| <= amplitude_j``."""
+
+    amplitude: np.ndarray
+
+    def __call__(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class SumOfSinusoids(ProbingSignal):
+    """``p_j(t) = amplitude_j / K * sum_k sin(w_k t + phi_jk)`` over ``K`` frequencies.
+
+    Parameters
+    ----------
+    amplitude : float or array_like, shape (m,)
+        Hard bound on each channel.
+    frequencies : array_like
+        Angular frequencies ``w_k`` (rad per time unit).
+    seed : int, optional
+        Seed of the random phases.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = SumOfSinusoids(0.5, [1.0, 2.3, 7.1], seed=0)
+    >>> bool(np.all(np.abs([p(t) for t in np.linspace(0, 50, 1001)]) <= 0.5))
+    True
+    """
+
+    amplitude: np.ndarray
+    frequencies: np.ndarray
+    seed: int | None = None
+    phases: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        amplitude = np.atleast_1d(as_float_array("amplitude", self.amplitude))
+        frequencies = np.atleast_1d(as_float_array("frequencies", self.frequencies))
+        if np.any(amplitude < 0):
+            raise InvalidInputError("amplitude must be non-negative")
+        if frequencies.size == 0:
+            raise InvalidInputError("frequencies must hold at least one frequency")
+        rng = np.random.default_rng(self.seed)
+        object.__setattr__(self, "amplitude", amplitude)
+        object.__setattr__(self, "frequencies", frequencies)
+        object.__setattr__(self, "phases",
+                           rng.uniform(0, 2 * np.pi, (amplitude.size, frequencies.size)))
+
+    def __call__(self, t: float) -> np.ndarray:
+        waves = np.sin(self.frequencies[None, :] * t + self.phases)
+        return self.amplitude * waves.mean(axis=1)
+
+
+@dataclass(frozen=True)
+class PRBS(ProbingSignal):
+    """A pseudo-random binary sequence: ``±amplitude_j`` held for ``hold`` time units.
+
+    Parameters
+    ----------
+    amplitude : float or array_like, shape (m,)
+    hold : float
+        Switching period.
+    seed : int, optional
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = PRBS(0.2, hold=0.5, seed=1)
+    >>> sorted({float(abs(p(t)[0])) for t in np.linspace(0, 10, 50)})
+    [0.2]
+    """
+
+    amplitude: np.ndarray
+    hold: float = 1.0
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        amplitude = np.atleast_1d(as_float_array("amplitude", self.amplitude))
+        if np.any(amplitude < 0):
+            raise InvalidInputError("amplitude must be non-negative")
+        object.__setattr__(self, "amplitude", amplitude)
+        object.__setattr__(self, "hold", as_positive_scalar("hold", self.hold))
+
+    def __call__(self, t: float) -> np.ndarray:
+        index = int(np.floor(t / self.hold))
+        rng = np.random.default_rng([0 if self.seed is None else self.seed, max(index, 0)])
+        return self.amplitude * rng.choice([-1.0, 1.0], self.amplitude.size)

@@ -1,0 +1,207 @@
+"""Off-policy IRL, probing, the lack-of-fit test, the data buffer and refusal diagnostics."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from robustlmi import analysis, fit_value_function
+from robustlmi.exceptions import InsufficientExcitationError
+from robustlmi.learning import learn, plot_diagnostics
+from robustlmi.offpolicy import fit_value_function_offpolicy
+from robustlmi.probing import PRBS, SumOfSinusoids
+from robustlmi.simulate import IRLData, PlantEnvironment, collect_irl_data
+
+from .conftest import random_plant
+
+
+def _fit_off(data, K, Q, R, B, **kw):
+    return fit_value_function_offpolicy(data.x_start, data.x_end, data.xx_integral,
+                                        data.xu_integral, K, Q, R, B, **kw)
+
+
+@pytest.mark.parametrize("n,m", [(2, 1), (3, 2), (4, 2)])
+def test_offpolicy_recovers_P_under_probing_and_saturation(rng, n, m):
+    """The off-policy Bellman identity holds for any input: with probing and saturation the
+    off-policy critic recovers the Lyapunov solution, the on-policy one does not."""
+    A, B, K = random_plant(rng, n, m)
+    Q, R = np.eye(n), np.eye(m)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    plant = control.ss(A, B, np.eye(n), np.zeros((n, m)))
+    limit = 0.5 * np.abs(K @ np.ones(n)).max()
+    data = collect_irl_data(plant, K, Q, R, T=0.1, n_intervals=4,
+                            x0=rng.standard_normal((n * n + 2, n)),
+                            probing=SumOfSinusoids(0.3 * np.ones(m), [1.0, 2.7, 6.1], seed=1),
+                            input_bounds=(-limit, limit))
+    assert data.probed.all() and data.saturated.any()
+    off = _fit_off(data, K, Q, R, B)
+    assert np.linalg.norm(off.P_hat - P) <= 1e-6 * np.linalg.norm(P)
+    on = fit_value_function(data.x_start, data.x_end, data.cost)
+    assert np.linalg.norm(on.P_hat - P) > 1e-3 * np.linalg.norm(P)
+
+
+def test_offpolicy_equals_onpolicy_without_exploration(rng):
+    A, B, K = random_plant(rng, 3, 1)
+    Q, R = np.eye(3), np.eye(1)
+    data = collect_irl_data(control.ss(A, B, np.eye(3), 0), K, Q, R, T=0.1, n_intervals=3,
+                            x0=rng.standard_normal((5, 3)))
+    on = fit_value_function(data.x_start, data.x_end, data.cost)
+    off = _fit_off(data, K, Q, R, B)
+    assert np.allclose(on.P_hat, off.P_hat, rtol=1e-8)
+
+
+def test_offpolicy_evaluates_a_gain_that_was_not_applied(rng):
+    """The data were collected under K_b plus probing; the critic evaluates K_a."""
+    A, B, K_a = random_plant(rng, 3, 1)
+    K_b = 1.1 * K_a
+    Q, R = np.eye(3), np.eye(1)
+    data = collect_irl_data(control.ss(A, B, np.eye(3), 0), K_b, Q, R, T=0.1, n_intervals=4,
+                            x0=rng.standard_normal((4, 3)), probing=PRBS(0.2, hold=0.05, seed=3))
+    est = _fit_off(data, K_a, Q, R, B)
+    assert np.allclose(est.P_hat, analysis.value_kernel(A, B, K_a, Q, R), rtol=1e-6)
+
+
+def test_model_checks_flag_saturated_onpolicy_data_and_not_correct_models(rng):
+    """Saturated on-policy data fit some quadratic well within the sample (the held-out test
+    cannot see it), but their residuals are far larger than the known noise level."""
+    A, B, K = random_plant(rng, 2, 1)
+    Q, R = np.eye(2), np.eye(1)
+    plant = control.ss(A, B, np.eye(2), 0)
+    # states over two decades, so that only the larger ones saturate
+    x0 = rng.standard_normal((30, 2)) * np.logspace(-1, 1, 30)[rng.permutation(30), None]
+    kw = dict(T=0.1, n_intervals=2, x0=x0, cost_noise=1e-3, rng=0)
+    clean = collect_irl_data(plant, K, Q, R, **kw)
+    good = fit_value_function(clean.x_start, clean.x_end, clean.cost, holdout=0.3,
+                              noise_variance=1e-6)
+    assert good.n_holdout == 18 and good.lack_of_fit_pvalue > 1e-3
+    assert good.variance_pvalue > 1e-3
+    limit = 0.5 * np.abs(K @ np.ones(2)).max()
+    clipped = collect_irl_data(plant, K, Q, R, input_bounds=(-limit, limit), **kw)
+    assert 0.2 < clipped.saturated.mean() < 0.8
+    bad = fit_value_function(clipped.x_start, clipped.x_end, clipped.cost, noise_variance=1e-6)
+    assert bad.variance_pvalue < 1e-9
+    # the off-policy critic on the same saturated data passes the same check
+    off = _fit_off(clipped, K, Q, R, B, noise_variance=1e-6)
+    assert off.variance_pvalue > 1e-3
+
+
+def test_lack_of_fit_pvalues_are_calibrated_under_the_model(rng):
+    A, B, K = random_plant(rng, 2, 1)
+    Q, R = np.eye(2), np.eye(1)
+    data = collect_irl_data(control.ss(A, B, np.eye(2), 0), K, Q, R, T=0.1, n_intervals=1,
+                            x0=rng.standard_normal((80, 2)))
+    reps, small = 800, 0
+    for _ in range(reps):
+        cost = data.cost + 0.01 * rng.standard_normal(data.cost.shape)
+        small += fit_value_function(data.x_start, data.x_end, cost, holdout=0.25,
+                                    quantile="t").lack_of_fit_pvalue < 0.1
+    band = 4 * np.sqrt(0.1 * 0.9 / reps)
+    assert abs(small / reps - 0.1) <= band
+
+
+def test_shifted_data_round_trip_and_constant_state():
+    data = collect_irl_data(control.ss(np.zeros((2, 2)), np.eye(2)[:, :1], np.eye(2), 0),
+                            np.zeros((1, 2)), np.eye(2), np.eye(1), T=0.5, n_intervals=2,
+                            x0=[1.0, 2.0])
+    c = np.array([0.25, -1.0])
+    shifted = data.shifted(c)
+    # a constant state: ∫(x - c)(x - c)^T = T (x - c)(x - c)^T
+    assert np.allclose(shifted.xx_integral[0], 0.5 * np.outer([0.75, 3.0], [0.75, 3.0]))
+    back = shifted.shifted(-c)
+    assert np.allclose(back.xx_integral, data.xx_integral)
+    assert np.allclose(back.x_start, data.x_start)
+
+
+def _line_plant():
+    """plant2 with K0: A - B K0 has the real eigenvector [1, -1]; a trajectory started on it
+    stays on one line, so the on-policy regressor has rank 1 of 3."""
+    A = np.array([[0.0, 1.0], [1.0, -1.0]])
+    B = np.array([[0.0], [1.0]])
+    return A, B, np.array([[3.0, 2.0]])
+
+
+def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies():
+    """Issue 8's synthetic case: one trajectory, no restarts, no excitation. The paper's critic
+    refuses every update; probing with the off-policy critic fires certified updates, each of
+    which holds on the true plant."""
+    A, B, K0 = _line_plant()
+    Q, R = np.eye(2), np.eye(1)
+    plant = control.ss(A, B, np.eye(2), 0)
+    base = learn(PlantEnvironment(plant, [1.0, -1.0]), K0, Q, R, n_iterations=4,
+                 n_intervals=10, T=0.3)
+    assert all(r.status == "critic_refused" for r in base.records)
+    assert "rank 1 of 3" in base.records[0].message
+    assert base.records[0].weak_directions
+    probing = SumOfSinusoids(2.0, [1.3, 3.7, 7.9], seed=0)
+    new = learn(PlantEnvironment(plant, [1.0, -1.0], probing=probing,
+                                 measurement_noise=1e-4, rng=0),
+                K0, Q, R, n_iterations=4, n_intervals=10, T=0.3, critic="off-policy")
+    accepted = [r for r in new.records if r.accepted]
+    assert len(accepted) >= 2
+    for r in accepted:
+        assert r.true_stable and r.box_covered is not None
+        if r.box_covered:
+            assert r.certificate_residual <= 1e-7 * np.abs(r.P_hat).max()
+
+
+def test_buffer_accumulates_until_the_critic_can_answer():
+    A, B, K0 = _line_plant()
+    Q, R = np.eye(2), np.eye(1)
+    env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5],
+                           measurement_noise=0.01, rng=1)
+    history = learn(env, K0, Q, R, n_iterations=5, n_intervals=4, T=0.1, accumulate=True)
+    sizes = [r.n_samples for r in history.records]
+    # while updates are refused the window grows: 4, 8, 12, ...
+    refused_run = [s for s, r in zip(sizes, history.records, strict=True) if not r.accepted]
+    assert refused_run[:3] == sorted(refused_run[:3]) and max(sizes) > 4
+
+
+def test_diagnostics_plot_and_refusal_reasons(tmp_path):
+    A, B, K0 = _line_plant()
+    history = learn(PlantEnvironment(control.ss(A, B, np.eye(2), 0), [1.0, -1.0]), K0,
+                    np.eye(2), np.eye(1), n_iterations=2, n_intervals=8, T=0.1)
+    figure = plot_diagnostics(history, tmp_path / "diag.png")
+    assert (tmp_path / "diag.png").stat().st_size > 0 and len(figure.axes) == 2
+
+
+def test_offpolicy_requires_integrals():
+    A, B, K0 = _line_plant()
+
+    class Bare:
+        B = np.array([[0.0], [1.0]])
+        true_A = None
+
+        def state(self):
+            return np.zeros(2)
+
+        def time(self):
+            return 0.0
+
+        def run(self, K, n_intervals, T, Q, R):
+            x = np.random.default_rng(0).standard_normal((n_intervals, 2))
+            return IRLData(x, 0.5 * x, np.ones(n_intervals), np.zeros(n_intervals), T,
+                           np.zeros(n_intervals, bool), np.zeros(n_intervals, bool))
+
+    with pytest.raises(Exception, match="off-policy"):
+        learn(Bare(), K0, np.eye(2), np.eye(1), n_iterations=1, n_intervals=6, T=0.1,
+              critic="off-policy")
+    with pytest.raises(InsufficientExcitationError):
+        x = np.outer(np.arange(1.0, 9.0), [1.0, -1.0])
+        fit_value_function(x, 0.5 * x, np.ones(8))
+
+
+def test_learning_refuses_on_failed_model_check(rng):
+    """Saturated on-policy data (kept) fail the residual-variance check: no certificate."""
+    A = np.array([[-0.5, 1.0], [-1.0, -0.5]])
+    B = np.array([[0.0], [1.0]])
+    K0 = np.array([[0.5, 1.0]])
+    env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0], cost_noise=1e-3,
+                           input_bounds=(-0.5, 0.5), rng=0)
+    starts = rng.standard_normal((12, 2)) * np.logspace(-1, 0.7, 12)[:, None]
+    history = learn(env, K0, np.eye(2), np.eye(1), n_iterations=2, n_intervals=2, T=0.2,
+                    restart=lambda i: starts, drop_saturated=False, noise_variance=1e-6,
+                    min_fit_pvalue=1e-3)
+    assert all(r.status == "lack_of_fit" for r in history.records), [
+        (r.status, r.message) for r in history.records]
+    assert "residual variance" in history.records[0].message
