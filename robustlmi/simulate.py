@@ -356,15 +356,30 @@ class PlantEnvironment:
         mean_operator = linalg.expm(block * T)[:n, n:]  # ∫_0^T e^{A_cl s} ds
         sub_transition = linalg.expm(closed * (T / self.substeps))
 
-        def gramian(x):
-            # ∫_0^T e^{A_cl s} x x^T e^{A_cl^T s} ds, Van Loan with F = A_cl^T
-            vl = np.zeros((2 * n, 2 * n))
-            vl[:n, :n] = -closed
-            vl[:n, n:] = np.outer(x, x)
-            vl[n:, n:] = closed.T
-            expo = linalg.expm(vl * T)
-            G = expo[n:, n:].T @ expo[:n, n:]
-            return 0.5 * (G + G.T)
+        if n <= 12:
+            # ∫_0^T e^{A_cl s} X e^{A_cl^T s} ds is linear in X: with the Kronecker sum
+            # A_cl ⊕ A_cl, vec of it is (∫_0^T e^{(A_cl ⊕ A_cl) s} ds) vec(X), one block
+            # exponential for the whole run instead of one per interval.
+            kron_sum = np.kron(closed, np.eye(n)) + np.kron(np.eye(n), closed)
+            big = np.zeros((2 * n * n, 2 * n * n))
+            big[: n * n, : n * n] = kron_sum
+            big[: n * n, n * n :] = np.eye(n * n)
+            operator = linalg.expm(big * T)[: n * n, n * n :]
+
+            def gramian(x):
+                G = (operator @ np.outer(x, x).ravel()).reshape(n, n)
+                return 0.5 * (G + G.T)
+        else:
+
+            def gramian(x):
+                # Van Loan with F = A_cl^T, one block exponential per interval
+                vl = np.zeros((2 * n, 2 * n))
+                vl[:n, :n] = -closed
+                vl[:n, n:] = np.outer(x, x)
+                vl[n:, n:] = closed.T
+                expo = linalg.expm(vl * T)
+                G = expo[n:, n:].T @ expo[:n, n:]
+                return 0.5 * (G + G.T)
 
         def step(K_, T_):
             x = self._x

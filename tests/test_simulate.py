@@ -95,3 +95,18 @@ def test_errors(plant2):
         PlantEnvironment(plant, [1.0, 0.0], measurement_noise=-1.0)
     with pytest.raises(InvalidInputError, match="continuous-time"):
         PlantEnvironment(control.ss(A, B, np.eye(2), 0, dt=0.1), [1.0, 0.0])
+
+
+@pytest.mark.parametrize("n", [3, 13])
+def test_exact_integrals_match_the_ode_integrals(rng, n):
+    """Both exact branches (Kronecker operator for n <= 12, per-interval Van Loan above)
+    against the ODE's extra states."""
+    A, B, K = random_plant(rng, n, 2)
+    Q, R = np.eye(n), np.eye(2)
+    x0 = rng.standard_normal(n)
+    exact = collect_irl_data(control.ss(A, B, np.eye(n), np.zeros((n, 2))), K, Q, R, T=0.1,
+                             n_intervals=2, x0=x0)
+    ode = collect_irl_data(lambda t, x, u: A @ x + B @ u, K, Q, R, T=0.1, n_intervals=2,
+                           x0=x0, B=B)
+    for name in ("xx_integral", "xu_integral", "uu_integral", "x_integral"):
+        assert np.allclose(getattr(exact, name), getattr(ode, name), rtol=1e-6, atol=1e-9), name
