@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import linalg, stats
 
+from ._linalg import solve_triangular
 from ._validation import as_float_array
 from .exceptions import (
     InsufficientDataError,
@@ -479,7 +480,7 @@ def regress_value_kernel(
         )
 
     q_factor, r_factor = linalg.qr(Xs, mode="economic")
-    w_scaled = linalg.solve_triangular(r_factor, q_factor.T @ Y)
+    w_scaled = solve_triangular(r_factor, q_factor.T @ Y, lower=False)
     w = w_scaled / safe_norm
     residuals = Y - X @ w
     dof = N - p

@@ -41,6 +41,7 @@ import time
 import numpy as np
 from scipy import linalg, optimize
 
+from .._linalg import solve_triangular
 from . import FEASIBILITY_TOL, SolverOutcome
 
 __all__ = ["solve", "GAP_RTOL"]
@@ -87,8 +88,8 @@ class _Reduced:
         self.uses_gamma1 = lmi.uses_gamma1
 
     def _transform(self, X):
-        Y = linalg.solve_triangular(self.L, X, lower=True)
-        Y = linalg.solve_triangular(self.L, Y.T, lower=True)
+        Y = solve_triangular(self.L, X, lower=True)
+        Y = solve_triangular(self.L, Y.T, lower=True)
         return 0.5 * (Y + Y.T)
 
     def matrix(self, gamma1, gamma2):
@@ -192,23 +193,36 @@ def _maximise_1d(func, start, lower_limit, upper_limit):
 
 
 def _newton(reduced, t, log_cap, *, max_iter: int = 60):
-    """Damped Newton ascent on ``alpha(exp(t))``; ``None`` if it does not converge cleanly."""
+    """Damped, projected Newton ascent on ``alpha(exp(t))`` with ``t[-1] <= log_cap``.
+
+    Returns the maximiser, or ``None`` when it does not converge cleanly (a kink: the
+    bracketing search then decides). At the cap (the gain bound) ``log gamma2`` is held and
+    only ``log gamma1`` moves: the point is then a feasible lower bound.
+    """
     t = np.array(t, dtype=float)
+    t[-1] = min(t[-1], log_cap)
     value, gradient, hessian = reduced.local_model(t)
     for _ in range(max_iter):
-        if np.max(np.abs(gradient)) <= 1e-11 * max(1.0, abs(value)):
+        free = np.ones(t.size, dtype=bool)
+        if t[-1] >= log_cap - 1e-12 and gradient[-1] > 0:
+            free[-1] = False  # held at the gain bound
+        g = gradient[free]
+        if g.size == 0 or np.max(np.abs(g)) <= 1e-11 * max(1.0, abs(value)):
             return t
         if hessian is None:
             return None
-        curvature = np.linalg.eigvalsh(hessian)
+        h = hessian[np.ix_(free, free)]
+        curvature = np.linalg.eigvalsh(h)
         if curvature[-1] < 0:
-            step = -np.linalg.solve(hessian, gradient)
+            step_free = -np.linalg.solve(h, g)
         else:  # not locally concave in log coordinates: a scaled gradient step
-            step = gradient / max(1.0, float(np.abs(curvature).max()))
+            step_free = g / max(1.0, float(np.abs(curvature).max()))
+        step = np.zeros_like(t)
+        step[free] = step_free
         step_length = float(np.max(np.abs(step)))
         if step_length > 2.0:
             step *= 2.0 / step_length
-        for _ in range(40):
+        for _ in range(30):
             candidate = t + step
             candidate[-1] = min(candidate[-1], log_cap)
             new_value, new_gradient, new_hessian = reduced.local_model(candidate)
@@ -217,7 +231,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
             step *= 0.5
         else:
             return None
-        if np.max(np.abs(candidate - t)) <= 1e-15 and np.max(np.abs(new_gradient)) > 1e-8:
+        if np.max(np.abs(candidate - t)) <= 1e-15:
             return None
         t, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
     return None
@@ -336,7 +350,7 @@ def _dual_matrix(reduced, gamma1, gamma2):
         system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
         weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
         Y = np.diag(weights / weights.sum())
-    V = linalg.solve_triangular(reduced.L, vectors, lower=True, trans="T")
+    V = solve_triangular(reduced.L, vectors, lower=True, trans=True)
     return V @ Y @ V.T
 
 
@@ -419,11 +433,12 @@ def _solve_reduced(reduced, gain_bound, lmi):
     log_cap = float(np.log(gamma2_cap))
     t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
     at_cap = t is not None and t[-1] >= log_cap - 1e-12
-    if t is not None and not at_cap:
+    if t is not None:
+        # converged, possibly held at the gain bound (then a feasible lower bound only)
         gamma = np.exp(t)
         gamma1, gamma2 = (float(gamma[0]), float(gamma[1])) if reduced.uses_gamma1 else (
             1.0, float(gamma[0]))
-    else:  # a kink, the cap, or no convergence: the bracketing search decides
+    else:  # a kink or no convergence: the bracketing search decides
         gamma1, gamma2, at_cap = _search(reduced, gamma2_cap, scale)
     values, _ = reduced.evaluate(gamma1, gamma2)
     alpha = float(values[0])
