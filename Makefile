@@ -4,17 +4,17 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo lint derivations clean
+.PHONY: test demo docs bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot,study]"
+	$(PY) -m pip install --quiet -e ".[test,plot,study,docs]"
 	touch $(STAMP)
 
 ## make test: lint, then the whole test suite (doctests included), as CI runs it
 test: $(STAMP)
-	$(PY) -m ruff check robustlmi tests examples
+	$(PY) -m ruff check robustlmi tests examples benchmarks docs
 	$(PY) -m pytest
 
 ## make demo: the glucose reproduction (eight figures, summary.md/json in out/glucose), then
@@ -23,8 +23,18 @@ demo: $(STAMP)
 	$(PY) examples/glucose_reproduction.py --out out/glucose --jobs 2
 	$(PY) examples/learning_demo.py --seeds 50 --json out/learning_demo.json
 
+## make docs: HTML in docs/_build/html (warnings are errors, tutorials executed), then doctests
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+	$(PY) -m sphinx -W --keep-going -b doctest docs docs/_build/doctest
+
+## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json
+bench: $(STAMP)
+	$(PY) benchmarks/bench.py --json out/bench.json
+
 lint: $(STAMP)
-	$(PY) -m ruff check robustlmi tests examples
+	$(PY) -m ruff check robustlmi tests examples benchmarks docs
 
 clean:
-	rm -rf $(VENV) out .pytest_cache
+	rm -rf $(VENV) out .pytest_cache docs/_build docs/_generated docs/api docs/auto_tutorials \
+		docs/sg_execution_times.rst

@@ -79,6 +79,31 @@ def svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Off-diagonal entries are scaled by ``sqrt(2)``, so ``svec(X) @ svec(Y) = trace(X Y)``; this
     is the layout of Clarabel's ``PSDTriangleConeT``.
+
+    Parameters
+    ----------
+    d : int
+        Matrix order.
+
+    Returns
+    -------
+    rows, cols : ndarray of int
+        Indices of the ``d (d + 1) / 2`` upper-triangle entries, column by column.
+    scale : ndarray
+        1 on the diagonal, ``sqrt(2)`` off it.
+
+    Raises
+    ------
+    ValueError
+        If ``d`` is negative.
+
+    Examples
+    --------
+    >>> rows, cols, scale = svec_indices(2)
+    >>> rows.tolist(), cols.tolist()
+    ([0, 0, 1], [0, 1, 1])
+    >>> bool(scale[1] == 2 ** 0.5)
+    True
     """
     cols, rows = np.tril_indices(d)  # (row, col) of the lower triangle, row-major, transposed
     order = np.lexsort((rows, cols))
@@ -88,7 +113,29 @@ def svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def svec(X: np.ndarray) -> np.ndarray:
-    """The scaled upper-triangle, column-major vectorisation of a symmetric matrix (or stack)."""
+    """The scaled upper-triangle, column-major vectorisation of a symmetric matrix (or stack).
+
+    Parameters
+    ----------
+    X : array_like, shape (..., d, d)
+        Symmetric matrix, or a stack of them.
+
+    Returns
+    -------
+    ndarray, shape (..., d (d + 1) / 2)
+
+    Raises
+    ------
+    IndexError
+        If ``X`` is not square in its last two axes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> X = np.array([[1.0, 2.0], [2.0, 3.0]]); Y = np.array([[0.5, -1.0], [-1.0, 4.0]])
+    >>> bool(np.isclose(svec(X) @ svec(Y), np.trace(X @ Y)))
+    True
+    """
     X = np.asarray(X, dtype=float)
     rows, cols, scale = svec_indices(X.shape[-1])
     return X[..., rows, cols] * scale
@@ -156,6 +203,16 @@ def saturation_vertices(saturating) -> tuple[np.ndarray, ...]:
     -------
     tuple of ndarray
         ``2^k`` vectors of 0/1 for ``k`` saturating channels.
+
+    Raises
+    ------
+    ValueError
+        If ``saturating`` cannot be read as booleans.
+
+    Examples
+    --------
+    >>> [v.tolist() for v in saturation_vertices([True, False])]
+    [[1.0, 1.0], [0.0, 1.0]]
     """
     saturating = np.asarray(saturating, dtype=bool)
     channels = np.flatnonzero(saturating)

@@ -59,6 +59,20 @@ def offpolicy_regressor(x_start, x_end, xx_integral, xu_integral, K, Q, R, B):
     -------
     X : ndarray, shape (N, n (n + 1) / 2)
     Y : ndarray, shape (N,)
+
+    Raises
+    ------
+    ShapeError, NonFiniteError, InvalidInputError
+        For inconsistent shapes, non-finite data, or weights that are not (semi)definite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x0 = np.array([[1.0, 0.0]]); XX = np.eye(2)[None] * 0.1; XU = np.zeros((1, 2, 1))
+    >>> X, Y = offpolicy_regressor(x0, 0.5 * x0, XX, XU, [[1.0, 1.0]], np.eye(2), np.eye(1),
+    ...                            [[0.0], [1.0]])
+    >>> X.shape, Y.shape
+    ((1, 3), (1,))
     """
     x_start = as_float_array("x_start", x_start, ndim=2)
     N, n = x_start.shape

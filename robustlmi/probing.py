@@ -25,7 +25,13 @@ __all__ = ["ProbingSignal", "SumOfSinusoids", "PRBS"]
 
 
 class ProbingSignal:
-    """Base class: a callable ``p(t) -> ndarray (m,)`` with ``|p_j(t)| <= amplitude_j``."""
+    """Base class: a callable ``p(t) -> ndarray (m,)`` with ``|p_j(t)| <= amplitude_j``.
+
+    Attributes
+    ----------
+    amplitude : ndarray, shape (m,)
+        The hard bound on each channel.
+    """
 
     amplitude: np.ndarray
 

@@ -120,6 +120,35 @@ def default_gain_bound(K, P_hat, B, R) -> float:
     ``R^{-1} B^T P_hat``: the update may at most double the size of the gain it starts from or
     of the gain the nominal estimate suggests. The bound is essential (DESIGN erratum 6): without
     it the achievable ``alpha`` grows without bound with the gain as ``D -> 0``.
+
+    Parameters
+    ----------
+    K : ndarray, shape (m, n)
+        Current gain.
+    P_hat : ndarray, shape (n, n)
+        Value-kernel estimate.
+    B : ndarray, shape (n, m)
+        Input matrix.
+    R : ndarray, shape (m, m)
+        Input weight.
+
+    Returns
+    -------
+    float
+        ``2 max(||K||_2, ||R^{-1} B^T P_hat||_2)``, or 1 when both are zero.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``R`` is singular.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])
+    >>> bound = default_gain_bound(K, np.eye(2), B, np.eye(1))
+    >>> bool(np.isclose(bound, 2 * max(np.linalg.norm(K, 2), 1.0)))
+    True
     """
     nominal = np.linalg.solve(R, B.T @ P_hat)
     size = max(np.linalg.norm(K, 2), np.linalg.norm(nominal, 2))
@@ -148,6 +177,14 @@ def saturating_inputs(saturation, m: int) -> np.ndarray | None:
         ``u = θ v``, ``θ ∈ [0, 1]``, needs zero to be an admissible input.
     ShapeError
         If the sizes disagree with ``m``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> saturating_inputs((0.0, np.inf), 1).tolist()   # u >= 0: the one input can saturate
+    [True]
+    >>> saturating_inputs(None, 2) is None
+    True
     """
     if saturation is None:
         return None
@@ -171,8 +208,33 @@ def saturating_inputs(saturation, m: int) -> np.ndarray | None:
 
 
 def as_gain_constraints(constraints, m: int, n: int) -> GainConstraints | None:
-    """Validate ``gain_constraints`` (a :class:`~robustlmi.lmi.GainConstraints` or a dict of its
-    fields) against the gain shape ``(m, n)``."""
+    """Validate ``gain_constraints`` against the gain shape ``(m, n)``.
+
+    Parameters
+    ----------
+    constraints : GainConstraints, dict or None
+        A :class:`~robustlmi.lmi.GainConstraints`, or a dict of its fields.
+    m, n : int
+        Shape of the gain.
+
+    Returns
+    -------
+    GainConstraints or None
+
+    Raises
+    ------
+    ShapeError
+        If ``lower``/``upper`` are not ``(m, n)`` or ``A``/``b`` do not fit ``m n``.
+    InvalidInputError
+        For NaN bounds, ``lower > upper``, or ``A`` without ``b``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = as_gain_constraints({"upper": np.array([[0.0, np.inf]])}, 1, 2)
+    >>> type(c).__name__, c.upper.tolist()
+    ('GainConstraints', [[0.0, inf]])
+    """
     if constraints is None:
         return None
     if isinstance(constraints, dict):

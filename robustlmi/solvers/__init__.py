@@ -107,18 +107,90 @@ def sdp_solver(n: int) -> str:
 
     Clarabel's direct assembly is the faster of the two up to about ``n = 12`` (DESIGN.md:
     40 ms against 110 ms at ``n = 8``, 0.9 s against 0.67 s at ``n = 16``).
+
+    Parameters
+    ----------
+    n : int
+        Number of states.
+
+    Returns
+    -------
+    str
+        A key of :data:`SOLVERS`.
+
+    Raises
+    ------
+    TypeError
+        If ``n`` cannot be compared with an integer.
+
+    Examples
+    --------
+    >>> sdp_solver(8), sdp_solver(16)
+    ('clarabel', 'picos')
     """
     return "clarabel" if n <= 12 else "picos"
 
 
 def default_solver(n: int) -> str:
     """The backend ``solver=None`` uses: ``"structured"``, which hands off to
-    :func:`sdp_solver` whenever it cannot prove its answer."""
+    :func:`sdp_solver` whenever it cannot prove its answer.
+
+    Parameters
+    ----------
+    n : int
+        Number of states (the hand-off target depends on it).
+
+    Returns
+    -------
+    str
+        A key of :data:`SOLVERS`.
+
+    Raises
+    ------
+    None
+        It always answers.
+
+    Examples
+    --------
+    >>> default_solver(4) in SOLVERS
+    True
+    """
     return "structured"
 
 
 def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:
-    """Solve ``lmi`` with the named backend (``None`` picks :func:`default_solver`)."""
+    """Solve ``lmi`` with the named backend (``None`` picks :func:`default_solver`).
+
+    Parameters
+    ----------
+    lmi : PolicyLMI
+        The problem.
+    solver : str, optional
+        A key of :data:`SOLVERS`.
+    **options
+        Passed to the backend.
+
+    Returns
+    -------
+    SolverOutcome
+        Not yet verified: :func:`robustlmi.robust_policy_update` verifies it.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown solver name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustlmi.lmi import PolicyLMI
+    >>> B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])
+    >>> P = np.array([[4.8333, 2.5], [2.5, 1.6667]])
+    >>> problem = PolicyLMI(B, K, P, 0.001 * np.abs(P), np.eye(2), np.eye(1), gain_bound=8.0)
+    >>> outcome = solve_lmi(problem, "clarabel")
+    >>> outcome.status, outcome.z.shape == (problem.n_variables,)
+    ('optimal', True)
+    """
     name = default_solver(lmi.n) if solver is None else solver
     if name not in SOLVERS:
         raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {name!r}")

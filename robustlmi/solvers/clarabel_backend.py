@@ -59,6 +59,23 @@ def solve(
     Returns
     -------
     SolverOutcome
+
+    Raises
+    ------
+    ImportError
+        If clarabel is not installed. An infeasible or inaccurate solve is reported in the
+        outcome, not raised.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustlmi.lmi import PolicyLMI
+    >>> B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])
+    >>> P = np.array([[4.8333, 2.5], [2.5, 1.6667]])
+    >>> problem = PolicyLMI(B, K, P, 0.001 * np.abs(P), np.eye(2), np.eye(1), gain_bound=8.0)
+    >>> outcome = solve(problem)
+    >>> outcome.status, bool(problem.unpack(outcome.z)[1] > 0)
+    ('optimal', True)
     """
     import clarabel
 

@@ -57,6 +57,24 @@ def solve(
     Returns
     -------
     SolverOutcome
+
+    Raises
+    ------
+    ImportError
+        If picos is not installed. Any exception of the backend itself becomes
+        ``status="error"`` in the outcome.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustlmi.lmi import PolicyLMI
+    >>> B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])
+    >>> P = np.array([[4.8333, 2.5], [2.5, 1.6667]])
+    >>> problem = PolicyLMI(B, K, P, 0.001 * np.abs(P), np.eye(2), np.eye(1), gain_bound=8.0)
+    >>> from robustlmi.solvers.clarabel_backend import solve as clarabel_solve
+    >>> alpha = problem.unpack(solve(problem).z)[1]
+    >>> bool(np.isclose(alpha, problem.unpack(clarabel_solve(problem).z)[1], rtol=1e-6))
+    True
     """
     import picos
 

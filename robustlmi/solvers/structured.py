@@ -466,10 +466,26 @@ def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
         ``status="optimal"`` with ``info["upper_bound"]`` and ``info["gap"]`` when proved;
         ``status="handoff"`` with ``info["reason"]`` otherwise (no point is returned).
 
+    Raises
+    ------
+    None
+        When it cannot prove optimality it returns ``status="handoff"``.
+
     Notes
     -----
     Options meant for the SDP backends (``max_iter``, ``verbose``, ...) are ignored here and
     apply to the backend handed off to.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robustlmi.lmi import PolicyLMI
+    >>> B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])
+    >>> P = np.array([[4.8333, 2.5], [2.5, 1.6667]])
+    >>> problem = PolicyLMI(B, K, P, 0.001 * np.abs(P), np.eye(2), np.eye(1), gain_bound=8.0)
+    >>> outcome = solve(problem)
+    >>> outcome.status in ("optimal", "handoff")   # "handoff" when it cannot prove optimality
+    True
     """
     start = time.perf_counter()
     reduced = None
