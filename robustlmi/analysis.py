@@ -15,7 +15,37 @@ __all__ = ["value_kernel", "closed_loop_eigenvalues", "certificate_residual", "i
 
 
 def closed_loop_eigenvalues(A, B, K) -> np.ndarray:
-    """Eigenvalues of ``A - B K``."""
+    """Eigenvalues of ``A - B K``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        True state matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    K : array_like, shape (m, n)
+        Gain, ``u = -K x``.
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        The eigenvalues of the closed loop, in the order :func:`numpy.linalg.eigvals` gives.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes of ``A``, ``B`` and ``K`` disagree.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> eig = closed_loop_eigenvalues(A, B, [[3.0, 2.0]])
+    >>> bool(np.allclose(np.sort(eig.real), [-2.0, -1.0]))
+    True
+    """
     A = as_matrix("A", A)
     B = as_matrix("B", B, (A.shape[0], None))
     K = as_matrix("K", K, (B.shape[1], A.shape[0]))
@@ -23,7 +53,39 @@ def closed_loop_eigenvalues(A, B, K) -> np.ndarray:
 
 
 def is_stabilizing(A, B, K, *, margin: float = 0.0) -> bool:
-    """Whether every eigenvalue of ``A - B K`` has real part ``< -margin``."""
+    """Whether every eigenvalue of ``A - B K`` has real part ``< -margin``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        True state matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    K : array_like, shape (m, n)
+        Gain, ``u = -K x``.
+    margin : float, optional
+        Required stability margin; default 0 (plain asymptotic stability).
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    ShapeError
+        If the shapes of ``A``, ``B`` and ``K`` disagree.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> is_stabilizing(A, B, [[3.0, 2.0]]), is_stabilizing(A, B, [[0.0, 0.0]])
+    (True, False)
+    >>> is_stabilizing(A, B, [[3.0, 2.0]], margin=1.5)  # the slowest pole is at -1
+    False
+    """
     return bool(np.max(closed_loop_eigenvalues(A, B, K).real) < -margin)
 
 
@@ -46,8 +108,21 @@ def value_kernel(A, B, K, Q, R) -> np.ndarray:
 
     Raises
     ------
-    ValueError
+    InvalidInputError
         If ``K`` does not stabilise ``(A, B)``: the value function is then infinite.
+        (A subclass of ``ValueError``.)
+    ShapeError
+        If the shapes of the inputs disagree.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> K = np.array([[3.0, 2.0]]); Q, R = np.eye(2), np.eye(1)
+    >>> P = value_kernel(A, B, K, Q, R)
+    >>> closed = A - B @ K
+    >>> bool(np.allclose(P @ closed + closed.T @ P, -(Q + K.T @ R @ K)))  # Lemma 1
+    True
     """
     A = as_matrix("A", A)
     B = as_matrix("B", B, (A.shape[0], None))
@@ -68,6 +143,44 @@ def certificate_residual(A, B, K, P, alpha: float) -> float:
 
     A value ``<= 0`` means ``V = x^T P x`` decays at least like ``exp(-alpha t)`` along
     ``xdot = (A - B K) x``: the certificate of Theorem 1 holds on the true plant.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        True state matrix.
+    B : array_like, shape (n, m)
+        Input matrix.
+    K : array_like, shape (m, n)
+        The gain to check, ``u = -K x``.
+    P : array_like, shape (n, n)
+        The kernel of the Lyapunov function, e.g. the true value kernel of the previous gain.
+    alpha : float
+        The claimed decay rate.
+
+    Returns
+    -------
+    float
+        The largest eigenvalue of the symmetric part of
+        :math:`P(A-BK) + (A-BK)^T P + \alpha P`.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes of the inputs disagree.
+    NonFiniteError
+        If a matrix holds NaN or infinity.
+    ValueError
+        If ``alpha`` is not a number.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> K = np.array([[3.0, 2.0]]); P = value_kernel(A, B, K, np.eye(2), np.eye(1))
+    >>> certificate_residual(A, B, K, P, 0.0) < 0  # V decreases along the closed loop
+    True
+    >>> certificate_residual(A, B, K, P, 10.0) > 0  # but not at rate 10
+    True
     """
     A = as_matrix("A", A)
     B = as_matrix("B", B, (A.shape[0], None))

@@ -35,6 +35,15 @@ def young_bound(E, F, gamma: float = 1.0) -> np.ndarray:
     ndarray, shape (n, n)
         :math:`\gamma E E^T + \gamma^{-1} F F^T`.
 
+    Raises
+    ------
+    ShapeError
+        If ``E`` and ``F`` have different shapes.
+    InvalidInputError
+        If ``gamma <= 0``.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
     Notes
     -----
     .. math::
@@ -47,6 +56,15 @@ def young_bound(E, F, gamma: float = 1.0) -> np.ndarray:
     ----------
     Ngo & Godtliebsen, Lemma 2; used with ``gamma1`` and ``gamma2`` in the proof of
     Theorem 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> E, F = rng.standard_normal((3, 2)), rng.standard_normal((3, 2))
+    >>> gap = young_bound(E, F, gamma=0.5) - (E @ F.T + F @ E.T)
+    >>> bool(np.linalg.eigvalsh(gap)[0] >= -1e-12)  # the bound holds: the gap is PSD
+    True
     """
     E = as_matrix("E", E)
     F = as_matrix("F", F, E.shape)
@@ -55,7 +73,37 @@ def young_bound(E, F, gamma: float = 1.0) -> np.ndarray:
 
 
 def young_gap(E, F, gamma: float = 1.0) -> np.ndarray:
-    """``young_bound(E, F, gamma) - (E F^T + F E^T)``: the PSD certificate of Lemma 2."""
+    r"""``young_bound(E, F, gamma) - (E F^T + F E^T)``: the PSD certificate of Lemma 2.
+
+    Parameters
+    ----------
+    E, F : array_like, shape (n, k)
+    gamma : float, optional
+        Positive scaling, default 1.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        The Gram matrix :math:`(\sqrt{\gamma} E - F/\sqrt{\gamma})
+        (\sqrt{\gamma} E - F/\sqrt{\gamma})^T`, positive semidefinite by construction.
+
+    Raises
+    ------
+    ShapeError
+        If ``E`` and ``F`` have different shapes.
+    InvalidInputError
+        If ``gamma <= 0``.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> E, F = np.array([[1.0], [2.0]]), np.array([[0.5], [-1.0]])
+    >>> gap = young_gap(E, F, 2.0)
+    >>> bool(np.allclose(gap, young_bound(E, F, 2.0) - (E @ F.T + F @ E.T)))
+    True
+    """
     E = as_matrix("E", E)
     F = as_matrix("F", F, E.shape)
     root = np.sqrt(as_positive_scalar("gamma", gamma))
@@ -87,9 +135,27 @@ def lemma3_bound(lower, upper, x) -> np.ndarray:
     term by term, because :math:`C_{ij} = \max M_{ij}` where :math:`z_i z_j \ge 0` and
     :math:`\min M_{ij}` where :math:`z_i z_j \le 0` on the orthant.
 
+    Raises
+    ------
+    ShapeError
+        If ``lower`` and ``upper`` are not square of one shape, or ``x`` does not match them.
+    InvalidInputError
+        If ``lower > upper`` anywhere.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
     References
     ----------
     Ngo & Godtliebsen, Definition 1 and Lemma 3.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lower, upper = -np.ones((2, 2)), 2 * np.ones((2, 2))
+    >>> C = lemma3_bound(lower, upper, [1.0, -1.0])
+    >>> M = np.array([[1.5, -0.5], [-0.5, 0.0]]); z = np.array([0.3, -2.0])  # z in the orthant
+    >>> bool(z @ M @ z <= z @ C @ z)
+    True
     """
     return maximize(lower, upper, sign_pattern(x))
 
@@ -117,6 +183,27 @@ def orthant_product_bound(D, x) -> tuple[np.ndarray, np.ndarray]:
     :math:`(C^T z)_j = s_j \sum_i D_{ij} |z_i|`, so
     :math:`|(dP z)_j| \le \sum_i D_{ij} |z_i| = |(C^T z)_j|` and
     :math:`\|dP z\|^2 \le \|C^T z\|^2` (DESIGN erratum 10).
+
+    The bound holds only along the orthant: ``C C^T - dP dP^T`` is in general not positive
+    semidefinite.
+
+    Raises
+    ------
+    ShapeError
+        If ``D`` is not ``(n, n)`` for ``x`` of shape ``(n,)``.
+    InvalidInputError
+        If ``D`` has a negative entry.
+    NonFiniteError
+        If an input holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[0.2, 0.1], [0.1, 0.3]]); dP = np.array([[-0.2, 0.1], [0.1, 0.3]])
+    >>> C, CCt = orthant_product_bound(D, [1.0, 2.0])
+    >>> z = np.array([0.7, 0.1])  # a state in the orthant (+, +)
+    >>> bool(z @ dP @ dP.T @ z <= z @ CCt @ z)
+    True
     """
     D = as_matrix("D", D)
     x = as_float_array("x", x, ndim=1)

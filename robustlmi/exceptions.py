@@ -26,38 +26,104 @@ __all__ = [
 
 
 class RobustLMIError(Exception):
-    """Base class of every exception raised on purpose by robustlmi."""
+    """Base class of every exception raised on purpose by robustlmi.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, naming the argument or the step concerned.
+
+    Examples
+    --------
+    Catch every error of the library at once:
+
+    >>> import numpy as np
+    >>> from robustlmi import fit_value_function
+    >>> try:
+    ...     fit_value_function(np.ones((2, 2)), np.ones((2, 2)), np.ones(2))
+    ... except RobustLMIError as error:
+    ...     print(type(error).__name__)
+    InsufficientDataError
+    >>> issubclass(InsufficientDataError, ValueError)  # and the built-in it refines
+    True
+    """
 
 
 class InvalidInputError(RobustLMIError, ValueError):
     """An argument has the right type but a value the method cannot accept.
 
     The message names the argument.
+
+    Parameters
+    ----------
+    message : str
+        The argument and why its value is rejected.
     """
 
 
 class InputTypeError(RobustLMIError, TypeError):
-    """An argument has a type the method cannot use (for example a string for a matrix)."""
+    """An argument has a type the method cannot use (for example a string for a matrix).
+
+    Parameters
+    ----------
+    message : str
+        The argument and the type it was given.
+    """
 
 
 class ShapeError(InvalidInputError):
-    """Array shapes disagree with each other or with the plant."""
+    """Array shapes disagree with each other or with the plant.
+
+    Parameters
+    ----------
+    message : str
+        The array, the shape it must have and the shape it has.
+    """
 
 
 class NonFiniteError(InvalidInputError):
-    """An array holds NaN or infinity."""
+    """An array holds NaN or infinity.
+
+    Parameters
+    ----------
+    message : str
+        The array that holds a non-finite entry.
+    """
 
 
 class NotPositiveDefiniteError(InvalidInputError):
-    """A matrix that must be positive definite (a value kernel ``P_hat``, ``R``) is not."""
+    """A matrix that must be positive definite (a value kernel ``P_hat``, ``R``) is not.
+
+    Parameters
+    ----------
+    message : str
+        The matrix and its smallest eigenvalue.
+    """
 
 
 class InsufficientDataError(InvalidInputError):
-    """Fewer samples than the least-squares problem has unknowns (plus one)."""
+    """Fewer samples than the least-squares problem has unknowns (plus one).
+
+    Parameters
+    ----------
+    message : str
+        The number of samples needed and the number given.
+    """
 
 
 class InsufficientExcitationError(InvalidInputError):
     """The regressor of the critic is rank deficient: the data do not excite every direction.
+
+    Parameters
+    ----------
+    message : str
+        The rank found, the rank needed and what to excite.
+    rank : int
+        Numerical rank found.
+    required_rank : int
+        Rank needed.
+    weak_directions : sequence of tuple, optional
+        State-index pairs of the weakest directions.
 
     Attributes
     ----------
@@ -78,8 +144,20 @@ class InsufficientExcitationError(InvalidInputError):
 
 
 class SolverError(RobustLMIError, RuntimeError):
-    """A backend is missing or failed in a way that is not an infeasible or inaccurate solve."""
+    """A backend is missing or failed in a way that is not an infeasible or inaccurate solve.
+
+    Parameters
+    ----------
+    message : str
+        The backend and what failed.
+    """
 
 
 class SimulationError(RobustLMIError, RuntimeError):
-    """A simulated plant could not be integrated (for example its state diverged)."""
+    """A simulated plant could not be integrated (for example its state diverged).
+
+    Parameters
+    ----------
+    message : str
+        The time and state at which the integration failed.
+    """

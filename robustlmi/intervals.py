@@ -108,13 +108,60 @@ def sign_pattern(x) -> np.ndarray:
     ndarray of float, shape (n,)
         ``s_i = +1`` if ``x_i >= 0`` and ``-1`` otherwise. The closed orthant
         ``{z : s_i z_i >= 0}`` contains ``x``.
+
+    Raises
+    ------
+    ShapeError
+        If ``x`` is not one-dimensional.
+    NonFiniteError
+        If ``x`` holds NaN or infinity.
+    InputTypeError
+        If ``x`` is not numeric.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = sign_pattern([2.0, -0.5, 0.0])
+    >>> s.tolist()
+    [1.0, -1.0, 1.0]
+    >>> bool(np.all(s * np.array([2.0, -0.5, 0.0]) >= 0))  # x lies in the orthant of s
+    True
     """
     x = as_float_array("x", x, ndim=1)
     return np.where(x >= 0, 1.0, -1.0)
 
 
 def orthant_matrix(x) -> np.ndarray:
-    """``S = s s^T`` for ``s = sign_pattern(x)``: ``S_ij = +1`` where ``s_i s_j >= 0``."""
+    """``S = s s^T`` for ``s = sign_pattern(x)``: ``S_ij = +1`` where ``s_i s_j >= 0``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        A state that fixes the orthant (a zero component is read as positive).
+
+    Returns
+    -------
+    S : ndarray, shape (n, n)
+        ``S_ij = s_i s_j``, ``+1`` where the products ``z_i z_j`` are non-negative on the
+        closed orthant of ``x`` and ``-1`` where they are non-positive.
+
+    Raises
+    ------
+    ShapeError
+        If ``x`` is not one-dimensional.
+    NonFiniteError
+        If ``x`` holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> S = orthant_matrix([1.0, -3.0])
+    >>> S.tolist()
+    [[1.0, -1.0], [-1.0, 1.0]]
+    >>> z = np.array([0.5, -2.0])  # another state of the same orthant
+    >>> bool(np.all(S * np.outer(z, z) >= 0))
+    True
+    """
     s = sign_pattern(x)
     return np.outer(s, s)
 
@@ -193,12 +240,31 @@ def linear_image_bounds(
         Every ``func(M)`` with ``M`` symmetric and ``|M - center| <= radius`` satisfies
         ``|func(M) - image_center| <= image_radius``, and each bound is attained.
 
+    Raises
+    ------
+    ShapeError
+        If ``center`` is not a matrix or ``radius`` does not have its shape.
+    InvalidInputError
+        If ``radius`` has a negative entry.
+    NonFiniteError
+        If ``center`` or ``radius`` holds NaN or infinity.
+
     Notes
     -----
     Each entry of ``func(M)`` is linear in the ``n (n + 1) / 2`` independent entries of the
     symmetric ``M``, so its extreme values are the image of the centre plus or minus
     ``sum |coefficient| * radius``. The coefficients are found by applying ``func`` to the
     symmetric unit matrices, one per independent entry.
+
+    Examples
+    --------
+    The trace of a symmetric matrix in ``I ± D`` lies in ``2 ± (D_11 + D_22)``:
+
+    >>> import numpy as np
+    >>> D = np.array([[0.1, 0.5], [0.5, 0.2]])
+    >>> c, r = linear_image_bounds(lambda M: np.trace(M).reshape(1, 1), np.eye(2), D)
+    >>> bool(np.isclose(c[0, 0], 2.0)), bool(np.isclose(r[0, 0], 0.3))
+    (True, True)
     """
     center = as_matrix("center", center)
     n = center.shape[0]
@@ -242,6 +308,24 @@ def symmetric_product_radius(D, G) -> np.ndarray:
         \quad (a \ne b).
 
     This is the closed form of :func:`linear_image_bounds` for this map, in ``O(n^3)``.
+
+    Raises
+    ------
+    ShapeError
+        If ``D`` is not square or ``G`` does not have its shape.
+    InvalidInputError
+        If ``D`` has a negative entry.
+    NonFiniteError
+        If ``D`` or ``G`` holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = np.array([[0.1, 0.05], [0.05, 0.2]]); G = np.array([[1.0, 2.0], [-1.0, 0.5]])
+    >>> closed = symmetric_product_radius(D, G)
+    >>> _, generic = linear_image_bounds(lambda M: M @ G + G.T @ M, np.zeros((2, 2)), D)
+    >>> bool(np.allclose(closed, generic))
+    True
     """
     D = as_matrix("D", D)
     n = D.shape[0]

@@ -1,0 +1,206 @@
+"""Docstring drift test, and the docs quickstart run as a user would run it.
+
+Every public name of the ``robustlmi`` package (the functions and classes in each module's
+``__all__``) must keep a complete numpydoc docstring:
+
+* a function needs the sections Parameters, Returns, Raises and Examples;
+* a class needs a summary line and a Parameters or an Attributes section.
+
+The docstrings are parsed with :mod:`numpydoc.docscrape`, as python-control does. Modules are
+found by walking the package, so a module that lands later is checked from then on. A failure
+names the object and the sections it lacks.
+
+The second test copies the first code block of the docs quickstart
+(``docs/tutorials/plot_01_quickstart.py``) into a fresh Python process and checks that it prints
+a certified gain.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+import pkgutil
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+import robustlmi
+
+docscrape = pytest.importorskip(
+    "numpydoc.docscrape", reason="numpydoc is needed for the docstring drift test"
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICKSTART = ROOT / "docs" / "tutorials" / "plot_01_quickstart.py"
+
+FUNCTION_SECTIONS = ("Parameters", "Returns", "Raises", "Examples")
+
+# Public names whose docstrings lack sections, in modules the docs work could not edit
+# (robustlmi.update, lmi and solvers are the lead's; derivations, glucose_cli, models,
+# offpolicy and probing were being written by other engineers at the time). Each entry is the
+# exact set of sections missing when the list was made: missing, reported to the lead. Remove
+# a section, or the entry, when the docstring is completed.
+ALLOWED_MISSING: dict[str, set[str]] = {
+    # robustlmi.derivations
+    "robustlmi.derivations.get_check": {"Examples"},
+    "robustlmi.derivations.main": {"Examples", "Raises"},
+    "robustlmi.derivations.maximize_symbolic": {"Examples", "Raises"},
+    "robustlmi.derivations.render_markdown": {"Examples", "Raises"},
+    "robustlmi.derivations.run_all": {"Examples", "Raises"},
+    "robustlmi.derivations.symbolic_matrix": {"Examples", "Raises"},
+    "robustlmi.derivations.symbolic_problem": {"Examples", "Raises"},
+    "robustlmi.derivations.theorem1_lines": {"Examples", "Raises"},
+    "robustlmi.derivations.theorem2_lines": {"Examples", "Raises"},
+    "robustlmi.derivations.verify_equality": {"Examples", "Raises"},
+    "robustlmi.derivations.verify_nonnegative": {"Examples", "Raises"},
+    "robustlmi.derivations.verify_psd_certificate": {"Examples", "Raises"},
+    "robustlmi.derivations.verify_schur_complement": {"Examples", "Raises"},
+    # robustlmi.glucose_cli
+    "robustlmi.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.glucose_cli.main": {"Examples", "Raises"},
+    # robustlmi.models.glucose
+    "robustlmi.models.glucose.GlucoseDivergenceError": {"Parameters or Attributes"},
+    "robustlmi.models.glucose.Meal": {"Parameters or Attributes"},
+    "robustlmi.models.glucose.glucose_metrics": {"Examples", "Raises"},
+    "robustlmi.models.glucose.kovatchev_risk": {"Examples", "Raises"},
+    "robustlmi.models.glucose.linearized_A": {"Examples", "Raises"},
+    "robustlmi.models.glucose.meal_schedule": {"Examples", "Parameters", "Returns"},
+    "robustlmi.models.glucose.settling_time": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.models.glucose.uncertainty_case": {"Examples", "Parameters", "Returns"},
+    # robustlmi.models.glucose_plots
+    "robustlmi.models.glucose_plots.plot_bg": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.models.glucose_plots.plot_carbs": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.models.glucose_plots.plot_gains": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.models.glucose_plots.plot_insulin": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.models.glucose_plots.plot_run": {"Examples", "Parameters", "Raises", "Returns"},
+    # robustlmi.models.glucose_study
+    "robustlmi.models.glucose_study.get_scenario": {"Examples", "Parameters", "Returns"},
+    "robustlmi.models.glucose_study.postprandial_peaks": {
+        "Examples", "Parameters", "Raises", "Returns",
+    },
+    "robustlmi.models.glucose_study.simulate": {"Examples"},
+}
+
+
+def _public_modules() -> list[str]:
+    """Every importable, non-private module of the package (the package itself included)."""
+    names = [robustlmi.__name__]
+    for info in pkgutil.walk_packages(robustlmi.__path__, prefix="robustlmi."):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        names.append(info.name)
+    return sorted(names)
+
+
+def _import_all() -> tuple[list[object], dict[str, str]]:
+    """The importable public modules, and ``{name: error}`` for those that fail to import.
+
+    A missing optional dependency (``ImportError``) skips a module; any other exception is
+    kept, and ``test_public_modules_import`` reports it.
+    """
+    modules, broken = [], {}
+    for module_name in _public_modules():
+        try:
+            modules.append(importlib.import_module(module_name))
+        except ImportError:
+            continue
+        except Exception as exc:  # noqa: BLE001 - reported by a test, not at collection
+            broken[module_name] = f"{type(exc).__name__}: {exc}"
+    return modules, broken
+
+
+MODULES, BROKEN = _import_all()
+
+
+def _public_objects() -> list[tuple[str, object]]:
+    """``(qualified name, object)`` for each function and class in some module's ``__all__``.
+
+    A name re-exported by several modules is checked once, under the module that defines it.
+    """
+    found: dict[str, object] = {}
+    for module in MODULES:
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name, None)
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            home = getattr(obj, "__module__", None) or module.__name__
+            if not home.startswith("robustlmi"):
+                continue
+            found.setdefault(f"{home}.{obj.__qualname__}", obj)
+    return sorted(found.items())
+
+
+def missing_sections(obj) -> set[str]:
+    """The required numpydoc sections that ``obj``'s docstring lacks."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # docscrape warns on unknown sections; not our check
+        if inspect.isclass(obj):
+            doc = docscrape.ClassDoc(obj, config={"show_class_members": False})
+            missing = set()
+            own = inspect.getdoc(obj) or ""
+            if not doc["Summary"] or own.startswith(obj.__name__ + "("):  # dataclass default
+                missing.add("Summary")
+            if not (doc["Parameters"] or doc["Attributes"]):
+                missing.add("Parameters or Attributes")
+            return missing
+        doc = docscrape.FunctionDoc(obj)
+        return {section for section in FUNCTION_SECTIONS if not doc[section]}
+
+
+PUBLIC = _public_objects()
+
+
+def test_public_modules_import():
+    assert not BROKEN, BROKEN
+
+
+def test_public_names_were_found():
+    names = {name for name, _ in PUBLIC}
+    assert "robustlmi.update.robust_policy_update" in names
+    assert "robustlmi.critic.fit_value_function" in names
+
+
+@pytest.mark.parametrize(("qualname", "obj"), PUBLIC, ids=[name for name, _ in PUBLIC])
+def test_docstring_sections(qualname, obj):
+    missing = missing_sections(obj)
+    allowed = ALLOWED_MISSING.get(qualname, set())
+    unexpected = missing - allowed
+    assert not unexpected, f"{qualname} lacks the docstring section(s) {sorted(unexpected)}"
+
+
+def test_allow_list_names_exist():
+    """The allow-list names real public objects (a renamed object must leave the list)."""
+    names = {name for name, _ in PUBLIC}
+    assert set(ALLOWED_MISSING) <= names, sorted(set(ALLOWED_MISSING) - names)
+
+
+def quickstart_code() -> str:
+    """The first code block of the quickstart tutorial, as the rendered page shows it.
+
+    The tutorial is a sphinx-gallery script: a module docstring, then code blocks separated by
+    ``# %%`` text blocks.
+    """
+    source = QUICKSTART.read_text()
+    match = re.match(r'\s*(?:r?"""(?:.*?)""")\n(.*?)(?=^# %%|\Z)', source, re.S | re.M)
+    assert match, "the quickstart has no code block after its docstring"
+    return match.group(1).strip() + "\n"
+
+
+def test_quickstart_runs_in_a_fresh_session(tmp_path):
+    code = quickstart_code()
+    assert 10 <= len(code.splitlines()) <= 30, "the quickstart block should stay ~20 lines"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["MPLBACKEND"] = "Agg"
+    completed = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+        cwd=tmp_path, env=env,
+    )
+    assert completed.returncode == 0, completed.stderr
+    out = completed.stdout
+    assert "certified" in out, out
+    assert re.search(r"K_new\s*=\s*\[\[", out), out
