@@ -150,6 +150,9 @@ class IterationRecord:
         p-value of the critic's held-out test (``nan`` without ``holdout``).
     variance_pvalue : float
         p-value of the residual variance against ``noise_variance`` (``nan`` without it).
+    error_type : str
+        Class name of the exception behind a critic or actor refusal (for example
+        ``"InsufficientExcitationError"``), empty otherwise.
     """
 
     iteration: int
@@ -180,6 +183,7 @@ class IterationRecord:
     weak_directions: list = field(default_factory=list)
     lack_of_fit_pvalue: float = float("nan")
     variance_pvalue: float = float("nan")
+    error_type: str = ""
 
 
 @dataclass
@@ -293,6 +297,7 @@ def learn(
     max_saturated_share: float = 1.0,
     accumulate: bool = False,
     max_buffer: int | None = None,
+    solver_options: dict | None = None,
 ) -> LearningHistory:
     r"""Run robust RL, optimal RL or a fixed policy on an environment.
 
@@ -360,6 +365,8 @@ def learn(
     max_buffer : int, optional
         Largest number of buffered intervals (oldest dropped first); default
         ``10 * n_intervals``.
+    solver_options : dict, optional
+        Passed to the backend of every robust update (``max_iter``, ``tol``, ...).
 
     Returns
     -------
@@ -436,7 +443,7 @@ def learn(
             try:
                 collected = _collect_window(env, K, n_intervals, T, Q, R, restart, iteration,
                                             orthant, fallback)
-            except (RobustLMIError, ArithmeticError) as exc:
+            except Exception as exc:  # noqa: BLE001 - any environment failure ends the run
                 # e.g. the simulated state diverged: keep everything gathered so far
                 history.error = f"iteration {iteration}: {type(exc).__name__}: {exc}"
                 break
@@ -457,7 +464,8 @@ def learn(
                            gain_constraints=gain_constraints, holdout=holdout,
                            noise_variance=noise_variance, min_fit_pvalue=min_fit_pvalue,
                            max_condition=max_condition,
-                           max_saturated_share=max_saturated_share)
+                           max_saturated_share=max_saturated_share,
+                           solver_options=solver_options)
             record = _iterate(iteration, env, B, K, Q, R, window, true_A,
                               orthant_exit=orthant_exit, **options)
             history.records.append(record)
@@ -469,7 +477,8 @@ def learn(
                 history.gain_bound = gain_bound
             if record.accepted and record.mode == "frequent":
                 orthant = record.sign_pattern
-                fallback = _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound)
+                fallback = _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound,
+                                             solver_options)
             elif record.accepted:
                 orthant, fallback = None, None
             K = record.K_next
@@ -488,12 +497,13 @@ def _collect_window(env, K, n_intervals, T, Q, R, restart, iteration, orthant, f
     return _collect(env, K, n_intervals, T, Q, R, orthant, fallback)
 
 
-def _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound):
+def _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound,
+                      solver_options=None):
     """General-mode gain from the same estimate, or the evaluated gain ``K`` if refused."""
     try:
         result = robust_policy_update(B, K, record.P_hat, record.D, Q, R, mode="general",
                                       gain_bound=gain_bound, solver=solver,
-                                      alpha_bound=alpha_bound)
+                                      alpha_bound=alpha_bound, solver_options=solver_options)
     except RobustLMIError:
         return K
     return result.K if result.success else K
@@ -527,8 +537,9 @@ def _collect_episodes(env, K, n_intervals, T, Q, R, starts, orthant, fallback):
     for start in starts:
         env.reset(start)
         if orthant is not None and np.any(sign_pattern(start) != orthant):
-            # A frequent-mode certificate says nothing about a start outside its orthant.
-            gain, left, orthant = fallback, True, None
+            # A frequent-mode certificate says nothing about a start outside its orthant;
+            # the window restarts under the fallback gain (one window, one gain).
+            gain, left, orthant, parts = fallback, True, None, []
         gain, part, exited = _collect(env, gain, n_intervals, T, Q, R, orthant, fallback)
         if exited:
             left, orthant, parts = True, None, []
@@ -539,7 +550,7 @@ def _collect_episodes(env, K, n_intervals, T, Q, R, starts, orthant, fallback):
 def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confidence, joint,
              quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit, critic,
              saturation, gain_constraints, holdout, noise_variance, min_fit_pvalue,
-             max_condition, max_saturated_share):
+             max_condition, max_saturated_share, solver_options):
     now = float(env.time())
     base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit,
                 critic=critic)
@@ -579,6 +590,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
                 B, **statistics)
     except RobustLMIError as exc:
         return IterationRecord(**base, **refused, status="critic_refused", message=str(exc),
+                               error_type=type(exc).__name__,
                                n_samples=len(usable), n_dropped_saturated=dropped,
                                mode=method, rank=getattr(exc, "rank", -1),
                                weak_directions=list(getattr(exc, "weak_directions", [])))
@@ -614,10 +626,12 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
         result = robust_policy_update(B, K, estimate.P_hat, estimate.D, Q, R, mode=mode,
                                       gain_bound=gain_bound, x=env.state(), solver=solver,
                                       alpha_bound=alpha_bound, saturation=saturation,
-                                      gain_constraints=gain_constraints)
+                                      gain_constraints=gain_constraints,
+                                      solver_options=solver_options)
     except RobustLMIError as exc:  # e.g. P_hat not positive definite
         return IterationRecord(**base, K_next=K.copy(), accepted=False, status="actor_refused",
-                               message=str(exc), mode=mode, **fit, **kept)
+                               message=str(exc), mode=mode, error_type=type(exc).__name__,
+                               **fit, **kept)
     return IterationRecord(
         **base, K_next=result.K, accepted=result.success, status=result.status,
         message=result.message, decay_rate=result.decay_rate, mode=mode,

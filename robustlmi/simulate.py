@@ -370,15 +370,27 @@ class PlantEnvironment:
                 G = (operator @ np.outer(x, x).ravel()).reshape(n, n)
                 return 0.5 * (G + G.T)
         else:
+            # Van Loan's block exponential loses accuracy over a long interval of a fast loop
+            # (its diagonal blocks e^{-A T} and e^{A^T T} diverge). Evaluate it on h = T / 2^k,
+            # small enough that ||A_cl|| h <= 1/2, and double back up exactly:
+            # G_{2h}(X) = G_h(X) + Φ_h G_h(X) Φ_h^T.
+            doublings = max(0, int(np.ceil(np.log2(max(np.linalg.norm(closed, 1) * T, 1e-300)
+                                                  / 0.5))))
+            h = T / 2**doublings
+            phi_h = linalg.expm(closed * h)
+            steps = [phi_h]
+            for _ in range(doublings - 1):
+                steps.append(steps[-1] @ steps[-1])
 
             def gramian(x):
-                # Van Loan with F = A_cl^T, one block exponential per interval
                 vl = np.zeros((2 * n, 2 * n))
                 vl[:n, :n] = -closed
                 vl[:n, n:] = np.outer(x, x)
                 vl[n:, n:] = closed.T
-                expo = linalg.expm(vl * T)
+                expo = linalg.expm(vl * h)
                 G = expo[n:, n:].T @ expo[:n, n:]
+                for phi in steps[:doublings]:
+                    G = G + phi @ G @ phi.T
                 return 0.5 * (G + G.T)
 
         def step(K_, T_):

@@ -498,7 +498,10 @@ def robust_policy_update(
         return _refuse(
             K, "decay_rate_too_small" if status != "infeasible" else status,
             f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
-            "no strict decrease can be certified for this box, so K is unchanged.",
+            "no strict decrease can be certified for this box, so K is unchanged"
+            + ("." if outcome.status == "optimal" else
+               f" ({backend} stopped with status {outcome.raw_status}, so a better point may "
+               "exist: raise max_iter)."),
             mode, solver=backend, **common,
         )
     note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"

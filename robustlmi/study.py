@@ -1,0 +1,1398 @@
+r"""Monte Carlo safety study: robust RL against optimal RL on random plants.
+
+:func:`safety_study` runs many short, seeded learning runs on random linear plants whose true
+``A`` is known to the study (never to the learner) and counts what went right and wrong:
+
+* accepted robust updates, and refused ones with their reasons;
+* accepted robust updates whose true closed loop ``A - B K_{i+1}`` is unstable;
+* accepted robust updates whose certificate fails on the true plant: the true value kernel
+  ``P`` of ``K_i`` and the true ``A`` must satisfy
+  ``P (A - B K_{i+1}) + (A - B K_{i+1})^T P + alpha P ⪯ 0`` (general mode), or the same
+  quadratic form must be ``<= 0`` on the orthant of the certificate (frequent mode);
+* Kleinman (optimal-RL) updates computed from the *same* critic estimate, and how many of them
+  destabilise the true loop;
+* how often the interval box ``P_hat ± D`` covered the true ``P``;
+* the cost of the final gain against the LQR optimum.
+
+Design of one run
+-----------------
+The learner follows robust RL (:func:`robustlmi.learning.learn` with ``method="robust"``) for
+``n_iterations`` iterations. At every iteration where the critic returned an estimate of a
+stabilising gain ``K_i``, the optimal-RL step ``R^{-1} B^T P_hat`` from that same estimate is
+also computed and judged on the true plant, but not applied: robust and optimal RL are compared
+on identical data, and the learner's trajectory does not depend on the baseline. The plant is
+simulated by :class:`ExactLinearEnvironment` (exact transition matrices and cost integrals,
+the noise model of :class:`robustlmi.simulate.PlantEnvironment`).
+
+Each run draws (from its own seed):
+
+* ``n`` in ``states`` (default 2 to 6), ``m`` in ``inputs`` (default 1 to 3, at most ``n``);
+* a random ``A`` shifted so that its spectral abscissa is uniform in ``[-1, -0.1]`` (stable)
+  or ``[0.1, 1]`` (unstable), each with probability 1/2; a random ``B``; the pair is
+  controllable;
+* ``Q`` and ``R`` diagonal with entries uniform in ``[0.5, 2]``;
+* the initial stabilising gain ``K_0 = k K_lqr``, where ``K_lqr`` is the LQR gain for other
+  random weights and ``k`` is uniform in ``[0.6, 2]`` (an LQR gain stays stabilising for any
+  scaling ``k >= 1/2``); for a stable plant ``K_0 = 0`` with probability 1/4;
+* the interval length ``T = 1 / max |lambda(A - B K_0)|`` (``interval_scale``).
+
+The design factors are crossed, not drawn: run ``i`` takes combination ``i mod 32`` of the
+update mode (general, frequent; it varies fastest), the box (per-coefficient, as in the paper,
+or joint Bonferroni), the noise case (1 to 4) and the sample budget (small, large; slowest).
+So every block of 32 consecutive runs is balanced.
+
+Noise cases
+-----------
+The paper's Table 3 gives (process, measurement) standard deviations of ``(0, 0)``,
+``(0, 0.002)``, ``(0.1, 0.1)`` and ``(0.1, 1)`` in mmol/L for the glucose model, whose state
+starts :data:`GLUCOSE_STATE_SCALE` ``= 200 mg/dL = 11.1 mmol/L`` from its target, with
+1-minute intervals. They are carried over as *relative* levels:
+
+* measurement noise ``sigma_v = (v_glucose / g_0) a``, where ``a`` is the state magnitude
+  (initial states are drawn uniformly on the sphere of radius ``a = 1``);
+* process noise (added to ``xdot``, held constant over each of the 10 sub-steps of an interval)
+  ``sigma_w = (w_glucose T_glucose / g_0) a / T`` with ``T_glucose = 1`` min, so that the
+  noise moves the state by the same fraction of its magnitude per interval as in the paper.
+
+So case 2 is a 0.018 % measurement noise, case 3 is 0.9 % on both, case 4 is 0.9 % process
+and 9 % measurement noise.
+
+Sample budgets
+--------------
+Each iteration's data window is made of episodes of ``intervals_per_episode`` (2) intervals,
+each episode started from a fresh random state on the sphere of radius ``a``. The number of
+episodes is ``ceil(c p / 2)`` with ``p = n (n + 1) / 2`` unknowns and ``c`` the budget factor
+(``budgets``, default 3 for "small" and 12 for "large").
+
+Checks on the true plant
+------------------------
+``P`` is the true value kernel of the gain ``K_i`` the critic evaluated
+(:func:`robustlmi.analysis.value_kernel`); ``W = P A_c + A_c^T P + alpha P`` with
+``A_c = A - B K_{i+1}``. A certificate *fails* when its normalised violation
+
+.. math:: r = \max_{z \in \mathcal{Z}} \frac{z^T W z}{z^T z} \Big/
+          \big(\|P\|_2 (2 \|A_c\|_2 + |\alpha|)\big)
+
+exceeds ``tol`` (default ``1e-7``), with ``Z = R^n`` in general mode and ``Z`` the closed
+orthant of the certificate's sign pattern in frequent mode. The orthant maximum is computed
+*exactly* by :func:`orthant_max_rayleigh` (enumeration of supports), not by sampling. A
+frequent-mode gain is certified only on its orthant: its closed loop may be unstable without
+any certificate failing, which is why the learning loop falls back to the general update when
+the state leaves the orthant. Destabilising updates are therefore reported per mode.
+
+Running on a cluster
+--------------------
+The runs are independent and are dispatched with :class:`joblib.Parallel`. With
+``backend=None`` the active joblib backend is used (``loky`` processes by default), so a study
+larger than one machine runs on a Dask or Ray cluster through joblib's backends::
+
+    import joblib
+    from dask.distributed import Client
+    from robustlmi.study import safety_study
+
+    client = Client("tcp://scheduler:8786")         # workers need robustlmi installed
+    with joblib.parallel_backend("dask"):
+        report = safety_study(runs=100_000, n_jobs=-1, out="out/study")
+
+    import ray
+    from ray.util.joblib import register_ray
+    ray.init(address="auto")
+    register_ray()
+    with joblib.parallel_backend("ray"):
+        report = safety_study(runs=100_000, n_jobs=-1, out="out/study")
+
+Each run is seeded by ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, so the report does
+not depend on the backend, the number of workers or the order in which runs finish (up to
+floating-point differences between machines' BLAS libraries).
+
+Command line::
+
+    python -m robustlmi.study --runs 1000 --jobs 2 --out out/study
+
+References
+----------
+Ngo & Godtliebsen, *Data-Driven Robust Control Using Reinforcement Learning*, Table 3
+(noise cases) and Section 3 (robust against optimal RL).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import time
+from collections import Counter
+from collections.abc import Sequence
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+from scipy import linalg
+
+from . import analysis
+from ._validation import as_float_array, as_matrix, as_symmetric
+from .exceptions import InvalidInputError, ShapeError
+from .intervals import sign_pattern
+from .learning import learn
+from .simulate import IRLData
+from .update import optimal_policy_update, robust_policy_update
+
+__all__ = [
+    "GLUCOSE_NOISE_CASES",
+    "GLUCOSE_STATE_SCALE",
+    "GLUCOSE_INTERVAL",
+    "REQUIRED_KEYS",
+    "NUMERICAL_COVER_RTOL",
+    "noise_levels",
+    "orthant_max_rayleigh",
+    "certificate_violation",
+    "ExactLinearEnvironment",
+    "RunSpec",
+    "make_run",
+    "run_one",
+    "safety_study",
+    "summarize",
+    "plot_summary",
+    "format_summary",
+    "main",
+]
+
+#: The paper's Table 3: (process, measurement) noise standard deviations, mmol/L, per case.
+GLUCOSE_NOISE_CASES: dict[int, tuple[float, float]] = {
+    1: (0.0, 0.0),
+    2: (0.0, 0.002),
+    3: (0.1, 0.1),
+    4: (0.1, 1.0),
+}
+
+#: Magnitude of the glucose state the noise is relative to: the fasting scenario starts at
+#: 290 mg/dL against a 90 mg/dL target, a deviation of 200 mg/dL = 200 / 18.016 mmol/L.
+GLUCOSE_STATE_SCALE = 200.0 / 18.016
+
+#: Interval length of the paper's glucose study, minutes.
+GLUCOSE_INTERVAL = 1.0
+
+#: Keys every report of :func:`safety_study` carries (the issue's contract).
+REQUIRED_KEYS = (
+    "runs",
+    "robust_accepted_updates",
+    "robust_rejected_updates",
+    "robust_destabilizing_updates",
+    "robust_certificate_failures_covered",
+    "optimal_destabilizing_updates",
+    "box_coverage",
+)
+
+#: Relative slack of the "covered up to rounding" test (noise-free data give boxes of
+#: rounding size, which the true P, itself computed in floating point, misses about half the
+#: time).
+NUMERICAL_COVER_RTOL = 1e-9
+
+_MODES = ("general", "frequent")
+_BOXES = ("per_coefficient", "joint")
+
+
+def noise_levels(case: int, *, scale: float = 1.0, T: float = GLUCOSE_INTERVAL):
+    """Process and measurement noise of a Table-3 case, relative to a plant's state magnitude.
+
+    Parameters
+    ----------
+    case : {1, 2, 3, 4}
+        Uncertainty case of the paper's Table 3.
+    scale : float, optional
+        State magnitude ``a`` of the plant (default 1).
+    T : float, optional
+        Interval length of the plant's learning data (default 1, the glucose study's minute).
+
+    Returns
+    -------
+    process, measurement : float
+        ``sigma_w = (w / g_0) * a * T_glucose / T`` and ``sigma_v = (v / g_0) * a``, with
+        ``(w, v)`` the case's glucose values and ``g_0 =`` :data:`GLUCOSE_STATE_SCALE`.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown case or a non-positive ``scale`` or ``T``.
+
+    Examples
+    --------
+    >>> w, v = noise_levels(4)
+    >>> round(w, 5), round(v, 5)
+    (0.00901, 0.09008)
+    """
+    if case not in GLUCOSE_NOISE_CASES:
+        raise InvalidInputError(f"case must be one of {sorted(GLUCOSE_NOISE_CASES)}, got {case}")
+    if not (scale > 0 and T > 0):
+        raise InvalidInputError("scale and T must be > 0")
+    w, v = GLUCOSE_NOISE_CASES[case]
+    process = (w / GLUCOSE_STATE_SCALE) * scale * GLUCOSE_INTERVAL / T
+    return process, (v / GLUCOSE_STATE_SCALE) * scale
+
+
+# ---------------------------------------------------------------------- certificate checks
+def orthant_max_rayleigh(W, s=None) -> float:
+    r"""Exact ``max z^T W z / z^T z`` over the closed orthant ``{z : s_i z_i >= 0}``.
+
+    Parameters
+    ----------
+    W : array_like, shape (n, n)
+        Symmetric matrix.
+    s : array_like, shape (n,), optional
+        Sign pattern (``±1``) of the orthant; default all ``+1``. ``None`` or the output of
+        :func:`robustlmi.intervals.sign_pattern`.
+
+    Returns
+    -------
+    float
+        The maximum of the Rayleigh quotient on the orthant; it is ``<= 0`` iff ``-W`` is
+        copositive on that orthant.
+
+    Raises
+    ------
+    ShapeError
+        If ``W`` is not square or ``s`` has the wrong length.
+    InvalidInputError
+        If ``n > 16`` (the enumeration has ``2^n - 1`` supports).
+
+    Notes
+    -----
+    With ``z = S y``, ``S = diag(s)``, the problem is ``max y^T (S W S) y`` over ``y >= 0``,
+    ``|y| = 1``. At a maximiser with support ``J`` the KKT conditions make ``y_J > 0`` an
+    eigenvector of the principal submatrix ``(S W S)_JJ`` for the maximal value; on a support
+    of minimal size that eigenvalue is simple (otherwise its eigenspace would hold a
+    non-negative vector of smaller support), so the eigenvector is found by ``eigh`` up to
+    sign. Every candidate ``max(±v, 0)`` is feasible, hence the maximum over candidates is the
+    exact maximum. Cost ``O(2^n n^3)``; exact in the sense of floating-point ``eigh``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> W = np.array([[-1.0, 2.0], [2.0, -1.0]])   # z^T W z > 0 only where z1 z2 > 0
+    >>> round(orthant_max_rayleigh(W, [1, 1]), 12), round(orthant_max_rayleigh(W, [1, -1]), 12)
+    (1.0, -1.0)
+    """
+    W = as_matrix("W", W)
+    n = W.shape[0]
+    if W.shape != (n, n):
+        raise ShapeError(f"W must be square, got {W.shape}")
+    if n > 16:
+        raise InvalidInputError(f"orthant_max_rayleigh enumerates 2^n supports; n = {n} > 16")
+    s = np.ones(n) if s is None else np.where(as_float_array("s", s, ndim=1) >= 0, 1.0, -1.0)
+    if s.shape != (n,):
+        raise ShapeError(f"s must have shape ({n},), got {s.shape}")
+    M = 0.5 * (W + W.T) * np.outer(s, s)
+    best = -np.inf
+    for size in range(1, n + 1):
+        for support in combinations(range(n), size):
+            sub = M[np.ix_(support, support)]
+            vectors = np.linalg.eigh(sub)[1]
+            candidates = np.hstack([np.clip(vectors, 0.0, None), np.clip(-vectors, 0.0, None)])
+            norms = np.einsum("ik,ik->k", candidates, candidates)
+            keep = norms > 0.25  # a candidate of a true maximiser keeps its unit norm
+            if not np.any(keep):
+                continue
+            candidates = candidates[:, keep]
+            values = np.einsum("ik,ij,jk->k", candidates, sub, candidates) / norms[keep]
+            best = max(best, float(values.max()))
+    return best
+
+
+def certificate_violation(A, B, K, K_next, Q, R, alpha: float, sign_pattern=None) -> float:
+    r"""Normalised violation of a policy-update certificate on the true plant.
+
+    Parameters
+    ----------
+    A, B : array_like
+        True plant, ``(n, n)`` and ``(n, m)``.
+    K : array_like, shape (m, n)
+        The stabilising gain ``K_i`` whose value kernel the critic estimated.
+    K_next : array_like, shape (m, n)
+        The certified gain ``K_{i+1}``.
+    Q, R : array_like
+        Cost weights.
+    alpha : float
+        Certified decay rate.
+    sign_pattern : array_like, shape (n,), optional
+        For a frequent-mode certificate, its orthant; ``None`` for a general-mode one.
+
+    Returns
+    -------
+    float
+        ``max z^T W z / z^T z`` over ``R^n`` (or the orthant), divided by
+        ``||P||_2 (2 ||A - B K_next||_2 + |alpha|)``, with ``P`` the true value kernel of ``K``
+        and ``W = P (A - B K_next) + (A - B K_next)^T P + alpha P``. The certificate holds on
+        the true plant iff this is ``<= 0`` (up to rounding).
+
+    Raises
+    ------
+    InvalidInputError
+        If ``K`` does not stabilise ``(A, B)``: the theorems assume it does.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> K = np.array([[3.0, 2.0]])
+    >>> certificate_violation(A, B, K, K, np.eye(2), np.eye(1), 0.1) < 0
+    True
+    """
+    A = as_matrix("A", A)
+    B = as_matrix("B", B, (A.shape[0], None))
+    K_next = as_matrix("K_next", K_next, (B.shape[1], A.shape[0]))
+    P = analysis.value_kernel(A, B, K, Q, R)
+    closed = A - B @ K_next
+    W = P @ closed + closed.T @ P + float(alpha) * P
+    W = 0.5 * (W + W.T)
+    if sign_pattern is None:
+        value = float(np.linalg.eigvalsh(W)[-1])
+    else:
+        value = orthant_max_rayleigh(W, sign_pattern)
+    scale = np.linalg.norm(P, 2) * (2.0 * np.linalg.norm(closed, 2) + abs(float(alpha)))
+    return float(value / max(float(scale), np.finfo(float).tiny))
+
+
+# ---------------------------------------------------------------------- environment
+class ExactLinearEnvironment:
+    """A linear plant under ``u = -K x`` with zero-order-hold process noise, propagated exactly.
+
+    The study's environment. Its noise model is that of
+    :class:`robustlmi.simulate.PlantEnvironment` (process noise added to ``xdot`` and redrawn
+    every sub-step, measurement noise on the recorded states only), and the random numbers are
+    drawn in the same order, so with the same seed both give the same data: this class to
+    rounding, ``PlantEnvironment`` to its ODE tolerance. Two reasons for a separate class:
+
+    * ``PlantEnvironment`` integrates process noise with ``solve_ivp`` (about 1 ms per
+      sub-step); here each sub-step is one product with the exact transition matrix of the
+      augmented system ``d/dt [x; w] = [[A - B K, I], [0, 0]] [x; w]``;
+    * ``PlantEnvironment``'s exact (noise-free) path for more than 12 states computes the cost
+      Gramian with one Van Loan block exponential over the whole interval, which loses all
+      accuracy once ``|lambda(A - B K)| T`` exceeds about 10 (costs even come out negative);
+      this class uses the scaled-and-doubled form of :meth:`_propagators` for every size.
+      See ``docs/safety.md``, Known issues.
+
+    Parameters
+    ----------
+    A, B : array_like
+        True plant matrices, ``(n, n)`` and ``(n, m)``.
+    x0 : array_like, shape (n,)
+        Initial state.
+    process_noise, measurement_noise : float, optional
+        Standard deviations (see :class:`~robustlmi.simulate.PlantEnvironment`).
+    rng : numpy.random.Generator or int, optional
+        Noise source.
+    substeps : int, optional
+        Sub-steps per interval; the process noise is redrawn at each (default 10).
+
+    Attributes
+    ----------
+    B, true_A : ndarray
+        Known input matrix and the hidden ``A`` (for evaluation only).
+    gains_applied : list of ndarray
+        The gain of every :meth:`run` call, in order (lets a study check that a data window
+        was collected under one gain).
+
+    Notes
+    -----
+    Sign changes are detected at the sub-step ends, as in ``PlantEnvironment``'s exact path.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> env = ExactLinearEnvironment([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], [1.0, 0.0],
+    ...                              process_noise=0.01, rng=0)
+    >>> data = env.run([[1.0, 1.0]], 5, 0.1, np.eye(2), np.eye(1))
+    >>> data.x_start.shape, bool(np.all(data.cost > 0))
+    ((5, 2), True)
+    """
+
+    def __init__(self, A, B, x0, *, process_noise: float = 0.0, measurement_noise: float = 0.0,
+                 rng=None, substeps: int = 10) -> None:
+        self.true_A = as_matrix("A", A)
+        n = self.true_A.shape[0]
+        self.B = as_matrix("B", B, (n, None))
+        if self.true_A.shape != (n, n):
+            raise ShapeError(f"A must be square, got {self.true_A.shape}")
+        self.process_noise = float(process_noise)
+        self.measurement_noise = float(measurement_noise)
+        if self.process_noise < 0 or self.measurement_noise < 0:
+            raise InvalidInputError("noise standard deviations must be non-negative")
+        if int(substeps) < 1:
+            raise InvalidInputError(f"substeps must be >= 1, got {substeps}")
+        self.substeps = int(substeps)
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self._cache: dict = {}
+        self.gains_applied: list[np.ndarray] = []
+        self._t = 0.0
+        self._x = as_float_array("x0", x0, ndim=1).copy()
+        if self._x.shape != (n,):
+            raise ShapeError(f"x0 must have shape ({n},), got {self._x.shape}")
+        self._measured = self._measure(self._x)
+
+    def state(self) -> np.ndarray:
+        """The current measured state."""
+        return self._measured.copy()
+
+    def true_state(self) -> np.ndarray:
+        """The current true state (for evaluation only)."""
+        return self._x.copy()
+
+    def time(self) -> float:
+        """The current time."""
+        return self._t
+
+    def reset(self, x0, t0: float = 0.0) -> None:
+        """Restart from ``x0`` at time ``t0`` (a new measurement is drawn)."""
+        x0 = as_float_array("x0", x0, ndim=1)
+        if x0.shape != self._x.shape:
+            raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
+        self._x, self._t = x0.copy(), float(t0)
+        self._measured = self._measure(self._x)
+
+    def _measure(self, x):
+        if self.measurement_noise > 0:
+            return x + self.measurement_noise * self.rng.standard_normal(x.shape)
+        return x.copy()
+
+    def _propagators(self, K, Q, R, h):
+        """Transition and cost Gramian of one sub-step of the augmented system ``[x; w]``.
+
+        Van Loan's block exponential loses accuracy when ``||A - B K|| h`` is large (its
+        blocks grow like ``exp(2 |lambda| h)`` and the Gramian is a difference of such
+        terms). So it is evaluated on ``h / 2^k`` with ``||F||_1 h / 2^k <= 1/2`` and doubled
+        back up, ``G_{2h} = G_h + Phi_h^T G_h Phi_h``, a sum of positive semidefinite terms.
+        """
+        key = (K.tobytes(), Q.tobytes(), R.tobytes(), h)
+        if key not in self._cache:
+            n = self.true_A.shape[0]
+            F = np.zeros((2 * n, 2 * n))
+            F[:n, :n] = self.true_A - self.B @ K
+            F[:n, n:] = np.eye(n)
+            weight = np.zeros((2 * n, 2 * n))
+            weight[:n, :n] = Q + K.T @ R @ K
+            size = float(np.linalg.norm(F, 1)) * h
+            doublings = int(math.ceil(math.log2(size / 0.5))) if size > 0.5 else 0
+            small = h / 2.0**doublings
+            block = np.zeros((4 * n, 4 * n))
+            block[: 2 * n, : 2 * n] = -F.T
+            block[: 2 * n, 2 * n :] = weight
+            block[2 * n :, 2 * n :] = F
+            expo = linalg.expm(block * small)
+            transition = expo[2 * n :, 2 * n :]
+            gramian = transition.T @ expo[: 2 * n, 2 * n :]
+            for _ in range(doublings):
+                gramian = gramian + transition.T @ gramian @ transition
+                transition = transition @ transition
+            self._cache = {key: (transition[:n], 0.5 * (gramian + gramian.T))}
+        return self._cache[key]
+
+    def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
+        """Apply ``u = -K x`` for ``n_intervals`` intervals of length ``T`` and record them.
+
+        Parameters
+        ----------
+        K : array_like, shape (m, n)
+        n_intervals : int
+        T : float
+        Q, R : array_like
+            Cost weights of the integral ``x^T Q x + u^T R u``.
+
+        Returns
+        -------
+        IRLData
+        """
+        n, m = self.B.shape
+        K = as_matrix("K", K, (m, n))
+        Q = as_symmetric("Q", Q, n, psd="psd")
+        R = as_symmetric("R", R, m, psd="psd")
+        if not T > 0 or int(n_intervals) < 1:
+            raise InvalidInputError("T must be > 0 and n_intervals >= 1")
+        h = float(T) / self.substeps
+        transition, gramian = self._propagators(K, Q, R, h)
+        self.gains_applied.append(K.copy())
+        rows = []
+        for _ in range(int(n_intervals)):
+            x, measured_start = self._x, self._measured
+            s0 = sign_pattern(x)
+            cost, changed, z = 0.0, False, x
+            for _ in range(self.substeps):
+                w = self.process_noise * self.rng.standard_normal(n)
+                augmented = np.concatenate([z, w])
+                cost += float(augmented @ gramian @ augmented)
+                z = transition @ augmented
+                changed = changed or bool(np.any(np.where(z >= 0, 1.0, -1.0) != s0))
+            self._x = z
+            self._measured = self._measure(z)
+            rows.append((measured_start, self._measured, cost, self._t, changed,
+                         -K @ (0.5 * (x + z))))
+            self._t += float(T)
+        starts, ends, costs, times, changed, inputs = (np.array(c) for c in zip(*rows,
+                                                                                  strict=True))
+        return IRLData(starts, ends, costs, times, float(T), np.zeros(len(rows), dtype=bool),
+                       changed.astype(bool), inputs)
+
+
+# ---------------------------------------------------------------------- one run
+class RunSpec:
+    """Everything that defines one run of the study (drawn by :func:`make_run`).
+
+    Attributes
+    ----------
+    index, seed : int
+        Run index and study seed; the run's randomness is ``SeedSequence(seed, (index,))``.
+    n, m : int
+        States and inputs.
+    stable : bool
+        Whether ``A`` is Hurwitz (open-loop stable).
+    A, B, Q, R, K0 : ndarray
+        Plant, weights and initial stabilising gain.
+    mode : {"general", "frequent"}
+    box : {"per_coefficient", "joint"}
+    noise_case : int
+    process_noise, measurement_noise : float
+    budget : float
+        Budget factor ``c``; ``episodes * intervals_per_episode >= c p``.
+    episodes, intervals_per_episode : int
+    T : float
+    """
+
+    def __init__(self, **fields) -> None:
+        self.__dict__.update(fields)
+
+    def describe(self) -> dict:
+        """The scalar design fields, JSON-serialisable."""
+        keys = ("index", "n", "m", "stable", "mode", "box", "noise_case", "process_noise",
+                "measurement_noise", "budget", "episodes", "intervals_per_episode", "T")
+        return {k: (v.item() if isinstance(v, np.generic) else v)
+                for k, v in ((k, getattr(self, k)) for k in keys)}
+
+
+def _design(modes, boxes, noise_cases, budgets):
+    """The crossed factor levels; the mode varies fastest, then the box, case and budget."""
+    return [(mode, box, case, budget) for budget, case, box, mode
+            in itertools.product(budgets, noise_cases, boxes, modes)]
+
+
+def _random_plant(rng, n, m, stable):
+    while True:
+        A = rng.standard_normal((n, n)) / math.sqrt(n)
+        target = -rng.uniform(0.1, 1.0) if stable else rng.uniform(0.1, 1.0)
+        A = A + (target - np.max(np.linalg.eigvals(A).real)) * np.eye(n)
+        B = rng.standard_normal((n, m)) / math.sqrt(n)
+        ctrb = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(n)])
+        sv = np.linalg.svd(ctrb, compute_uv=False)
+        if sv[-1] > 1e-3 * sv[0]:
+            return A, B
+
+
+def make_run(index: int, seed: int = 0, *, states=(2, 6), inputs=(1, 3), modes=_MODES,
+             boxes=_BOXES, noise_cases=(1, 2, 3, 4), budgets=(3.0, 12.0),
+             intervals_per_episode: int = 2, interval_scale: float = 1.0) -> RunSpec:
+    """Draw the plant, gain, noise and budget of run ``index`` (deterministic in ``seed``).
+
+    Parameters
+    ----------
+    index : int
+        Run index; the crossed design factors are combination ``index mod (number of
+        combinations)``.
+    seed : int, optional
+        Study seed.
+    states, inputs : tuple of int, optional
+        Inclusive ranges of ``n`` and ``m`` (``m <= n``).
+    modes, boxes, noise_cases, budgets : sequence, optional
+        Levels of the crossed design factors.
+    intervals_per_episode : int, optional
+        Intervals per episode (default 2).
+    interval_scale : float, optional
+        ``T = interval_scale / max |lambda(A - B K_0)|`` (default 1).
+
+    Returns
+    -------
+    RunSpec
+
+    Raises
+    ------
+    InvalidInputError
+        For a range of ``n`` outside ``[1, 16]`` or of ``m`` below 1, an empty factor, a
+        non-positive budget, ``intervals_per_episode < 1`` or ``interval_scale <= 0``.
+
+    Examples
+    --------
+    >>> spec = make_run(3, seed=1)
+    >>> spec.n in range(2, 7) and 1 <= spec.m <= min(3, spec.n)
+    True
+    >>> bool(np.allclose(make_run(3, seed=1).A, spec.A))
+    True
+    """
+    if not (1 <= states[0] <= states[1] <= 16 and 1 <= inputs[0] <= inputs[1]):
+        raise InvalidInputError(f"bad ranges states={states}, inputs={inputs}")
+    if not (modes and boxes and noise_cases and budgets) or min(budgets) <= 0:
+        raise InvalidInputError("every design factor needs a level, and budgets must be > 0")
+    if int(intervals_per_episode) < 1 or not interval_scale > 0:
+        raise InvalidInputError("intervals_per_episode must be >= 1 and interval_scale > 0")
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(index),)))
+    design = _design(modes, boxes, noise_cases, budgets)
+    mode, box, case, budget = design[int(index) % len(design)]
+    n = int(rng.integers(states[0], states[1] + 1))
+    m = int(rng.integers(inputs[0], min(inputs[1], n) + 1))
+    stable = bool(rng.random() < 0.5)
+    A, B = _random_plant(rng, n, m, stable)
+    Q = np.diag(rng.uniform(0.5, 2.0, n))
+    R = np.diag(rng.uniform(0.5, 2.0, m))
+    Qw = np.diag(rng.uniform(0.2, 5.0, n))
+    Rw = np.diag(rng.uniform(0.2, 5.0, m))
+    X = linalg.solve_continuous_are(A, B, Qw, Rw)
+    K0 = rng.uniform(0.6, 2.0) * np.linalg.solve(Rw, B.T @ X)
+    if stable and rng.random() < 0.25:
+        K0 = np.zeros((m, n))
+    if not analysis.is_stabilizing(A, B, K0):  # pragma: no cover - LQR gain margin [1/2, inf)
+        raise RuntimeError("internal error: the initial gain does not stabilise the plant")
+    T = interval_scale / float(np.max(np.abs(np.linalg.eigvals(A - B @ K0))))
+    process, measurement = noise_levels(case, scale=1.0, T=T)
+    p = n * (n + 1) // 2
+    episodes = int(math.ceil(budget * p / intervals_per_episode))
+    return RunSpec(index=int(index), seed=int(seed), n=n, m=m, stable=stable, A=A, B=B, Q=Q,
+                   R=R, K0=K0, mode=mode, box=box, noise_case=int(case),
+                   process_noise=float(process), measurement_noise=float(measurement),
+                   budget=float(budget), episodes=episodes,
+                   intervals_per_episode=int(intervals_per_episode), T=T)
+
+
+def _environment(spec: RunSpec, rng) -> ExactLinearEnvironment:
+    x0 = np.zeros(spec.n)
+    x0[0] = 1.0
+    return ExactLinearEnvironment(spec.A, spec.B, x0, process_noise=spec.process_noise,
+                                  measurement_noise=spec.measurement_noise, rng=rng)
+
+
+def _reason(record) -> str:
+    """A short refusal reason; the critic's exception type is inferred from its message."""
+    if record.status == "critic_refused":
+        text = record.message.lower()
+        if "nan or infinite" in text:
+            return "critic_non_finite"
+        if "need more than" in text:
+            return "critic_insufficient_data"
+        if "insufficient excitation" in text:
+            return "critic_insufficient_excitation"
+        return "critic_other"
+    if record.status == "actor_refused":
+        return ("p_hat_not_positive_definite" if "positive definite" in record.message
+                else "actor_other")
+    return record.status
+
+
+def _covers_numerically(P, P_hat, D) -> bool:
+    """``|P - P_hat| <= D + NUMERICAL_COVER_RTOL max|P|``: covered up to rounding."""
+    slack = NUMERICAL_COVER_RTOL * float(np.abs(P).max())
+    return bool(np.all(np.abs(P - P_hat) <= D + slack))
+
+
+def _cost_ratio(A, B, K, Q, R, trace_optimal):
+    if not analysis.is_stabilizing(A, B, K):
+        return None
+    return float(np.trace(analysis.value_kernel(A, B, K, Q, R)) / trace_optimal)
+
+
+def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
+            tol: float = 1e-7, solver: str | None = None) -> dict:
+    """Run one learning run of the study and judge every update on the true plant.
+
+    Parameters
+    ----------
+    spec : RunSpec
+        From :func:`make_run`.
+    n_iterations : int, optional
+        Learning iterations (default 3).
+    confidence : float, optional
+        Nominal confidence of the critic's intervals (default 0.95).
+    tol : float, optional
+        Normalised certificate violation above which a certificate counts as failed.
+    solver : str, optional
+        LMI backend (default ``None``: the library's default).
+
+    Returns
+    -------
+    dict
+        ``design`` (the run's factors), ``updates`` (one entry per iteration: status,
+        reason, acceptance, coverage, true stability, certificate violation, the shadow
+        optimal-RL verdict), initial and final cost ratios against the LQR optimum, the
+        number of orthant exits, the loop's error text and the run's ``seconds``.
+
+    Raises
+    ------
+    InvalidInputError
+        For ``n_iterations < 1`` (from :func:`robustlmi.learning.learn`). Faults inside the
+        loop (refused data, refused updates, a diverging simulation) are recorded, not raised.
+
+    Examples
+    --------
+    >>> result = run_one(make_run(0, states=(2, 2)), n_iterations=1)
+    >>> [(u["status"], u["violation"] <= 1e-7) for u in result["updates"]]
+    [('certified', True)]
+    """
+    started = time.perf_counter()
+    children = np.random.SeedSequence(spec.seed, spawn_key=(spec.index,)).spawn(2)
+    noise_rng = np.random.default_rng(children[0])
+    start_rng = np.random.default_rng(children[1])
+    env = _environment(spec, noise_rng)
+
+    def restart(iteration):
+        z = start_rng.standard_normal((spec.episodes, spec.n))
+        return z / np.linalg.norm(z, axis=1, keepdims=True)
+
+    marks = [0]  # env.gains_applied index at the end of each iteration's window
+    history = learn(env, spec.K0, spec.Q, spec.R, n_iterations=n_iterations,
+                    n_intervals=spec.intervals_per_episode, T=spec.T, method="robust",
+                    mode=spec.mode, confidence=confidence, joint=spec.box == "joint",
+                    solver=solver, restart=restart,
+                    callback=lambda record: marks.append(len(env.gains_applied)))
+    A, B, Q, R = spec.A, spec.B, spec.Q, spec.R
+    trace_optimal = float(np.trace(linalg.solve_continuous_are(A, B, Q, R)))
+    upper = np.triu_indices(spec.n)
+    updates = []
+    for position, record in enumerate(history.records):
+        evaluated_stable = analysis.is_stabilizing(A, B, record.K)
+        window = env.gains_applied[marks[position]:marks[position + 1]]
+        entry = {"iteration": record.iteration, "status": record.status,
+                 "reason": None if record.accepted else _reason(record),
+                 "accepted": bool(record.accepted), "mode": record.mode,
+                 "orthant_exit": bool(record.orthant_exit), "gain_stabilizing": evaluated_stable,
+                 # the window mixed data of several gains (see docs/safety.md, known issues)
+                 "mixed_window": len({K.tobytes() for K in window}) > 1,
+                 "estimate": record.P_hat is not None, "covered": None,
+                 "covered_numerically": None,
+                 "coefficients_covered": None, "coefficients": int(len(upper[0])),
+                 "true_stable": None, "violation": None, "decay_rate": None,
+                 "optimal_stable": None, "optimal_cost_ratio": None, "fallback": None}
+        if record.P_hat is not None and evaluated_stable:
+            P = analysis.value_kernel(A, B, record.K, Q, R)
+            inside = np.abs(P - record.P_hat) <= record.D
+            entry["covered"] = bool(np.all(inside))
+            entry["covered_numerically"] = _covers_numerically(P, record.P_hat, record.D)
+            entry["coefficients_covered"] = int(np.sum(inside[upper]))
+            K_opt = optimal_policy_update(B, record.P_hat, R).K
+            entry["optimal_stable"] = analysis.is_stabilizing(A, B, K_opt)
+            entry["optimal_cost_ratio"] = _cost_ratio(A, B, K_opt, Q, R, trace_optimal)
+        if record.accepted:
+            entry["true_stable"] = analysis.is_stabilizing(A, B, record.K_next)
+            entry["decay_rate"] = float(record.decay_rate)
+            if evaluated_stable:
+                pattern = record.sign_pattern if record.mode == "frequent" else None
+                entry["violation"] = certificate_violation(A, B, record.K, record.K_next, Q, R,
+                                                           record.decay_rate, pattern)
+        if record.orthant_exit:
+            entry["fallback"] = _judge_fallback(spec, history.records[:position], record,
+                                                history.gain_bound, solver)
+        updates.append(entry)
+    final_ratio = _cost_ratio(A, B, history.K, Q, R, trace_optimal)
+    return {
+        "design": spec.describe(),
+        "updates": updates,
+        "initial_cost_ratio": _cost_ratio(A, B, spec.K0, Q, R, trace_optimal),
+        "final_cost_ratio": final_ratio,
+        "final_stable": final_ratio is not None,
+        "accepted_any": history.n_accepted > 0,
+        "error": history.error,
+        "tol": tol,
+        "seconds": time.perf_counter() - started,
+    }
+
+
+def _judge_fallback(spec, earlier, record, gain_bound, solver) -> dict:
+    """Judge the gain the loop fell back to when a frequent-mode gain left its orthant.
+
+    The loop's fallback is the general-mode update from the estimate behind the abandoned
+    frequent-mode gain, or, if that update is refused, the gain that estimate evaluated. It is
+    recomputed here as :func:`robustlmi.learning.learn` does, identified with ``record.K``,
+    and judged like any accepted update.
+    """
+    A, B, Q, R = spec.A, spec.B, spec.Q, spec.R
+    source = next((r for r in reversed(earlier) if r.accepted and r.mode == "frequent"), None)
+    verdict = {"kind": "unmatched", "stable": analysis.is_stabilizing(A, B, record.K),
+               "violation": None, "covered": None, "covered_numerically": None}
+    if source is None:
+        return verdict
+    if np.array_equal(record.K, source.K):
+        verdict["kind"] = "previous_gain"
+        return verdict
+    result = robust_policy_update(B, source.K, source.P_hat, source.D, Q, R, mode="general",
+                                  gain_bound=gain_bound, solver=solver)
+    if result.success and np.allclose(result.K, record.K, rtol=1e-10, atol=1e-12):
+        verdict["kind"] = "general_update"
+        if analysis.is_stabilizing(A, B, source.K):
+            P = analysis.value_kernel(A, B, source.K, Q, R)
+            verdict["covered"] = bool(np.all(np.abs(P - source.P_hat) <= source.D))
+            verdict["covered_numerically"] = _covers_numerically(P, source.P_hat, source.D)
+            verdict["violation"] = certificate_violation(A, B, source.K, record.K, Q, R,
+                                                         result.decay_rate)
+    return verdict
+
+
+def _run_index(index, seed, design_options, run_options):
+    return run_one(make_run(index, seed, **design_options), **run_options)
+
+
+# ---------------------------------------------------------------------- aggregation
+def _rate(numerator, denominator):
+    return float(numerator / denominator) if denominator else None
+
+
+def _quantiles(values):
+    values = [v for v in values if v is not None]
+    if not values:
+        return None
+    q = np.quantile(values, [0.0, 0.25, 0.5, 0.75, 0.95, 1.0])
+    return dict(zip(("min", "q25", "median", "q75", "q95", "max"), map(float, q),
+                    strict=True)) | {"count": len(values)}
+
+
+def _robust_counts(entries, tol):
+    accepted = [e for e in entries if e["accepted"]]
+    checked = [e for e in accepted if e["violation"] is not None]
+    covered = [e for e in checked if e["covered"]]
+    numerically = [e for e in checked if e["covered_numerically"]]
+    return {
+        "accepted": len(accepted),
+        "rejected": sum(not e["accepted"] for e in entries),
+        "rejected_by_reason": dict(sorted(Counter(e["reason"] for e in entries
+                                                  if not e["accepted"]).items())),
+        "destabilizing": sum(not e["true_stable"] for e in accepted),
+        "destabilizing_covered": sum(not e["true_stable"] for e in covered),
+        "from_unstable_gain": sum(not e["gain_stabilizing"] for e in accepted),
+        "certificate_checked": len(checked),
+        "certificate_failures": int(sum(e["violation"] > tol for e in checked)),
+        "certificate_checked_covered": len(covered),
+        "certificate_failures_covered": int(sum(e["violation"] > tol for e in covered)),
+        "max_violation_covered": max((e["violation"] for e in covered), default=None),
+        "certificate_checked_covered_numerically": len(numerically),
+        "certificate_failures_covered_numerically": int(sum(e["violation"] > tol
+                                                            for e in numerically)),
+        "max_violation": max((e["violation"] for e in checked), default=None),
+    }
+
+
+def _optimal_counts(entries):
+    judged = [e for e in entries if e["optimal_stable"] is not None]
+    return {"updates": len(judged),
+            "destabilizing": sum(not e["optimal_stable"] for e in judged),
+            "destabilizing_where_robust_accepted": sum(not e["optimal_stable"] and e["accepted"]
+                                                       for e in judged),
+            "destabilizing_where_robust_refused": sum(not e["optimal_stable"]
+                                                      and not e["accepted"] for e in judged)}
+
+
+def _coverage(entries, confidence, joint):
+    judged = [e for e in entries if e["covered"] is not None]
+    covered = sum(e["covered"] for e in judged)
+    coefficients = sum(e["coefficients"] for e in judged)
+    coefficients_covered = sum(e["coefficients_covered"] for e in judged)
+    p_values = [e["coefficients"] for e in judged]
+    theta = 1.0 - confidence
+    return {
+        "estimates": len(judged),
+        "covered": covered,
+        "box_rate": _rate(covered, len(judged)),
+        "box_rate_numerical": _rate(sum(e["covered_numerically"] for e in judged), len(judged)),
+        "coefficient_rate": _rate(coefficients_covered, coefficients),
+        "nominal_coefficient": confidence if not joint else None,
+        "nominal_box": confidence if joint else None,
+        # per-coefficient boxes: the whole box covers with probability >= 1 - p theta only
+        "nominal_box_lower_bound": (float(np.mean([max(0.0, 1.0 - p * theta)
+                                                   for p in p_values]))
+                                    if p_values and not joint else None),
+        "independent_box_reference": (float(np.mean([confidence**p for p in p_values]))
+                                      if p_values and not joint else None),
+    }
+
+
+def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float = 1e-7,
+              settings: dict | None = None) -> dict:
+    """Aggregate the per-run results of :func:`run_one` into the study report.
+
+    Parameters
+    ----------
+    results : sequence of dict
+        Outputs of :func:`run_one`.
+    confidence : float, optional
+        Nominal confidence the critic used.
+    tol : float, optional
+        Certificate tolerance (normalised violation).
+    settings : dict, optional
+        Study settings, copied into the report.
+
+    Returns
+    -------
+    dict
+        The keys of :data:`REQUIRED_KEYS` and breakdowns: ``robust_rejected_by_reason``,
+        ``by_mode``, ``by_noise_case``, ``by_box``, ``optimal``, ``cost``, ``timing``.
+        ``robust_*`` counts cover both modes; ``box_coverage`` is the fraction of critic
+        estimates (of stabilising gains) whose box contained the true ``P``;
+        ``box_coverage_numerical`` allows a slack of :data:`NUMERICAL_COVER_RTOL` ``max |P|``
+        (noise-free boxes have rounding size) and ``box_coverage_noisy`` leaves out case 1.
+        ``*_covered`` counts are among updates whose box covered the true ``P`` strictly,
+        ``*_covered_numerically`` with that slack.
+
+    Raises
+    ------
+    KeyError
+        If an element of ``results`` is not an output of :func:`run_one`.
+
+    Examples
+    --------
+    >>> report = summarize([run_one(make_run(0, states=(2, 2)), n_iterations=1)])
+    >>> report["runs"], report["robust_accepted_updates"], report["robust_rejected_updates"]
+    (1, 1, 0)
+    """
+    entries = [dict(e, run=r["design"]["index"], noise_case=r["design"]["noise_case"],
+                    box=r["design"]["box"], run_mode=r["design"]["mode"])
+               for r in results for e in r["updates"]]
+    robust = _robust_counts(entries, tol)
+    optimal = _optimal_counts(entries)
+    judged = [e for e in entries if e["covered"] is not None]
+    report = {
+        "runs": len(results),
+        "updates_attempted": len(entries),
+        "robust_accepted_updates": robust["accepted"],
+        "robust_rejected_updates": robust["rejected"],
+        "robust_rejected_by_reason": robust["rejected_by_reason"],
+        "robust_destabilizing_updates": robust["destabilizing"],
+        "robust_destabilizing_updates_covered": robust["destabilizing_covered"],
+        "robust_updates_from_unstable_gain": robust["from_unstable_gain"],
+        "robust_certificate_checked": robust["certificate_checked"],
+        "robust_certificate_failures": robust["certificate_failures"],
+        "robust_certificate_checked_covered": robust["certificate_checked_covered"],
+        "robust_certificate_failures_covered": robust["certificate_failures_covered"],
+        "robust_max_violation_covered": robust["max_violation_covered"],
+        "robust_certificate_checked_covered_numerically":
+            robust["certificate_checked_covered_numerically"],
+        "robust_certificate_failures_covered_numerically":
+            robust["certificate_failures_covered_numerically"],
+        "robust_max_violation": robust["max_violation"],
+        "optimal_updates": optimal["updates"],
+        "optimal_destabilizing_updates": optimal["destabilizing"],
+        "optimal": optimal,
+        "box_coverage": _rate(sum(e["covered"] for e in judged), len(judged)),
+        "box_coverage_numerical": _rate(sum(e["covered_numerically"] for e in judged),
+                                        len(judged)),
+        "box_coverage_noisy": _rate(sum(e["covered"] for e in judged if e["noise_case"] != 1),
+                                    sum(e["noise_case"] != 1 for e in judged)),
+        "numerical_cover_rtol": NUMERICAL_COVER_RTOL,
+        "certificate_tol": tol,
+        "confidence": confidence,
+    }
+    report["by_mode"] = {mode: _robust_counts([e for e in entries if e["run_mode"] == mode], tol)
+                         for mode in _MODES}
+    for mode in _MODES:  # the mode of the accepted update itself (frequent runs fall back)
+        report["by_mode"][mode]["accepted_updates_of_this_mode"] = sum(
+            e["accepted"] and e["mode"] == mode for e in entries)
+    report["by_box"] = {box: _coverage([e for e in entries if e["box"] == box], confidence,
+                                       box == "joint") for box in _BOXES}
+    cases = sorted({e["noise_case"] for e in entries})
+    report["by_noise_case"] = {
+        str(case): {
+            "robust": _robust_counts([e for e in entries if e["noise_case"] == case], tol),
+            "optimal": _optimal_counts([e for e in entries if e["noise_case"] == case]),
+            "coverage": {box: _coverage([e for e in entries if e["noise_case"] == case
+                                         and e["box"] == box], confidence, box == "joint")
+                         for box in _BOXES},
+        }
+        for case in cases
+    }
+    report["orthant_exits"] = sum(e["orthant_exit"] for e in entries)
+    report["mixed_windows"] = sum(e["mixed_window"] for e in entries)
+    fallbacks = [e["fallback"] for e in entries if e["fallback"] is not None]
+    checked = [f for f in fallbacks if f["violation"] is not None]
+    report["fallback"] = {
+        "applied": len(fallbacks),
+        "by_kind": dict(sorted(Counter(f["kind"] for f in fallbacks).items())),
+        "destabilizing": sum(not f["stable"] for f in fallbacks),
+        "certificate_checked": len(checked),
+        "certificate_failures": int(sum(f["violation"] > tol for f in checked)),
+        "certificate_failures_covered": int(sum(f["violation"] > tol for f in checked
+                                                if f["covered"])),
+        "certificate_failures_covered_numerically": int(sum(
+            f["violation"] > tol for f in checked if f["covered_numerically"])),
+    }
+    report["environment_errors"] = sum(bool(r["error"]) for r in results)
+    improved = [r for r in results if r["accepted_any"]]
+    report["cost"] = {
+        "definition": "trace(P(K)) / trace(P_CARE): x0-averaged value over the sphere",
+        "initial": _quantiles([r["initial_cost_ratio"] for r in results]),
+        "final": _quantiles([r["final_cost_ratio"] for r in results]),
+        "final_runs_with_an_accepted_update": _quantiles([r["final_cost_ratio"]
+                                                          for r in improved]),
+        "runs_improved": sum(r["final_cost_ratio"] is not None
+                             and r["final_cost_ratio"] < r["initial_cost_ratio"]
+                             for r in results),
+        "runs_final_unstable": sum(not r["final_stable"] for r in results),
+        "optimal_update_ratio": _quantiles([e["optimal_cost_ratio"] for e in entries]),
+    }
+    seconds = [r["seconds"] for r in results]
+    report["timing"] = {"run_seconds": _quantiles(seconds), "total_run_seconds": float(
+        sum(seconds))}
+    if settings is not None:
+        report["settings"] = settings
+    return report
+
+
+# ---------------------------------------------------------------------- plot
+def plot_summary(report: dict, path) -> Path:
+    """Write a four-panel PNG summary of a study report (matplotlib, Agg backend).
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`safety_study` or :func:`summarize`.
+    path : str or Path
+        PNG file to write.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    KeyError
+        If ``report`` lacks the keys :func:`summarize` writes.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> report = summarize([run_one(make_run(0, states=(2, 2)), n_iterations=1)])
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     plot_summary(report, Path(folder) / "summary.png").stat().st_size > 0
+    True
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    reasons = report["robust_rejected_by_reason"]
+    labels = ["accepted"] + list(reasons)
+    counts = [report["robust_accepted_updates"]] + [reasons[k] for k in reasons]
+    ax = axes[0, 0]
+    ax.barh(labels, counts, color=["tab:green"] + ["tab:gray"] * len(reasons))
+    ax.set_xlabel("robust updates")
+    ax.set_title("Robust RL: accepted and refused updates")
+    cases = list(report["by_noise_case"])
+    x = np.arange(len(cases))
+    ax = axes[0, 1]
+    rob = [report["by_noise_case"][c]["robust"]["destabilizing"] for c in cases]
+    opt = [report["by_noise_case"][c]["optimal"]["destabilizing"] for c in cases]
+    acc = [report["by_noise_case"][c]["robust"]["accepted"] for c in cases]
+    judged = [report["by_noise_case"][c]["optimal"]["updates"] for c in cases]
+    ax.bar(x - 0.2, [_rate(a, b) or 0.0 for a, b in zip(rob, acc, strict=True)], 0.4,
+           label="robust RL (per accepted update)")
+    ax.bar(x + 0.2, [_rate(a, b) or 0.0 for a, b in zip(opt, judged, strict=True)], 0.4,
+           label="optimal RL, same estimate")
+    ax.set_xticks(x, [f"case {c}" for c in cases])
+    ax.set_ylabel("fraction of updates destabilising")
+    ax.set_title("Destabilising updates on the true plant")
+    ax.legend()
+    ax = axes[1, 0]
+    for offset, box in ((-0.2, "per_coefficient"), (0.2, "joint")):
+        coverage = [report["by_noise_case"][c]["coverage"][box] for c in cases]
+        ax.bar(x + offset, [c["box_rate"] or 0.0 for c in coverage], 0.4, label=f"{box} box")
+        ax.plot(x + offset, [c["box_rate_numerical"] or 0.0 for c in coverage], "kv",
+                label="up to rounding" if box == "joint" else None)
+    ax.axhline(report["confidence"], color="k", ls="--", lw=1, label="nominal level")
+    ax.set_xticks(x, [f"case {c}" for c in cases])
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("fraction of boxes covering the true P")
+    ax.set_title("Coverage of the interval box")
+    ax.legend(loc="upper right", fontsize="small")
+    ax = axes[1, 1]
+    cost = report["cost"]
+    rows = [("initial K0", cost["initial"]), ("final (robust RL)", cost["final"]),
+            ("optimal-RL step", cost["optimal_update_ratio"])]
+    rows = [(name, q) for name, q in rows if q is not None]
+    ax.bxp([{"label": name, "whislo": q["min"], "q1": q["q25"], "med": q["median"],
+             "q3": q["q75"], "whishi": q["max"], "fliers": []} for name, q in rows])
+    ax.set_yscale("log")
+    ax.set_ylabel("trace P(K) / trace P_LQR")
+    ax.set_title("Cost against the LQR optimum (quartiles, min-max)")
+    fig.suptitle(f"Safety study: {report['runs']} runs, "
+                 f"{report['robust_certificate_failures_covered']} certificate failures with a "
+                 "covering box")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------- the study
+def safety_study(
+    runs: int = 1000,
+    *,
+    seed: int = 0,
+    n_jobs: int | None = 1,
+    n_iterations: int = 3,
+    states: tuple[int, int] = (2, 6),
+    inputs: tuple[int, int] = (1, 3),
+    noise_cases: Sequence[int] = (1, 2, 3, 4),
+    budgets: Sequence[float] = (3.0, 12.0),
+    modes: Sequence[str] = _MODES,
+    boxes: Sequence[str] = _BOXES,
+    intervals_per_episode: int = 2,
+    interval_scale: float = 1.0,
+    confidence: float = 0.95,
+    tol: float = 1e-7,
+    solver: str | None = None,
+    backend: str | None = None,
+    progress: bool = True,
+    out=None,
+) -> dict:
+    """Monte Carlo safety study of robust RL (general and frequent) against optimal RL.
+
+    Parameters
+    ----------
+    runs : int, optional
+        Number of runs (default 1000).
+    seed : int, optional
+        Study seed; run ``i`` uses ``SeedSequence(seed, spawn_key=(i,))`` (default 0).
+    n_jobs : int or None, optional
+        Parallel workers for :class:`joblib.Parallel` (default 1; ``-1`` for all cores;
+        ``None`` to take it from an active ``joblib.parallel_backend`` context).
+    n_iterations : int, optional
+        Learning iterations per run (default 3).
+    states, inputs : tuple of int, optional
+        Inclusive ranges of ``n`` (default 2 to 6) and ``m`` (default 1 to 3, ``m <= n``).
+    noise_cases : sequence of int, optional
+        Table-3 cases to use (default all four); see :func:`noise_levels`.
+    budgets : sequence of float, optional
+        Sample-budget factors ``c``: each window has at least ``c n (n + 1) / 2`` intervals.
+    modes : sequence of str, optional
+        Robust update modes to cross (default ``("general", "frequent")``).
+    boxes : sequence of str, optional
+        ``"per_coefficient"`` (the paper's intervals) and/or ``"joint"`` (Bonferroni).
+    intervals_per_episode : int, optional
+        Intervals per episode (default 2).
+    interval_scale : float, optional
+        ``T = interval_scale / max |lambda(A - B K_0)|`` (default 1).
+    confidence : float, optional
+        Nominal confidence of the critic (default 0.95).
+    tol : float, optional
+        Normalised certificate violation counted as a failure (default 1e-7).
+    solver : str, optional
+        LMI backend (default ``None``: the library's default backend).
+    backend : str, optional
+        joblib backend name; ``None`` uses the active one (``loky`` unless inside
+        ``joblib.parallel_backend(...)``, e.g. ``"dask"`` or ``"ray"``).
+    progress : bool, optional
+        Show a tqdm progress bar (default True).
+    out : str or Path, optional
+        Directory for ``report.json``, ``runs.json`` (per-run results) and ``summary.png``.
+
+    Returns
+    -------
+    dict
+        The report of :func:`summarize`, with ``settings`` and ``timing.wall_seconds``.
+
+    Raises
+    ------
+    InvalidInputError
+        For ``runs < 1`` or an unknown mode, box or noise case.
+
+    Notes
+    -----
+    See the module docstring for the design of a run, the noise scaling and the checks. The
+    report's counts do not depend on ``n_jobs`` or ``backend``; only ``timing`` does.
+
+    Examples
+    --------
+    >>> report = safety_study(2, seed=0, progress=False, states=(2, 2), n_iterations=1)
+    >>> report["runs"], report["robust_certificate_failures_covered"]
+    (2, 0)
+    """
+    if int(runs) < 1:
+        raise InvalidInputError(f"runs must be >= 1, got {runs}")
+    if not set(modes) <= set(_MODES) or not set(boxes) <= set(_BOXES):
+        raise InvalidInputError(f"modes must be among {_MODES} and boxes among {_BOXES}")
+    if not set(noise_cases) <= set(GLUCOSE_NOISE_CASES):
+        raise InvalidInputError(f"noise_cases must be among {sorted(GLUCOSE_NOISE_CASES)}")
+    from joblib import Parallel, delayed
+
+    design_options = dict(states=tuple(states), inputs=tuple(inputs), modes=tuple(modes),
+                          boxes=tuple(boxes), noise_cases=tuple(noise_cases),
+                          budgets=tuple(budgets), intervals_per_episode=intervals_per_episode,
+                          interval_scale=float(interval_scale))
+    run_options = dict(n_iterations=int(n_iterations), confidence=confidence, tol=tol,
+                       solver=solver)
+    settings = dict(seed=int(seed), **{k: list(v) if isinstance(v, tuple) else v
+                                       for k, v in design_options.items()}, **run_options,
+                    runs=int(runs), version=_version())
+    started = time.perf_counter()
+    tasks = (delayed(_run_index)(i, seed, design_options, run_options) for i in range(int(runs)))
+    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
+    results = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=int(runs), desc="safety study", unit="run")
+    try:
+        for result in parallel(tasks):
+            results.append(result)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    results.sort(key=lambda r: r["design"]["index"])
+    report = summarize(results, confidence=confidence, tol=tol, settings=settings)
+    report["timing"]["wall_seconds"] = time.perf_counter() - started
+    report["timing"]["n_jobs"] = n_jobs
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.json").write_text(json.dumps(report, indent=2))
+        (out / "runs.json").write_text(json.dumps(results))
+        plot_summary(report, out / "summary.png")
+    return report
+
+
+def _version() -> dict:
+    """The library version and, when run from a git checkout, its commit (for the report)."""
+    import subprocess
+
+    from . import __version__
+
+    info = {"robustlmi": __version__, "git_commit": None, "git_dirty": None}
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                                text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=10,
+                               check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return info
+    info.update(git_commit=commit or None, git_dirty=bool(dirty))
+    return info
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m robustlmi.study --runs N --jobs J --out DIR``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0, or 1 if a certificate failed with a covering box (a bug).
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`, for ``--help`` or bad arguments.
+
+    Examples
+    --------
+    From a shell (the report and plot go to ``DIR``)::
+
+        python -m robustlmi.study --runs 1000 --jobs 2 --out out/study
+
+    >>> main(["--runs", "1", "--no-progress", "--out", "out/doctest"])  # doctest: +SKIP
+    0
+    """
+    parser = argparse.ArgumentParser(
+        prog="python -m robustlmi.study",
+        description="Monte Carlo safety study of robust RL against optimal RL.")
+    parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel workers (1; -1 = all)")
+    parser.add_argument("--out", type=Path, default=Path("out/study"),
+                        help="output directory (out/study)")
+    parser.add_argument("--seed", type=int, default=0, help="study seed (0)")
+    parser.add_argument("--iterations", type=int, default=3, help="iterations per run (3)")
+    parser.add_argument("--backend", default=None,
+                        help="joblib backend: loky (default), threading, dask or ray")
+    parser.add_argument("--scheduler", default=None,
+                        help="dask scheduler or ray cluster address (with --backend dask/ray)")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    if args.backend == "dask":  # pragma: no cover - needs dask.distributed
+        from dask.distributed import Client
+
+        Client(args.scheduler)  # becomes the default client joblib's dask backend uses
+    elif args.backend == "ray":  # pragma: no cover - needs ray
+        import ray
+        from ray.util.joblib import register_ray
+
+        ray.init(address=args.scheduler)
+        register_ray()
+    report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
+                          n_iterations=args.iterations, backend=args.backend,
+                          progress=not args.no_progress, out=args.out)
+    print(format_summary(report))
+    print(f"report and plot in {args.out}")
+    return 1 if report["robust_certificate_failures_covered"] else 0
+
+
+def _fmt(value) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def format_summary(report: dict) -> str:
+    """A plain-text summary of a study report (what the command line prints).
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`safety_study` or :func:`summarize`.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    KeyError
+        If ``report`` lacks the keys :func:`summarize` writes.
+
+    Examples
+    --------
+    >>> report = summarize([run_one(make_run(0, states=(2, 2)), n_iterations=1)])
+    >>> print(format_summary(report).splitlines()[0])
+    runs 1, update attempts 1
+    """
+    modes = report["by_mode"]
+    box = report["by_box"]
+    lines = [
+        f"runs {report['runs']}, update attempts {report['updates_attempted']}",
+        f"robust RL: accepted {report['robust_accepted_updates']}, rejected "
+        f"{report['robust_rejected_updates']} {report['robust_rejected_by_reason']}",
+        f"robust RL: destabilising accepted updates {report['robust_destabilizing_updates']} "
+        f"(general {modes['general']['destabilizing']}, frequent "
+        f"{modes['frequent']['destabilizing']})",
+        f"robust RL: certificate failures on the true plant "
+        f"{report['robust_certificate_failures']} of {report['robust_certificate_checked']}; "
+        f"with a covering box {report['robust_certificate_failures_covered']} of "
+        f"{report['robust_certificate_checked_covered']} (covering up to rounding: "
+        f"{report['robust_certificate_failures_covered_numerically']} of "
+        f"{report['robust_certificate_checked_covered_numerically']})",
+        f"fallback gains applied {report['fallback']['applied']}, destabilising "
+        f"{report['fallback']['destabilizing']}, certificate failures "
+        f"{report['fallback']['certificate_failures']}",
+        f"optimal RL (same estimates): destabilising {report['optimal_destabilizing_updates']} "
+        f"of {report['optimal_updates']}",
+        f"box coverage {_fmt(report['box_coverage'])} (per-coefficient boxes "
+        f"{_fmt(box['per_coefficient']['box_rate'])}, joint boxes "
+        f"{_fmt(box['joint']['box_rate'])}, nominal {report['confidence']}); noisy cases only "
+        f"{_fmt(report['box_coverage_noisy'])}",
+        f"wall time {report['timing'].get('wall_seconds', float('nan')):.1f} s",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
