@@ -8,8 +8,6 @@ the solvers tiny iteration limits.
 
 from __future__ import annotations
 
-import functools
-
 import control
 import numpy as np
 import pytest
