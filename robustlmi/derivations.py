@@ -326,6 +326,17 @@ def symbolic_matrix(
     Returns
     -------
     sympy.Matrix
+
+    Raises
+    ------
+    ValueError
+        If ``symmetric`` is asked for a non-square shape.
+
+    Examples
+    --------
+    >>> M = symbolic_matrix("a", 2, 2, symmetric=True)
+    >>> M.is_symmetric(), M.shape
+    (True, (2, 2))
     """
     if symmetric and rows != cols:
         raise ValueError("a symmetric matrix must be square")
@@ -430,6 +441,17 @@ def symbolic_problem(n: int | None = None, m: int | None = None) -> SymbolicProb
     References
     ----------
     Ngo & Godtliebsen, Eq. (1), Eq. (17) and the statements of Theorems 1 and 2.
+
+    Raises
+    ------
+    ValueError
+        From sympy, for a negative size.
+
+    Examples
+    --------
+    >>> pb = symbolic_problem(2, 1)
+    >>> pb.B.shape, pb.K_next.shape
+    ((2, 1), (1, 2))
     """
     scalars = {
         "alpha": _ALPHA,
@@ -629,6 +651,20 @@ def verify_equality(
     References
     ----------
     Ngo & Godtliebsen, every ``=`` line of the proofs of Lemma 1, Theorem 1 and Theorem 2.
+
+    Raises
+    ------
+    None
+        A false statement is a failing :class:`Verdict`, not an exception.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> verify_equality((x + 1) ** 2, x**2 + 2 * x + 1).passed
+    True
+    >>> verify_equality((x + 1) ** 2, x**2 + 1).passed
+    False
     """
     if _is_matrix_expr(lhs) or _is_matrix_expr(rhs):
         if lhs.shape != rhs.shape:
@@ -707,6 +743,19 @@ def verify_psd_certificate(
     References
     ----------
     Ngo & Godtliebsen, Lemma 2 and the inequalities (40)-(42), (46)-(47).
+
+    Raises
+    ------
+    None
+        A certificate that does not check is a failing :class:`Verdict`.
+
+    Examples
+    --------
+    Lemma 2 at ``n = 2``, certified by the Gram term ``(E - F)(E - F)^T``:
+
+    >>> E = symbolic_matrix("e", 2, 1); F = symbolic_matrix("f", 2, 1)
+    >>> verify_psd_certificate(E * F.T + F * E.T, E * E.T + F * F.T, gram=[(1, E - F)]).passed
+    True
     """
     if not gram and not assumed:
         return Verdict(False, math.inf, "empty certificate")
@@ -759,6 +808,18 @@ def verify_nonnegative(expr: Any) -> Verdict:
     References
     ----------
     Ngo & Godtliebsen, proof of Lemma 3, Eq. (44).
+
+    Raises
+    ------
+    None
+        An unprovable sign is a failing :class:`Verdict`.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> t = sp.Symbol("t", nonnegative=True)
+    >>> verify_nonnegative(t**2 + 3 * t).passed, verify_nonnegative(t - 1).passed
+    (True, False)
     """
     e = sp.expand(expr)
     terms = sp.Add.make_args(e)
@@ -817,6 +878,19 @@ def verify_schur_complement(
     References
     ----------
     Ngo & Godtliebsen, Eqs. (20), (21), (27), (28) as corrected in DESIGN.md.
+
+    Raises
+    ------
+    None
+        A wrong complement is a failing :class:`Verdict`.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> c = sp.Symbol("c", positive=True); u, v = sp.symbols("u v", real=True)
+    >>> M = sp.Matrix([[u, v], [v, -c]])
+    >>> verify_schur_complement(M, 1, sp.Matrix([[u + v**2 / c]])).passed
+    True
     """
     if isinstance(block, (list, tuple)):
         return _schur_blocks(block, expected, definite, symmetric, method)
@@ -938,6 +1012,19 @@ def maximize_symbolic(lower: Any, upper: Any, x: Any) -> sp.Matrix:
     References
     ----------
     Ngo & Godtliebsen, Definition 1, Eqs. (25)-(26).
+
+    Raises
+    ------
+    ValueError
+        If the sign of some ``x_i x_j`` cannot be decided from the symbol assumptions.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> maximize_symbolic(sp.zeros(2), sp.ones(2), [1, -1])
+    Matrix([
+    [1, 0],
+    [0, 1]])
     """
     lower, upper = sp.Matrix(lower), sp.Matrix(upper)
     n = lower.shape[0]
@@ -984,6 +1071,16 @@ def theorem1_lines(pb: SymbolicProblem) -> dict[str, Any]:
     References
     ----------
     Ngo & Godtliebsen, proof of Theorem 1 and Eqs. (22)-(24).
+
+    Raises
+    ------
+    ShapeError
+        If the matrices of ``pb`` do not fit together (sympy's).
+
+    Examples
+    --------
+    >>> sorted(theorem1_lines(symbolic_problem(2, 1)))[:3]
+    ['H', 'M', 'U']
     """
     A, B, K0, K1 = pb.A, pb.B, pb.K_i, pb.K_next
     P, Ph, dP, Q, R, I = pb.P, pb.P_hat, pb.dP, pb.Q, pb.R, pb.I
@@ -1080,6 +1177,18 @@ def theorem2_lines(pb: SymbolicProblem, C: Any, H: Any) -> dict[str, Any]:
     References
     ----------
     Ngo & Godtliebsen, proof of Theorem 2 and Eqs. (29)-(30).
+
+    Raises
+    ------
+    ShapeError
+        If the matrices do not fit together (sympy's).
+
+    Examples
+    --------
+    >>> C = symbolic_matrix("c", 2, 2, symmetric=True)
+    >>> H = symbolic_matrix("h", 2, 2, symmetric=True)
+    >>> "V" in theorem2_lines(symbolic_problem(2, 1), C, H)
+    True
     """
     B, K0, K1 = pb.B, pb.K_i, pb.K_next
     Ph, dP, Q, R, I = pb.P_hat, pb.dP, pb.Q, pb.R, pb.I
@@ -3415,6 +3524,11 @@ def get_check(name: str) -> Check:
     ------
     KeyError
         If no check has that name.
+
+    Examples
+    --------
+    >>> get_check("lemma2_identity").name
+    'lemma2_identity'
     """
     for check in CHECKS:
         if check.name == name:
@@ -3443,6 +3557,16 @@ def run_all(names: Iterable[str] | None = None) -> list[CheckResult]:
     References
     ----------
     Ngo & Godtliebsen (all derivations); DESIGN.md (errata).
+
+    Raises
+    ------
+    KeyError
+        For a name that is not registered.
+
+    Examples
+    --------
+    >>> [(r.name, r.passed) for r in run_all(["lemma2_identity"])]
+    [('lemma2_identity', True)]
     """
     checks = CHECKS if names is None else tuple(get_check(n) for n in names)
     return [check.verify() for check in checks]
@@ -3514,6 +3638,17 @@ def render_markdown(checks: Sequence[Check] | None = None) -> str:
     -------
     str
         The page: explanation, a table of the checks, then each statement in ``$$``.
+
+    Raises
+    ------
+    None
+        Every registered statement renders; a hand-built check whose statements
+        :func:`sympy.latex` cannot print raises what sympy raises.
+
+    Examples
+    --------
+    >>> render_markdown([get_check("lemma2_identity")]).startswith("# Symbolic verification")
+    True
     """
     checks = CHECKS if checks is None else checks
     out = [_DOC_HEADER, "## Checks\n", "| # | name | kind | paper reference |", "|---|---|---|---|"]
@@ -3556,6 +3691,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     References
     ----------
     Ngo & Godtliebsen (all derivations); DESIGN.md (errata).
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`, for unknown options.
+
+    Examples
+    --------
+    >>> import contextlib, io
+    >>> with contextlib.redirect_stdout(io.StringIO()) as out:
+    ...     code = main(["--only", "lemma2_identity"])
+    >>> code, out.getvalue().strip().splitlines()[-1]
+    (0, '1 passed, 0 failed')
     """
     parser = argparse.ArgumentParser(
         prog="python -m robustlmi.derivations",

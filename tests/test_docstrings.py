@@ -46,20 +46,6 @@ FUNCTION_SECTIONS = ("Parameters", "Returns", "Raises", "Examples")
 # exact set of sections missing when the list was made: missing, reported to the lead. Remove
 # a section, or the entry, when the docstring is completed.
 ALLOWED_MISSING: dict[str, set[str]] = {
-    # robustlmi.derivations
-    "robustlmi.derivations.get_check": {"Examples"},
-    "robustlmi.derivations.main": {"Examples", "Raises"},
-    "robustlmi.derivations.maximize_symbolic": {"Examples", "Raises"},
-    "robustlmi.derivations.render_markdown": {"Examples", "Raises"},
-    "robustlmi.derivations.run_all": {"Examples", "Raises"},
-    "robustlmi.derivations.symbolic_matrix": {"Examples", "Raises"},
-    "robustlmi.derivations.symbolic_problem": {"Examples", "Raises"},
-    "robustlmi.derivations.theorem1_lines": {"Examples", "Raises"},
-    "robustlmi.derivations.theorem2_lines": {"Examples", "Raises"},
-    "robustlmi.derivations.verify_equality": {"Examples", "Raises"},
-    "robustlmi.derivations.verify_nonnegative": {"Examples", "Raises"},
-    "robustlmi.derivations.verify_psd_certificate": {"Examples", "Raises"},
-    "robustlmi.derivations.verify_schur_complement": {"Examples", "Raises"},
     # robustlmi.glucose_cli
     "robustlmi.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
     "robustlmi.glucose_cli.main": {"Examples", "Raises"},
