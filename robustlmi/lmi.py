@@ -56,8 +56,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import linalg
 
+from ._linalg import solve_triangular
 from .intervals import maximize, sign_pattern, symmetric_product_radius, worst_case_norm
 
 __all__ = [
@@ -555,5 +555,17 @@ class PolicyLMI:
             S0 = self.schur_complement(K, g1, g2, vertex=vertex)
             if S0 is None:
                 return -np.inf
-            rates.append(float(linalg.eigh(-S0, self.H, eigvals_only=True)[0]))
+            # smallest generalised eigenvalue of (-S0, H) via H = L L^T
+            Y = solve_triangular(self._H_factor, -S0, lower=True)
+            Y = solve_triangular(self._H_factor, Y.T, lower=True)
+            rates.append(float(np.linalg.eigvalsh(0.5 * (Y + Y.T))[0]))
         return min(rates)
+
+    @property
+    def _H_factor(self) -> np.ndarray:
+        """Cholesky factor of ``H`` (cached)."""
+        factor = self.__dict__.get("_H_cholesky")
+        if factor is None:
+            factor = np.linalg.cholesky(self.H)
+            object.__setattr__(self, "_H_cholesky", factor)
+        return factor

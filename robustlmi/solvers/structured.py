@@ -104,8 +104,11 @@ class _Reduced:
     def evaluate(self, gamma1, gamma2, count: int = 1):
         """Smallest ``count`` eigenpairs of ``-N`` and the supergradient at the smallest."""
         self.evaluations += 1
-        values, vectors = linalg.eigh(self.matrix(gamma1, gamma2),
-                                      subset_by_index=[0, count - 1])
+        matrix = self.matrix(gamma1, gamma2)
+        if matrix.shape[0] <= 64:  # numpy's full eigh has far less call overhead here
+            values, vectors = np.linalg.eigh(matrix)
+            return values[:count], vectors[:, :count]
+        values, vectors = linalg.eigh(matrix, subset_by_index=[0, count - 1])
         return values, vectors
 
     def local_model(self, t):
@@ -122,7 +125,7 @@ class _Reduced:
             gamma1, gamma2 = np.exp(t)
         else:
             gamma1, gamma2 = 1.0, float(np.exp(t[0]))
-        values, vectors = linalg.eigh(self.matrix(gamma1, gamma2))
+        values, vectors = np.linalg.eigh(self.matrix(gamma1, gamma2))
         u0 = vectors[:, 0]
         ks = (0, 1) if self.uses_gamma1 else (1,)
         gammas = np.array([gamma1, gamma2])[list(ks)]
@@ -246,7 +249,7 @@ def _starting_point(reduced, gamma2_cap, scale):
         base2 = scale["gamma2"]
     BKi = float(np.linalg.norm(lmi.B @ lmi.K_current, 2))
     gamma1 = lmi.beta / BKi if (reduced.uses_gamma1 and BKi > 0) else 1.0
-    grid = base2 * 10.0 ** np.arange(-3.0, 3.5, 0.5)
+    grid = base2 * 10.0 ** np.arange(-2.0, 2.5, 2.0)
     grid = grid[grid <= gamma2_cap] if np.any(grid <= gamma2_cap) else np.array([gamma2_cap])
     values = [reduced.evaluate(gamma1, g)[0][0] for g in grid]
     gamma2 = float(grid[int(np.argmax(values))])
