@@ -434,14 +434,7 @@ class PolicyLMI:
         identity = np.eye(n)
         K = np.asarray(K, dtype=float).reshape(self.m, n)
         BK = self.B @ (self.vertices[vertex][:, None] * K)
-        PBK = self.P_hat @ BK
-        U = self.M0 - PBK - PBK.T + alpha * self.H
-        if self.mode == "general":
-            K_i = self.K_current
-            BKi = self.B @ K_i
-            U = U + gamma1 * (BKi.T @ BKi) + self.beta**2 * gamma2 * identity  # M, Eq. (20)
-        else:
-            U = U + gamma2 * (self.C @ self.C.T)  # V, Theorem 2
+        U = self._leading_block(BK, alpha, gamma1, gamma2)
         size = self.stability_size
         F = np.zeros((size, size))
         F[:n, :n] = U
@@ -453,6 +446,35 @@ class PolicyLMI:
             F[:n, 2 * n :] = self.beta * identity
             F[2 * n :, 2 * n :] = -gamma1 * identity
         return 0.5 * (F + F.T)
+
+    def _leading_block(self, BK, alpha, gamma1, gamma2) -> np.ndarray:
+        """``U`` of Eq. (19) (general) or ``V`` of Theorem 2 (frequent) for ``B K`` given."""
+        PBK = self.P_hat @ BK
+        U = self.M0 - PBK - PBK.T + alpha * self.H
+        if self.mode == "general":
+            U = U + gamma1 * self._G_i + self.beta**2 * gamma2 * np.eye(self.n)  # M, Eq. (20)
+        else:
+            U = U + gamma2 * self._CCt  # V, Theorem 2
+        return U
+
+    @property
+    def _G_i(self) -> np.ndarray:
+        """``K_i^T B^T B K_i`` (cached)."""
+        value = self.__dict__.get("_G_i_cache")
+        if value is None:
+            BKi = self.B @ self.K_current
+            value = BKi.T @ BKi
+            object.__setattr__(self, "_G_i_cache", value)
+        return value
+
+    @property
+    def _CCt(self) -> np.ndarray:
+        """``C C^T`` (cached; frequent mode)."""
+        value = self.__dict__.get("_CCt_cache")
+        if value is None:
+            value = self.C @ self.C.T
+            object.__setattr__(self, "_CCt_cache", value)
+        return value
 
     def stability_matrices(self, z) -> list[np.ndarray]:
         """The stability LMIs of every vertex at ``z``."""
@@ -529,7 +551,7 @@ class PolicyLMI:
         n = self.n
         K = np.asarray(K, dtype=float).reshape(self.m, n)
         BK = self.B @ (self.vertices[vertex][:, None] * K)
-        base = self.stability_matrix(K, 0.0, gamma1, gamma2, vertex=vertex)[:n, :n]
+        base = self._leading_block(BK, 0.0, gamma1, gamma2)
         coupling_tol = 1e-14 * max(1.0, float(np.max(np.abs(BK))) if BK.size else 1.0)
         if gamma2 > 0:
             base = base + BK.T @ BK / gamma2

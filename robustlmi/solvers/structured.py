@@ -68,6 +68,11 @@ class _Reduced:
             if singular[-1] <= 1e-10 * singular[0]:
                 raise _Handoff("B lacks full column rank; the completed square does not apply")
             self.W = linalg.lstsq(B, np.eye(n))[0] @ lmi.P_hat  # (B^T B)^{-1} B^T P_hat
+        # spectral norms used by the search and the certificate, computed once
+        self.W_norm = float(np.linalg.norm(self.W, 2))
+        self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
+        self.BKi_norm = float(np.linalg.norm(B @ lmi.K_current, 2))
+        self.PB_norm = float(np.linalg.norm(lmi.P_hat @ B, 2))
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
         self.L = linalg.cholesky(lmi.H, lower=True)
@@ -86,6 +91,8 @@ class _Reduced:
             self.Dt = self.Jt - self._transform(self.CCt)
         self.evaluations = 0
         self.uses_gamma1 = lmi.uses_gamma1
+        # d(-N)/d gamma2 is constant in the H = I coordinates
+        self._d_gamma2 = (self.Jt - self.beta**2 * self.Et) if self.general else self.Dt
 
     def _transform(self, X):
         Y = solve_triangular(self.L, X, lower=True)
@@ -127,10 +134,15 @@ class _Reduced:
             gamma1, gamma2 = 1.0, float(np.exp(t[0]))
         values, vectors = np.linalg.eigh(self.matrix(gamma1, gamma2))
         u0 = vectors[:, 0]
-        ks = (0, 1) if self.uses_gamma1 else (1,)
-        gammas = np.array([gamma1, gamma2])[list(ks)]
-        derivs = [self.derivative(k, gamma1) for k in ks]
-        coupling = np.array([vectors.T @ (Dk @ u0) for Dk in derivs])  # (k, j)
+        d2 = self._d_gamma2 @ u0
+        if self.uses_gamma1:
+            gammas = np.array([gamma1, gamma2])
+            d1 = -(self.Gt @ u0) + (self.beta**2 / gamma1**2) * (self.Et @ u0)
+            coupling = vectors.T @ np.column_stack([d1, d2])  # (j, k)
+            coupling = coupling.T
+        else:
+            gammas = np.array([gamma2])
+            coupling = (vectors.T @ d2)[None, :]
         first = coupling[:, 0]
         gradient = gammas * first
         spread = values[1:] - values[0] if values.size > 1 else np.array([np.inf])
@@ -210,7 +222,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
         if t[-1] >= log_cap - 1e-12 and gradient[-1] > 0:
             free[-1] = False  # held at the gain bound
         g = gradient[free]
-        if g.size == 0 or np.max(np.abs(g)) <= 1e-11 * max(1.0, abs(value)):
+        if g.size == 0 or np.max(np.abs(g)) <= 1e-10 * max(1.0, abs(value)):
             return t
         if hessian is None:
             return None
@@ -243,11 +255,11 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
 def _starting_point(reduced, gamma2_cap, scale):
     """``log gamma`` to start Newton from: the best of a coarse grid in ``gamma2``."""
     lmi = reduced.lmi
-    W_norm = float(np.linalg.norm(reduced.W, 2))
-    base2 = float(np.linalg.norm(lmi.K_current, 2)) / W_norm if W_norm > 0 else 1.0
+    W_norm = reduced.W_norm
+    base2 = reduced.K_norm / W_norm if W_norm > 0 else 1.0
     if not np.isfinite(base2) or base2 <= 0:
-        base2 = scale["gamma2"]
-    BKi = float(np.linalg.norm(lmi.B @ lmi.K_current, 2))
+        base2 = scale()["gamma2"]
+    BKi = reduced.BKi_norm
     gamma1 = lmi.beta / BKi if (reduced.uses_gamma1 and BKi > 0) else 1.0
     grid = base2 * 10.0 ** np.arange(-2.0, 2.5, 2.0)
     grid = grid[grid <= gamma2_cap] if np.any(grid <= gamma2_cap) else np.array([gamma2_cap])
@@ -274,6 +286,7 @@ def _search(reduced, gamma2_cap, scale):
             raise _Handoff(f"the gamma1 search ran to its {where} limit")
         return float(np.exp(t1))
 
+    scale = scale()
     state = {"t1": np.log(scale["gamma1"])}
 
     def outer_slope(t2):
@@ -381,7 +394,7 @@ def _gamma2_ceiling(reduced):
     From the ``U`` block (``x^T U x <= 0``) with ``||K|| <= gain_bound`` and ``H ≻ 0``.
     """
     lmi = reduced.lmi
-    PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B, 2))
+    PB_norm = reduced.PB_norm
     if reduced.general:
         if lmi.beta == 0:
             return np.inf
@@ -402,11 +415,14 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     slightly positive at the maximiser (a rounding-level supergradient), the ``Z`` of a point
     just beyond it in ``gamma2`` is mixed in so that the combination has zero coefficient.
     """
-    ceiling = _gamma2_ceiling(reduced)
+    ceilings: list[float] = []  # computed only if a gamma2 coefficient is positive
 
     def bound(value, violation):
         if violation <= 0:
             return value
+        if not ceilings:
+            ceilings.append(_gamma2_ceiling(reduced))
+        ceiling = ceilings[0]
         return value + violation * ceiling if np.isfinite(ceiling) else np.inf
 
     Z = _dual_matrix(reduced, gamma1, gamma2)
@@ -428,11 +444,16 @@ def _certificate(reduced, gamma1, gamma2, alpha):
 
 def _solve_reduced(reduced, gain_bound, lmi):
     """Maximiser, value and certified upper bound of one reduced problem."""
-    W_norm = float(np.linalg.norm(reduced.W, 2))
+    W_norm = reduced.W_norm
     gamma2_cap = gain_bound / W_norm if W_norm > 0 else 1e40
     gamma2_cap = min(gamma2_cap, 1e40)
-    scale = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:], strict=True))
-    scale.setdefault("gamma1", 1.0)
+
+    def scale() -> dict:  # typical multiplier sizes, only needed by the fallbacks
+        values = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:],
+                          strict=True))
+        values.setdefault("gamma1", 1.0)
+        return values
+
     log_cap = float(np.log(gamma2_cap))
     t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
     at_cap = t is not None and t[-1] >= log_cap - 1e-12
