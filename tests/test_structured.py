@@ -112,3 +112,17 @@ def test_default_solver_is_structured(plant2):
     P = analysis.value_kernel(A, B, K, Q, R)
     res = robust_policy_update(B, K, P, 0.01 * np.abs(P), Q, R, gain_bound=1e3)
     assert res.solver == "structured" and res.success
+
+
+@pytest.mark.parametrize("n", [1, 2, 16, 70])
+def test_private_triangular_solve_matches_scipy(rng, n):
+    from scipy import linalg
+
+    from robustlmi._linalg import solve_triangular
+
+    L = np.tril(rng.standard_normal((n, n))) + n * np.eye(n)
+    B = rng.standard_normal((n, 3))
+    for lower, T in ((True, L), (False, L.T)):
+        for trans in (False, True):
+            expected = linalg.solve_triangular(T, B, lower=lower, trans="T" if trans else "N")
+            assert np.allclose(solve_triangular(T, B, lower=lower, trans=trans), expected)

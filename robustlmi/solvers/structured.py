@@ -259,8 +259,13 @@ def _starting_point(reduced, gamma2_cap, scale):
     base2 = reduced.K_norm / W_norm if W_norm > 0 else 1.0
     if not np.isfinite(base2) or base2 <= 0:
         base2 = scale()["gamma2"]
-    BKi = reduced.BKi_norm
-    gamma1 = lmi.beta / BKi if (reduced.uses_gamma1 and BKi > 0) else 1.0
+    gamma1 = 1.0
+    if reduced.uses_gamma1:
+        # gamma1 balances gamma1 u^T G u against beta^2 / gamma1 u^T u; the traces in the
+        # H = I coordinates stand in for the unknown eigenvector
+        trace_G = float(np.trace(reduced.Gt))
+        gamma1 = (lmi.beta * np.sqrt(float(np.trace(reduced.Et)) / trace_G) if trace_G > 0
+                  else 1.0)
     grid = base2 * 10.0 ** np.arange(-2.0, 2.5, 2.0)
     grid = grid[grid <= gamma2_cap] if np.any(grid <= gamma2_cap) else np.array([gamma2_cap])
     values = [reduced.evaluate(gamma1, g)[0][0] for g in grid]
