@@ -57,7 +57,9 @@ class IRLData:
     u_applied : ndarray, shape (N, m), optional
         Mean applied input over each interval, where recorded.
     xx_integral : ndarray, shape (N, n, n), optional
-        ``∫ x x^T dt`` over each interval (true state), for the off-policy critic.
+        ``∫ x x^T dt`` over each interval, for the off-policy critic. :class:`PlantEnvironment`
+        integrates the true state; an environment may integrate the measured state it feeds
+        back instead (the glucose environment does) and must say so.
     xu_integral : ndarray, shape (N, n, m), optional
         ``∫ x u^T dt`` with the applied input.
     uu_integral : ndarray, shape (N, m, m), optional
@@ -119,17 +121,40 @@ class IRLData:
                                  else np.concatenate(pieces, axis=0))
         return IRLData(**values)
 
-    def shifted(self, offset) -> IRLData:
-        """The same data in the deviation ``x - offset`` from an operating point.
+    def shifted(self, offset, input_offset=None) -> IRLData:
+        """The same data in the deviation ``x - c`` (and ``u - d``) from an operating point.
 
-        Needs ``x_integral`` (and shifts ``xx_integral``/``xu_integral`` exactly):
-        ``∫(x - c)(x - c)^T = XX - c ∫x^T - ∫x c^T + T c c^T`` and
-        ``∫(x - c) u^T = XU - c ∫u^T``. The cost is left as recorded; recompute it from the
-        integrals with the weights of the shifted problem where needed.
+        Parameters
+        ----------
+        offset : array_like, shape (n,)
+            The state ``c`` of the operating point.
+        input_offset : array_like, shape (m,), optional
+            Its input ``d`` (default 0).
+
+        Returns
+        -------
+        IRLData
+            Needs ``x_integral`` (and ``u_applied`` for the input terms); the integrals are
+            shifted exactly: ``∫(x - c)(x - c)^T = XX - c ∫x^T - ∫x c^T + T c c^T`` and
+            ``∫(x - c)(u - d)^T = XU - c ∫u^T - ∫x d^T + T c d^T``. The cost is left as
+            recorded; recompute it from the integrals with the shifted problem's weights.
+
+        Raises
+        ------
+        ShapeError
+            If ``offset`` or ``input_offset`` has the wrong size.
+        InvalidInputError
+            If the integrals are present but ``x_integral`` is not.
         """
         c = as_float_array("offset", offset, ndim=1)
         if c.shape != (self.x_start.shape[1],):
             raise ShapeError(f"offset must have shape ({self.x_start.shape[1]},)")
+        m = None if self.xu_integral is None else self.xu_integral.shape[2]
+        d = None
+        if input_offset is not None:
+            d = as_float_array("input_offset", input_offset, ndim=1)
+            if m is not None and d.shape != (m,):
+                raise ShapeError(f"input_offset must have shape ({m},)")
         values = {item.name: getattr(self, item.name) for item in fields(self)}
         values["x_start"] = self.x_start - c
         values["x_end"] = self.x_end - c
@@ -141,10 +166,21 @@ class IRLData:
                                          + self.T * np.outer(c, c)[None])
             if self.xu_integral is not None and self.u_applied is not None:
                 u_int = self.u_applied * self.T
-                values["xu_integral"] = self.xu_integral - c[None, :, None] * u_int[:, None, :]
+                shifted_xu = self.xu_integral - c[None, :, None] * u_int[:, None, :]
+                if d is not None:
+                    shifted_xu = (shifted_xu - xi[:, :, None] * d[None, None, :]
+                                  + self.T * np.outer(c, d)[None])
+                values["xu_integral"] = shifted_xu
             values["x_integral"] = xi - self.T * c
         elif self.xx_integral is not None:
             raise InvalidInputError("shifting the integrals needs x_integral")
+        if d is not None and self.u_applied is not None:
+            if self.uu_integral is not None:
+                u_int = self.u_applied * self.T
+                values["uu_integral"] = (self.uu_integral - d[None, :, None] * u_int[:, None, :]
+                                         - u_int[:, :, None] * d[None, None, :]
+                                         + self.T * np.outer(d, d)[None])
+            values["u_applied"] = self.u_applied - d
         return IRLData(**values)
 
 

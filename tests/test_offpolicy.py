@@ -205,3 +205,16 @@ def test_learning_refuses_on_failed_model_check(rng):
     assert all(r.status == "lack_of_fit" for r in history.records), [
         (r.status, r.message) for r in history.records]
     assert "residual variance" in history.records[0].message
+
+
+def test_shifted_input_offset_is_exact():
+    """Constant state and input: every shifted integral is T times the shifted product."""
+    A, B = np.zeros((2, 2)), np.array([[0.0], [0.0]])
+    data = collect_irl_data(control.ss(A, B, np.eye(2), 0), np.array([[0.0, -2.0]]), np.eye(2),
+                            np.eye(1), T=0.5, n_intervals=1, x0=[1.0, 2.0])
+    c, d = np.array([0.5, 1.0]), np.array([1.5])
+    shifted = data.shifted(c, d)
+    x, u = np.array([0.5, 1.0]), np.array([4.0 - 1.5])  # u = -K x = 4
+    assert np.allclose(shifted.xu_integral[0], 0.5 * np.outer(x, u))
+    assert np.allclose(shifted.uu_integral[0], 0.5 * np.outer(u, u))
+    assert np.allclose(shifted.u_applied[0], u)
