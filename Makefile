@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo docs bench lint clean
+.PHONY: test demo study docs bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) examples/glucose_reproduction.py --out out/glucose --jobs 2
 	$(PY) examples/learning_demo.py --seeds 50 --json out/learning_demo.json
+
+## make study: the longer studies (glucose learning with certified updates; 1000-run safety)
+study: $(STAMP)
+	$(PY) examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
+	$(PY) -m robustlmi.study --runs 1000 --jobs 2 --out out/study
 
 ## make docs: HTML in docs/_build/html (warnings are errors, tutorials executed), then doctests
 docs: $(STAMP)

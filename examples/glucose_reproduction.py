@@ -5,7 +5,7 @@ controller (robust RL in general and frequent mode, optimal RL, the fixed initia
 three diagnostic variants:
 
 * ``robust (keep saturated)``: robust RL fed with the saturated intervals, as the paper's
-  algorithm is printed (no saturation check);
+  algorithm is printed (no saturation check, no saturation certificate, no sign constraints);
 * ``optimal (drop saturated)``: the optimal-RL baseline with the robust controllers' data rule;
 * ``no insulin``: ``u = 0``, the reference for the postprandial peak reduction.
 
@@ -40,7 +40,11 @@ VARIANTS = {
     "robust-frequent": ("robust-frequent", {}, K0_STABILISING),
     "optimal": ("optimal", {}, K0_STABILISING),
     "fixed": ("fixed", {}, K0_STABILISING),
-    "robust (keep saturated)": ("robust", {"drop_saturated": False}, K0_STABILISING),
+    "robust (keep saturated)": (
+        "robust",
+        {"drop_saturated": False, "saturation_certificate": False, "sign_constraints": False},
+        K0_STABILISING,
+    ),
     "optimal (drop saturated)": ("optimal", {"drop_saturated": True}, K0_STABILISING),
     "no insulin": ("fixed", {}, np.zeros((1, 2))),
 }

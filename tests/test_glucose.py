@@ -58,15 +58,17 @@ P = GlucoseParameters()
 
 @cache
 def run(scenario: str, case: int, controller: str, drop: bool | None = None, zero_k0=False):
+    """One cached run. ``drop=False`` is the paper's algorithm as printed: saturated intervals
+    reach the critic, and neither the saturation certificate nor the sign constraints (the
+    robust controllers' defaults since the saturation issue) are imposed."""
     K0 = np.zeros((1, 2)) if zero_k0 else K0_STABILISING
-    return simulate(
-        scenario,
-        case,
-        controller,
-        seed=SEED,
-        settings=ControllerSettings(drop_saturated=drop),
-        K0=K0,
+    printed = drop is False
+    settings = ControllerSettings(
+        drop_saturated=drop,
+        saturation_certificate=False if printed else None,
+        sign_constraints=False if printed else None,
     )
+    return simulate(scenario, case, controller, seed=SEED, settings=settings, K0=K0)
 
 
 # ---------------------------------------------------------------------------- the model

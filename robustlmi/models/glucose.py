@@ -17,21 +17,26 @@ dL) is the unit conversion the paper omits. Every unit and interpretation choice
 
 The controller state the learner sees is ``x = [g_meas, chi]`` (mg/dL, 1/min). The learner
 knows ``B = [[0], [p3 V]]``; it does not know the dynamics (``true_A`` is ``None``: the plant is
-nonlinear). The feedback ``u = max(0, -K x_meas)`` is integrated *inside* the ODE
-(continuous time, LSODA), because the χ loop under the initial gain has a pole near
--72.6/min and a 1-minute sample-and-hold of it is unstable (DESIGN, pitfalls).
+nonlinear). The feedback ``u = max(0, -K x_meas + p(t))`` (with an optional, bounded probing
+signal ``p``) is integrated *inside* the ODE (continuous time, LSODA), because the χ loop under
+the initial gain has a pole near -72.6/min and a 1-minute sample-and-hold of it is unstable
+(DESIGN, pitfalls). Each interval records, as exact extra ODE states, the cost and the
+integrals the off-policy critic needs (``∫ x x^T``, ``∫ x u^T`` with the applied input,
+``∫ u u^T``, ``∫ x``), on the measured state the controller feeds back.
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from robustlmi.exceptions import InvalidInputError, SimulationError
+from robustlmi.probing import PRBS, SumOfSinusoids
 from robustlmi.simulate import IRLData
 
 __all__ = [
@@ -290,6 +295,8 @@ class Trajectory:
         Applied insulin above basal ``i - i_b``, µIU/mL (right limit at the sample time).
     K1, K2 : ndarray
         Gain in force at each sample.
+    probe : ndarray
+        Probing input ``p(t)`` at each sample (0 without probing), µIU/mL.
     """
 
     t: list = field(default_factory=list)
@@ -299,6 +306,7 @@ class Trajectory:
     u: list = field(default_factory=list)
     K1: list = field(default_factory=list)
     K2: list = field(default_factory=list)
+    probe: list = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The samples as a dict of float arrays."""
@@ -332,14 +340,49 @@ class GlucoseEnvironment:
         Divergence limit for ``|g|``.
     rtol, atol : float
         Integrator tolerances (LSODA).
+    probing : callable, optional
+        A probing signal ``p(t)`` (µIU/mL; e.g. :class:`robustlmi.probing.SumOfSinusoids` or
+        :class:`robustlmi.probing.PRBS`, with ``t`` in minutes) added to the policy *before*
+        the saturation: ``u = max(0, u_op - K x + p(t))``. Probed intervals are marked in
+        ``IRLData.probed`` and need the off-policy critic.
+    probing_bound : float, optional
+        Hard bound on ``|p(t)|`` (µIU/mL); the signal is clipped to it. Default: the signal's
+        own ``amplitude`` (required for a plain callable without one).
+    operating_point : (g_op, chi_op, u_op), optional
+        The controller regulates the deviation from this operating point: its state is
+        ``x = [g_meas - g_op, chi - chi_op]`` and its input ``v = u - u_op``, so that
+        ``u = max(0, u_op - K x + p)``. ``g_op`` is in mg/dL from the target, ``u_op >= 0`` in
+        µIU/mL. Default ``(0, 0, 0)``: the target, which is the model's equilibrium with
+        ``u = 0`` in both insulin-action readings.
+    integral_state : {"measured", "true"}, default "measured"
+        Which glucose the interval integrals use. ``"measured"`` (default) is the signal the
+        controller sees and feeds back, ``g + v - g_op``, the only one a real learner has;
+        ``"true"`` uses the noise-free ``g - g_op`` (for diagnostics only).
+    chi_scale : float, default 1.0
+        Unit of ``chi`` in the controller's state: the state is ``[g_meas - g_op,
+        chi_scale (chi - chi_op)]`` and ``B = [[0], [chi_scale p3 V]]``. A change of units
+        maps the learning problem onto itself (``K2`` scales by ``1/chi_scale``; use the
+        weight ``Q22 / chi_scale²`` for the same cost), but the critic's box test
+        ``λ_min(P_hat) > ||D||_2`` and Theorem 1's bounds are not invariant to it (see
+        ``docs/glucose.md``). Default 1: ``chi`` in 1/min, as in the paper.
+    linearised : bool, default False
+        Replace the insulin action ``chi (g + offset)`` by its linearisation at the target,
+        ``chi * offset`` (``offset = 0`` in the deviation reading, 90 mg/dL in the absolute
+        one). The plant is then linear in ``[g, chi]`` with ``A = linearized_A(params)``: for
+        tests of the Bellman identities and for analysis.
 
     Notes
     -----
     The feedback uses the *measured* state ``[g + v, chi]`` (``chi`` is measured exactly, as in
-    the paper). The cost ``x^T Q x + u^T R u`` is integrated exactly as extra ODE states, on the
-    measured state and the applied (saturated) input. ``saturated`` flags an interval in which
-    ``-K x`` was negative for any positive length of time (or at an end point);
-    ``sign_changed`` flags an interval in which the *true* ``g`` or ``chi`` crossed zero.
+    the paper). The cost ``x^T Q x + v^T R v`` and the off-policy integrals ``∫ x x^T``,
+    ``∫ x v^T``, ``∫ v v^T``, ``∫ x`` and ``∫ v`` are integrated exactly as extra ODE states, on
+    the controller's state (measured glucose by default, see ``integral_state``) and the
+    applied, saturated and probed input. The measurement noise is held over a noise step, so
+    within an interval of one noise step the measured glucose is ``g + v`` with one ``v``;
+    ``x_end`` is the next measurement (the same reading as the next ``x_start``).
+    ``saturated`` flags an interval in which ``u_op - K x + p`` was negative for any positive
+    length of time (or at an end point); ``sign_changed`` flags an interval in which the
+    noise-free controller state ``[g - g_op, chi - chi_op]`` crossed zero.
     """
 
     n_states = 2
@@ -360,6 +403,12 @@ class GlucoseEnvironment:
         g_limit_mg_dl: float = 2000.0,
         rtol: float = 1e-7,
         atol: float = 1e-9,
+        probing: Callable[[float], np.ndarray] | None = None,
+        probing_bound: float | None = None,
+        operating_point: Sequence[float] | None = None,
+        integral_state: str = "measured",
+        chi_scale: float = 1.0,
+        linearised: bool = False,
     ) -> None:
         self.params = params if params is not None else GlucoseParameters()
         self.case = uncertainty_case(case)
@@ -368,13 +417,30 @@ class GlucoseEnvironment:
             raise InvalidInputError("noise_step_min must be positive")
         if not (meal_duration_min > 0 and math.isfinite(meal_duration_min)):
             raise InvalidInputError("meal_duration_min must be positive")
+        if integral_state not in ("measured", "true"):
+            raise InvalidInputError(
+                f"integral_state must be 'measured' or 'true', got {integral_state!r}"
+            )
         self.noise_step = float(noise_step_min)
         self.meal_duration = float(meal_duration_min)
         self.chi_limit = float(chi_limit)
         self.g_limit = float(g_limit_mg_dl)
         self.rtol = float(rtol)
         self.atol = float(atol)
-        self.B = self.params.B
+        self.integral_state = integral_state
+        self.linearised = bool(linearised)
+        if not (math.isfinite(chi_scale) and chi_scale > 0):
+            raise InvalidInputError(f"chi_scale must be positive and finite, got {chi_scale!r}")
+        self.chi_scale = float(chi_scale)
+        self.B = self.params.B * np.array([[1.0], [self.chi_scale]])
+        op = (0.0, 0.0, 0.0) if operating_point is None else tuple(map(float, operating_point))
+        if len(op) != 3 or not all(math.isfinite(c) for c in op) or op[2] < 0:
+            raise InvalidInputError(
+                "operating_point must be (g_op, chi_op, u_op), finite, with u_op >= 0 "
+                f"(insulin above basal), got {operating_point!r}"
+            )
+        self.operating_point = op
+        self.set_probing(probing, probing_bound)
         seq = np.random.SeedSequence(seed)
         w_seq, v_seq = seq.spawn(2)
         self._w_rng = np.random.default_rng(w_seq)
@@ -393,6 +459,81 @@ class GlucoseEnvironment:
             {m.time_min for m in self.meals} | {m.time_min + self.meal_duration for m in self.meals}
         )
         self._K_last: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ probing
+    def set_probing(
+        self, probing: Callable[[float], np.ndarray] | None, bound: float | None = None
+    ) -> None:
+        """Set (or with ``None`` remove) the probing signal and its amplitude bound.
+
+        Parameters
+        ----------
+        probing : callable or None
+            ``p(t)`` in µIU/mL, ``t`` in minutes.
+        bound : float, optional
+            Hard bound on ``|p|``; default the signal's ``amplitude``.
+
+        Raises
+        ------
+        InvalidInputError
+            If the signal is not callable, or no finite non-negative bound is known.
+        """
+        if probing is None:
+            self.probing, self.probing_bound = None, 0.0
+            self._probe_kind, self._probe_data = "none", None
+            return
+        if not callable(probing):
+            raise InvalidInputError("probing must be a callable p(t) or None")
+        if bound is None:
+            amplitude = getattr(probing, "amplitude", None)
+            if amplitude is None:
+                raise InvalidInputError("probing_bound is required for a signal without amplitude")
+            bound = float(np.max(np.abs(np.atleast_1d(amplitude))))
+        bound = float(bound)
+        if not (math.isfinite(bound) and bound >= 0):
+            raise InvalidInputError(f"probing_bound must be finite and >= 0, got {bound!r}")
+        self.probing, self.probing_bound = probing, bound
+        if isinstance(probing, SumOfSinusoids):
+            self._probe_kind = "sines"
+            self._probe_data = (
+                float(np.atleast_1d(probing.amplitude)[0]),
+                np.asarray(probing.frequencies, dtype=float),
+                np.asarray(probing.phases, dtype=float)[0],
+            )
+        elif isinstance(probing, PRBS):
+            self._probe_kind, self._probe_data = "prbs", float(probing.hold)
+        else:
+            self._probe_kind, self._probe_data = "callable", None
+
+    def probe(self, t: float) -> float:
+        """The probing input ``p(t)`` (µIU/mL), clipped to the bound; 0 without probing.
+
+        Parameters
+        ----------
+        t : float
+            Time, min.
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> from robustlmi.probing import SumOfSinusoids
+        >>> env = GlucoseEnvironment(probing=SumOfSinusoids(2.0, [0.1, 0.7], seed=0))
+        >>> abs(env.probe(3.0)) <= 2.0
+        True
+        """
+        kind = self._probe_kind
+        if kind == "none":
+            return 0.0
+        if kind == "sines":
+            amp, freqs, phases = self._probe_data
+            value = amp * float(np.mean(np.sin(freqs * t + phases)))
+        else:
+            value = float(np.ravel(self.probing(t))[0])
+        bound = self.probing_bound
+        return min(bound, max(-bound, value))
 
     # ------------------------------------------------------------------ noise and meals
     def _noise_index(self, t: float) -> int:
@@ -427,7 +568,7 @@ class GlucoseEnvironment:
         return self._t
 
     def true_state(self) -> np.ndarray:
-        """True controller state ``[g, chi]`` (mg/dL deviation, 1/min)."""
+        """True controller state ``[g, chi]`` (mg/dL deviation, 1/min), before any offset."""
         return self._y[2:4].copy()
 
     def plant_state(self) -> np.ndarray:
@@ -435,37 +576,103 @@ class GlucoseEnvironment:
         return self._y.copy()
 
     def state(self) -> np.ndarray:
-        """Measured controller state ``[g + v, chi]`` at the current time."""
+        """Measured controller state ``[g + v - g_op, chi_scale (chi - chi_op)]`` now."""
         _, v = self.noise_at(self._t)
-        return np.array([self._y[2] + v, self._y[3]])
+        g_op, chi_op, _ = self.operating_point
+        return np.array([self._y[2] + v - g_op, self.chi_scale * (self._y[3] - chi_op)])
+
+    @property
+    def input_limits(self) -> tuple[float, float]:
+        """Limits ``(lower, upper)`` of the controller input ``v = u - u_op``: ``(-u_op, inf)``.
+
+        This is what :func:`robustlmi.robust_policy_update` takes as ``saturation=``.
+        """
+        return (-self.operating_point[2], math.inf)
+
+    def clone(
+        self, *, keep_probing: bool = False, disturbances: bool = True
+    ) -> GlucoseEnvironment:
+        """An independent copy at the current time, with the same future noise and meals.
+
+        Parameters
+        ----------
+        keep_probing : bool, default False
+            Keep the probing signal (default: the copy runs without probing).
+        disturbances : bool, default True
+            Keep the future meals and noise. With False the copy has no further meals and no
+            noise (case-1 conditions) from now on; carbohydrate already eaten (``D1``, ``D2``)
+            is still absorbed.
+
+        Returns
+        -------
+        GlucoseEnvironment
+            The copy starts with an empty trajectory and zero insulin totals; its noise streams
+            continue exactly as this environment's would.
+
+        Examples
+        --------
+        >>> env = GlucoseEnvironment(case=4, seed=1)
+        >>> twin = env.clone()
+        >>> twin.noise_at(7.0) == env.noise_at(7.0) and twin.time() == env.time()
+        True
+        """
+        new = copy.copy(self)
+        new._y = self._y.copy()
+        new._w_rng = copy.deepcopy(self._w_rng)
+        new._v_rng = copy.deepcopy(self._v_rng)
+        new.trajectory = Trajectory()
+        new.insulin_integral = 0.0
+        new.peak_u = 0.0
+        if not keep_probing:
+            new.set_probing(None)
+        if not disturbances:
+            new.case = UncertaintyCase(self.case.number, 0.0, 0.0)
+            new._w = np.zeros(0)
+            new._v = np.zeros(0)
+            # a meal being eaten now ends now; later meals are cancelled
+            new.meals = tuple(m for m in self.meals if m.time_min + self.meal_duration <= self._t)
+            new._meal_edges = []
+        return new
+
+    def _applied(self, t: float, y: np.ndarray, v: float, K: np.ndarray) -> float:
+        g_op, chi_op, u_op = self.operating_point
+        x = (y[2] + v - g_op, self.chi_scale * (y[3] - chi_op))
+        return max(0.0, u_op - (K[0, 0] * x[0] + K[0, 1] * x[1]) + self.probe(t))
 
     def _record(self, t: float, y: np.ndarray, v: float, K: np.ndarray) -> None:
-        g_meas = y[2] + v
-        u = max(0.0, -(K[0, 0] * g_meas + K[0, 1] * y[3]))
+        u = self._applied(t, y, v, K)
         tr = self.trajectory
         tr.t.append(t)
         tr.bg_mg_dl.append(self.params.target_mg_dl + y[2])
-        tr.g_measured.append(g_meas)
+        tr.g_measured.append(y[2] + v)
         tr.chi.append(y[3])
         tr.u.append(u)
         tr.K1.append(K[0, 0])
-        tr.K2.append(K[0, 1])
+        tr.K2.append(K[0, 1] * self.chi_scale)  # in the paper's units (chi in 1/min)
+        tr.probe.append(self.probe(t))
         self.peak_u = max(self.peak_u, u)
 
     def _segment_edges(self, t0: float, t1: float) -> list[float]:
         edges = [t0]
+        noisy = self.case.process_noise_std > 0 or self.case.measurement_noise_std > 0
         k = self._noise_index(t0) + 1
-        while k * self.noise_step < t1 - 1e-9:
+        while noisy and k * self.noise_step < t1 - 1e-9:
             edges.append(k * self.noise_step)
             k += 1
         edges.extend(e for e in self._meal_edges if t0 + 1e-9 < e < t1 - 1e-9)
+        if self._probe_kind == "prbs":
+            hold = self._probe_data
+            k = int(math.floor(t0 / hold + 1e-9)) + 1
+            while k * hold < t1 - 1e-9:
+                edges.append(k * hold)
+                k += 1
         edges.append(t1)
         return sorted(set(edges))
 
     def run(
         self, K: np.ndarray, n_intervals: int, T: float, Q: np.ndarray, R: np.ndarray
     ) -> IRLData:
-        """Apply ``u = max(0, -K x_meas)`` for ``n_intervals`` intervals of length ``T``.
+        """Apply ``u = max(0, u_op - K x_meas + p)`` for ``n_intervals`` intervals of length ``T``.
 
         Parameters
         ----------
@@ -481,7 +688,10 @@ class GlucoseEnvironment:
         Returns
         -------
         IRLData
-            Measured states at interval ends, exact cost integrals, flags.
+            Measured states at interval ends, exact cost integrals, flags, and the exact
+            integrals ``xx_integral`` (∫ x x^T), ``xu_integral`` (∫ x v^T), ``uu_integral``
+            (∫ v v^T), ``x_integral`` (∫ x), the mean applied input ``u_applied`` and
+            ``probed``, all in the controller's coordinates (see the class notes).
 
         Raises
         ------
@@ -513,7 +723,13 @@ class GlucoseEnvironment:
         inv_tau = 1.0 / p.tau_D
         meal_gain = p.meal_gain
         offset = 0.0 if p.insulin_action == "deviation" else p.target_mg_dl
+        linear = self.linearised
         p1, p2, AG = p.p1, p.p2, p.A_G
+        g_op, chi_op, u_op = self.operating_point
+        cs = self.chi_scale
+        measured_integrals = self.integral_state == "measured"
+        probe_kind = self._probe_kind
+        probe = self.probe
 
         xs = np.empty((n_intervals, 2))
         xe = np.empty((n_intervals, 2))
@@ -522,52 +738,86 @@ class GlucoseEnvironment:
         sat = np.zeros(n_intervals, dtype=bool)
         sgn = np.zeros(n_intervals, dtype=bool)
         u_mean = np.empty((n_intervals, 1))
-        atol = np.array([1e-6, 1e-6, 1e-7, 1e-11, 1e-9, 1e-12, 1e-12, 1e-12]) * (self.atol / 1e-9)
+        XX = np.empty((n_intervals, 2, 2))
+        XU = np.empty((n_intervals, 2, 1))
+        UU = np.empty((n_intervals, 1, 1))
+        XI = np.empty((n_intervals, 2))
+        # plant (4), cost, saturation deficit, ∫u, ∫|u_op - Kx + p|, then the off-policy
+        # integrals ∫xg², ∫xg·xc, ∫xc², ∫xg·v, ∫xc·v, ∫v², ∫xg, ∫xc
+        atol = np.array(
+            [1e-6, 1e-6, 1e-7, 1e-11, 1e-9, 1e-12, 1e-12, 1e-12]
+            + [1e-9, 1e-12 * cs, 1e-15 * cs * cs, 1e-9, 1e-12 * cs, 1e-9, 1e-9, 1e-12 * cs]
+        ) * (self.atol / 1e-9)
+        n_z = 12
+        # an input within integrator noise of zero is not a saturation: g and chi are only
+        # resolved to atol, so -K x is only resolved to |k1| atol_g + |k2| atol_chi
+        sat_tol = abs(k1) * atol[2] + abs(k2) * cs * atol[3]
 
         for i in range(n_intervals):
             t0 = self._t
             t1 = t0 + T
             t_start[i] = t0
             xs[i] = self.state()
-            s0 = np.sign(self._y[2:4]) >= 0
-            z = np.zeros(4)  # cost, saturation deficit, ∫u, ∫|K x|
+            s0 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
+            z = np.zeros(n_z)
             ends_saturated = False
             edges = self._segment_edges(t0, t1)
             for a, bnd in zip(edges[:-1], edges[1:], strict=False):
                 w, v = self.noise_at(a)
                 D = self.meal_rate(a)
                 self._record(a, self._y, v, K)
-                if -(k1 * (self._y[2] + v) + k2 * self._y[3]) < 0:
+                x_now = (self._y[2] + v - g_op, cs * (self._y[3] - chi_op))
+                if u_op - (k1 * x_now[0] + k2 * x_now[1]) + probe(a) < -sat_tol:
                     ends_saturated = True
+                # the PRBS is constant on a segment (its switching times are segment edges)
+                p_const = probe(0.5 * (a + bnd)) if probe_kind == "prbs" else 0.0
+                timed = probe_kind in ("sines", "callable")
+                vi = v if measured_integrals else 0.0
 
-                def rhs(_t, y, w=w, v=v, D=D):
+                def rhs(t, y, w=w, v=v, vi=vi, D=D, p_const=p_const, timed=timed):
                     g, chi = y[2], y[3]
-                    gm = g + v
-                    kx = k1 * gm + k2 * chi
-                    u = -kx if kx < 0 else 0.0
+                    xg = g + v - g_op
+                    xc = cs * (chi - chi_op)
+                    ua = u_op - (k1 * xg + k2 * xc) + (probe(t) if timed else p_const)
+                    u = ua if ua > 0 else 0.0
+                    uc = u - u_op
+                    act = chi * offset if linear else chi * (g + offset)
+                    xi = g + vi - g_op
                     return (
                         AG * D - y[0] * inv_tau,
                         (y[0] - y[1]) * inv_tau,
-                        -p1 * g - chi * (g + offset) + y[1] * inv_tau * meal_gain + w,
+                        -p1 * g - act + y[1] * inv_tau * meal_gain + w,
                         -p2 * chi + b * u,
-                        q11 * gm * gm + 2 * q12 * gm * chi + q22 * chi * chi + r * u * u,
-                        kx if kx > 0 else 0.0,
+                        q11 * xg * xg + 2 * q12 * xg * xc + q22 * xc * xc + r * uc * uc,
+                        -ua if ua < 0 else 0.0,
                         u,
-                        abs(kx),
+                        abs(ua),
+                        xi * xi,
+                        xi * xc,
+                        xc * xc,
+                        xi * uc,
+                        xc * uc,
+                        uc * uc,
+                        xi,
+                        xc,
                     )
 
                 def ev_g(_t, y):
-                    return y[2]
+                    return y[2] - g_op
 
                 def ev_chi(_t, y):
-                    return y[3]
+                    return y[3] - chi_op
 
                 def ev_div(_t, y):
                     return min(self.chi_limit - abs(y[3]), self.g_limit - abs(y[2]))
 
                 ev_div.terminal = True
                 # a component that starts exactly at zero would trigger a spurious event
-                events = [e for e, c in ((ev_g, self._y[2]), (ev_chi, self._y[3])) if c != 0.0]
+                events = [
+                    e
+                    for e, c in ((ev_g, self._y[2] - g_op), (ev_chi, self._y[3] - chi_op))
+                    if c != 0.0
+                ]
                 events.append(ev_div)
                 y0 = np.concatenate([self._y, z])
                 sol = solve_ivp(
@@ -597,17 +847,23 @@ class GlucoseEnvironment:
                 if not sol.success:  # pragma: no cover - integrator failure
                     raise RuntimeError(f"integration failed: {sol.message}")
                 # left-limit input at the segment end
-                u_end = -(k1 * (self._y[2] + v) + k2 * self._y[3])
+                u_end = u_op - (k1 * (self._y[2] + v - g_op) + k2 * cs * (self._y[3] - chi_op))
+                u_end += p_const if probe_kind == "prbs" else probe(bnd)
                 self.peak_u = max(self.peak_u, u_end)
-                if u_end < 0:
+                if u_end < -sat_tol:
                     ends_saturated = True
             self._t = t1
             self.insulin_integral += z[2]
             cost[i] = z[0]
-            u_mean[i, 0] = z[2] / T
-            # saturated: the deficit ∫ max(0, Kx) is not negligible, or an end point saturated
-            sat[i] = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12
-            s1 = np.sign(self._y[2:4]) >= 0
+            u_mean[i, 0] = z[2] / T - u_op
+            # saturated: the deficit ∫ max(0, -(u_op - Kx + p)) is not negligible, or an end
+            # point saturated
+            sat[i] = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12 + sat_tol * T
+            XX[i] = ((z[4], z[5]), (z[5], z[6]))
+            XU[i] = ((z[7],), (z[8],))
+            UU[i] = z[9]
+            XI[i] = (z[10], z[11])
+            s1 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
             if np.any(s0 != s1):
                 sgn[i] = True
             xe[i] = self.state()
@@ -620,6 +876,11 @@ class GlucoseEnvironment:
             saturated=sat,
             sign_changed=sgn,
             u_applied=u_mean,
+            xx_integral=XX,
+            xu_integral=XU,
+            uu_integral=UU,
+            x_integral=XI,
+            probed=np.full(n_intervals, self.probing is not None and self.probing_bound > 0),
         )
 
     def finish(self) -> Trajectory:

@@ -12,9 +12,17 @@ controller:
 
 Defaults (the paper gives none of them): interval ``T = 1`` min, ``N = 10`` intervals per
 update (one update every 10 min), confidence 0.95 per coefficient, ``Q = I``, ``R = 1``, the
-core's default gain bound. ``drop_saturated`` defaults to True for the robust controllers (so a
-certificate is never computed from intervals in which the input saturated, DESIGN pitfalls) and
-to False for the optimal-RL baseline, which as published has no notion of saturation.
+core's default gain bound, the paper's on-policy critic. ``drop_saturated`` defaults to True for
+the robust controllers (so a certificate is never computed from intervals in which the input
+saturated, DESIGN pitfalls) and to False for the optimal-RL baseline, which as published has no
+notion of saturation. The robust controllers also certify the saturated loop
+(``saturation=(0, inf)``, since ``u = i - i_b >= 0``) and impose the physiological signs
+``K1 <= 0``, ``K2 >= 0`` (:data:`SIGN_CONSTRAINTS`) by default.
+
+The off-policy critic, probing, the data buffer, the model checks and an operating point are
+options of :class:`ControllerSettings`. :func:`gain_outcome` simulates the true closed-loop
+outcome of an accepted gain over the next hours; ``simulate(..., outcome_hours=4)`` does it for
+every accepted gain (``examples/glucose_learning_study.py``, ``docs/glucose.md`` §5).
 """
 
 from __future__ import annotations
@@ -27,6 +35,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..exceptions import InvalidInputError
+from ..learning import CRITICS
+from ..lmi import GainConstraints
+from ..probing import PRBS, SumOfSinusoids
 from .glucose import (
     DEFAULT_MEALS,
     K0_STABILISING,
@@ -34,6 +45,7 @@ from .glucose import (
     GlucoseEnvironment,
     GlucoseParameters,
     glucose_metrics,
+    linearized_A,
     meal_schedule,
     uncertainty_case,
 )
@@ -46,6 +58,9 @@ __all__ = [
     "get_scenario",
     "ControllerSettings",
     "CONTROLLERS",
+    "PROBING_KINDS",
+    "SIGN_CONSTRAINTS",
+    "gain_outcome",
     "GlucoseRun",
     "simulate",
     "postprandial_peaks",
@@ -128,6 +143,15 @@ def get_scenario(
     return replace(base, **changes) if changes else base
 
 
+#: The probing signals :class:`ControllerSettings` knows.
+PROBING_KINDS = ("none", "sines", "prbs")
+
+#: Physiological sign constraints of the glucose gain in the ``u = -K x`` convention
+#: (``x = [g, chi]``): ``K1 <= 0`` (insulin rises with glucose) and ``K2 >= 0`` (insulin falls as
+#: insulin action builds up). Domain knowledge, not a repair of a broken certificate.
+SIGN_CONSTRAINTS = GainConstraints(lower=[[-np.inf, 0.0]], upper=[[0.0, np.inf]])
+
+
 @dataclass(frozen=True)
 class ControllerSettings:
     """Learning parameters of the glucose controllers (documented defaults).
@@ -143,17 +167,55 @@ class ControllerSettings:
     joint : bool, default False
         Bonferroni (joint) box instead of the paper's per-coefficient intervals.
     Q : tuple, default identity
-        State weight of ``x = [g (mg/dL), chi (1/min)]``.
+        State weight of ``x = [g (mg/dL), chi (1/min)]`` (the paper's units, whatever
+        ``chi_scale``).
     R : float, default 1.0
         Input weight of ``u`` (µIU/mL).
     gain_bound : float or None
-        Bound on ``||K||_2``; None uses the core default.
+        Bound on ``||K||_2`` (in the controller's units); None uses the core default.
     drop_saturated : bool or None
-        None: True for the robust controllers, False for optimal RL (see module notes).
+        On-policy critic only. None: True for the robust controllers, False for optimal RL
+        (see module notes).
     alpha_bound : str, default "paper"
         The core's ``alpha dP`` bound option.
     solver : str or None
         Backend of the LMI.
+    critic : {"on-policy", "off-policy"}, default "on-policy"
+        The paper's on-policy IRL critic, or the off-policy critic with the known ``B``
+        (:func:`robustlmi.offpolicy.fit_value_function_offpolicy`), whose Bellman equation
+        holds for the saturated and the probed input alike.
+    saturation_certificate : bool or None
+        Robust controllers: certify the gain for the saturated loop ``u = max(0, -K x)``
+        (``saturation=(0, inf)`` of :func:`robustlmi.robust_policy_update`; with an operating
+        point, ``(-u_op, inf)``). None (default): on.
+    sign_constraints : bool or None
+        Robust controllers: impose :data:`SIGN_CONSTRAINTS` (``K1 <= 0``, ``K2 >= 0``). None
+        (default): on.
+    probing : {"none", "sines", "prbs"}, default "none"
+        Probing signal added before the saturation, ``u = max(0, -K x + p(t))``: a sum of
+        sinusoids (:class:`robustlmi.probing.SumOfSinusoids`) or a PRBS
+        (:class:`robustlmi.probing.PRBS`). Needs ``critic="off-policy"``.
+    probing_amplitude : float, default 2.0
+        Hard bound on ``|p(t)|``, µIU/mL.
+    probing_frequencies : tuple of float
+        Angular frequencies of the sinusoids, rad/min (periods from 4 min to 2 h).
+    probing_hold_min : float, default 5.0
+        Switching period of the PRBS, min.
+    accumulate : bool, default False
+        Keep the intervals collected under the same gain across windows (core data buffer).
+    max_buffer : int or None
+        Largest buffer (core default ``10 * n_intervals``).
+    holdout, noise_variance, min_fit_pvalue, max_condition, max_saturated_share
+        The core's model checks (see :func:`robustlmi.learning.learn`); defaults off.
+    operating_point : (g_op, chi_op, u_op) or None
+        Regulate the deviation from this operating point (mg/dL from target, 1/min,
+        µIU/mL): the controller's state is ``[g_meas - g_op, chi - chi_op]`` and its input
+        ``u - u_op`` (see :class:`~robustlmi.models.glucose.GlucoseEnvironment`). None: the
+        target, which is the model's only equilibrium with ``u = 0``.
+    chi_scale : float, default 1.0
+        Unit of ``chi`` in the controller's state (``chi_scale * chi``); the weights are
+        converted so that the cost is the same. Changes only the conservatism of the box
+        test and of Theorem 1's bounds (see ``docs/glucose.md``).
     """
 
     T: float = 1.0
@@ -166,6 +228,22 @@ class ControllerSettings:
     drop_saturated: bool | None = None
     alpha_bound: str = "paper"
     solver: str | None = None
+    critic: str = "on-policy"
+    saturation_certificate: bool | None = None
+    sign_constraints: bool | None = None
+    probing: str = "none"
+    probing_amplitude: float = 2.0
+    probing_frequencies: tuple[float, ...] = (0.05, 0.13, 0.31, 0.7, 1.7)
+    probing_hold_min: float = 5.0
+    accumulate: bool = False
+    max_buffer: int | None = None
+    holdout: float = 0.0
+    noise_variance: float | None = None
+    min_fit_pvalue: float = 0.0
+    max_condition: float | None = None
+    max_saturated_share: float = 1.0
+    operating_point: tuple[float, float, float] | None = None
+    chi_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.T > 0 and math.isfinite(self.T)):
@@ -176,12 +254,95 @@ class ControllerSettings:
             raise InvalidInputError(f"confidence must lie in (0, 1), got {self.confidence!r}")
         if not self.R > 0:
             raise InvalidInputError("R must be positive")
+        if self.critic not in CRITICS:
+            raise InvalidInputError(f"critic must be one of {CRITICS}, got {self.critic!r}")
+        if self.probing not in PROBING_KINDS:
+            raise InvalidInputError(
+                f"probing must be one of {PROBING_KINDS}, got {self.probing!r}"
+            )
+        if self.probing != "none" and self.critic != "off-policy":
+            raise InvalidInputError(
+                "probing needs critic='off-policy': probed intervals do not satisfy the "
+                "on-policy Bellman equation"
+            )
+        if not (math.isfinite(self.probing_amplitude) and self.probing_amplitude >= 0):
+            raise InvalidInputError("probing_amplitude must be finite and >= 0")
+        if not (self.probing_hold_min > 0 and math.isfinite(self.probing_hold_min)):
+            raise InvalidInputError("probing_hold_min must be positive")
+        if not (self.chi_scale > 0 and math.isfinite(self.chi_scale)):
+            raise InvalidInputError("chi_scale must be positive")
+        if self.operating_point is not None and len(self.operating_point) != 3:
+            raise InvalidInputError("operating_point must be (g_op, chi_op, u_op)")
 
     def drop_for(self, controller: str) -> bool:
         """The ``drop_saturated`` value used for ``controller``."""
         if self.drop_saturated is not None:
             return bool(self.drop_saturated)
         return controller != "optimal"
+
+    def saturation_for(self, controller: str) -> bool:
+        """Whether the saturation certificate is imposed for ``controller``."""
+        if not controller.startswith("robust"):
+            return False
+        return True if self.saturation_certificate is None else bool(self.saturation_certificate)
+
+    def signs_for(self, controller: str) -> bool:
+        """Whether the sign constraints are imposed for ``controller``."""
+        if not controller.startswith("robust"):
+            return False
+        return True if self.sign_constraints is None else bool(self.sign_constraints)
+
+    @property
+    def scaling(self) -> np.ndarray:
+        """``S = diag(1, chi_scale)``: the controller's state is ``S x``, its gain ``K S^-1``."""
+        return np.diag([1.0, float(self.chi_scale)])
+
+    def probing_signal(self, seed: int | None):
+        """The probing signal of these settings (None for ``probing="none"``).
+
+        Parameters
+        ----------
+        seed : int or None
+            Seed of the random phases (sinusoids) or of the sequence (PRBS).
+
+        Returns
+        -------
+        robustlmi.probing.ProbingSignal or None
+        """
+        if self.probing == "none":
+            return None
+        if self.probing == "sines":
+            return SumOfSinusoids(self.probing_amplitude, list(self.probing_frequencies),
+                                  seed=seed)
+        return PRBS(self.probing_amplitude, hold=self.probing_hold_min, seed=seed)
+
+    def as_dict(self, controller: str) -> dict:
+        """The settings in force for ``controller``, as a JSON-serialisable dict."""
+        return {
+            "T_min": self.T,
+            "n_intervals": self.n_intervals,
+            "confidence": self.confidence,
+            "joint": self.joint,
+            "Q": [list(r) for r in self.Q],
+            "R": self.R,
+            "gain_bound": self.gain_bound,
+            "drop_saturated": self.drop_for(controller),
+            "alpha_bound": self.alpha_bound,
+            "critic": self.critic,
+            "saturation_certificate": self.saturation_for(controller),
+            "sign_constraints": self.signs_for(controller),
+            "probing": self.probing,
+            "probing_amplitude": self.probing_amplitude if self.probing != "none" else 0.0,
+            "accumulate": self.accumulate,
+            "max_buffer": self.max_buffer,
+            "holdout": self.holdout,
+            "noise_variance": self.noise_variance,
+            "min_fit_pvalue": self.min_fit_pvalue,
+            "max_condition": self.max_condition,
+            "max_saturated_share": self.max_saturated_share,
+            "operating_point": list(self.operating_point) if self.operating_point else None,
+            "chi_scale": self.chi_scale,
+        }
 
 
 @dataclass
@@ -192,15 +353,25 @@ class GlucoseRun:
     ----------
     scenario, case, controller, seed : as passed
     trajectory : dict of ndarray
-        ``t, bg_mg_dl, g_measured, chi, u, K1, K2`` sampled at every noise step.
+        ``t, bg_mg_dl, g_measured, chi, u, K1, K2, probe`` sampled at every noise step (``K2``
+        in the paper's units).
     records : list of robustlmi.learning.IterationRecord
-        One per attempted update (empty for ``"fixed"``).
+        One per attempted update (empty for ``"fixed"``). Their gains are in the controller's
+        units (``K S^-1``, see :attr:`ControllerSettings.scaling`).
     metrics : dict
         :func:`robustlmi.models.glucose.glucose_metrics` plus the learning counts.
     wall_time : float
-        Seconds.
+        Seconds (learning run only; the outcome checks are timed separately).
     diverged_at : float or None
         Time at which the loop left the model's range.
+    history : robustlmi.learning.LearningHistory or None
+        The core loop's history (for :func:`robustlmi.learning.plot_diagnostics`).
+    outcomes : list of dict
+        With ``outcome_hours``: one :func:`gain_outcome` per accepted gain (``source``
+        ``"accepted"``) and per general-mode fallback gain a frequent-mode orthant exit put in
+        force (``"orthant fallback"``, checked from the end of its window).
+    params : GlucoseParameters
+        The model parameters of the run.
     """
 
     scenario: Scenario
@@ -214,6 +385,9 @@ class GlucoseRun:
     wall_time: float = 0.0
     diverged_at: float | None = None
     K0: np.ndarray = field(default_factory=lambda: K0_STABILISING.copy())
+    history: object | None = None
+    outcomes: list = field(default_factory=list)
+    params: GlucoseParameters = field(default_factory=GlucoseParameters)
 
     @property
     def accepted(self) -> list:
@@ -221,32 +395,26 @@ class GlucoseRun:
         return [r for r in self.records if r.accepted]
 
     def gain_history(self) -> tuple[np.ndarray, np.ndarray]:
-        """Times (min) and gains ``(k, 2)`` in force from each time on, starting with ``K0``."""
+        """Times (min) and gains ``(k, 2)`` in force from each time on, starting with ``K0``.
+
+        The gains are in the paper's units (``chi`` in 1/min).
+        """
+        S = self.settings.scaling
         t = [0.0] + [float(r.time) for r in self.accepted]
         K = [np.asarray(self.K0, dtype=float).ravel()]
-        K += [np.asarray(r.K_next, dtype=float).ravel() for r in self.accepted]
+        K += [(np.asarray(r.K_next, dtype=float) @ S).ravel() for r in self.accepted]
         return np.asarray(t), np.vstack(K)
 
     def summary(self) -> dict:
         """JSON-serialisable summary: the run's identity, settings and metrics."""
-        s = self.settings
         return {
             "scenario": self.scenario.name,
             "hours": self.scenario.hours,
             "case": self.case,
             "controller": self.controller,
             "seed": self.seed,
-            "settings": {
-                "T_min": s.T,
-                "n_intervals": s.n_intervals,
-                "confidence": s.confidence,
-                "joint": s.joint,
-                "Q": [list(r) for r in s.Q],
-                "R": s.R,
-                "gain_bound": s.gain_bound,
-                "drop_saturated": s.drop_for(self.controller),
-                "alpha_bound": s.alpha_bound,
-            },
+            "insulin_action": self.params.insulin_action,
+            "settings": self.settings.as_dict(self.controller),
             "wall_time_s": self.wall_time,
             **self.metrics,
         }
@@ -272,6 +440,135 @@ def _status_counts(records) -> dict:
     return counts
 
 
+def _continue(env: GlucoseEnvironment, K: np.ndarray, hours: float, T: float, Q, R) -> dict:
+    """Run ``env`` under the fixed gain ``K`` for ``hours`` in steps of about ``T`` minutes;
+    BG statistics of that stretch (sampled at the steps and the noise steps)."""
+    n = max(1, int(round(60.0 * hours / T)))
+    try:
+        env.run(K, n, 60.0 * hours / n, Q, R)
+    except GlucoseDivergenceError:
+        pass
+    tr = env.finish().arrays()
+    bg = tr["bg_mg_dl"]
+    wts = np.append(np.diff(tr["t"]), 0.0) if tr["t"].size > 1 else np.ones(1)
+    return {
+        "diverged": env.diverged_at is not None,
+        "diverged_at_min": env.diverged_at,
+        "min_bg_mg_dl": float(bg.min()),
+        "max_bg_mg_dl": float(bg.max()),
+        "minutes_below_70": float(np.sum(wts[bg < 70.0])),
+        "final_g_mg_dl": float(env.true_state()[0]),
+        "final_chi": float(env.true_state()[1]),
+        "peak_u": float(env.peak_u),
+    }
+
+
+def gain_outcome(
+    env: GlucoseEnvironment,
+    K: np.ndarray,
+    *,
+    hours: float = 4.0,
+    T: float = 1.0,
+    Q=None,
+    R=None,
+    K_reference: np.ndarray | None = None,
+    rest_g_mg_dl: float = 1.0,
+) -> dict:
+    """The true (nonlinear) closed-loop outcome of a gain over the next hours.
+
+    From the environment's current state (the state at which the gain was accepted) the
+    plant is simulated with the gain held fixed and no probing, twice:
+
+    * with the *same* future meals and noise as the learning run ("same conditions"): did the
+      loop diverge, and what were the lowest and highest BG;
+    * without further meals or noise ("at rest"): does the loop return to rest? Over the
+      second half of that continuation (``h = 30 hours`` minutes) ``|g|`` and ``chi`` must each
+      end below a floor or shrink by the factor ``exp(-p2 h / 2)``: at least half the decay
+      rate of insulin action ``p2``, the slowest mode the open loop has.
+
+    Parameters
+    ----------
+    env : GlucoseEnvironment
+        The environment at the time of acceptance; it is cloned, never advanced.
+    K : array_like, shape (1, 2)
+        The gain in the environment's (controller) units.
+    hours : float, default 4.0
+        Length of each continuation.
+    T : float, default 1.0
+        Step of the continuation, min (only the bookkeeping; the feedback is continuous).
+    Q, R : array_like, optional
+        Cost weights (only for the environment's protocol; default identity).
+    K_reference : array_like, optional
+        A reference gain (e.g. the initial policy) simulated from the same state under the
+        same conditions, for comparison (keys prefixed ``reference_``).
+    rest_g_mg_dl : float, default 1.0
+        "At rest" means ``|g| <= rest_g_mg_dl`` at the end.
+
+    Returns
+    -------
+    dict
+        ``stable`` (no divergence in either continuation and, over the second half of the rest
+        continuation, ``|g|`` ends below ``rest_g_mg_dl`` or contracts, and ``chi`` ends below
+        1e-8 or contracts: a gain with positive feedback through ``chi`` fails both ways),
+        ``diverged``, ``min_bg_mg_dl``, ``max_bg_mg_dl``, ``minutes_below_70``,
+        ``rest_half_g_mg_dl``, ``rest_half_chi``, ``rest_final_g_mg_dl``, ``rest_final_chi``,
+        ``chi_at_acceptance``, ``time_min``,
+        ``linearised_eigenvalues`` (of ``A - B K`` at the target, for reference) and, with
+        ``K_reference``, the same-condition statistics of the reference gain.
+
+    Raises
+    ------
+    InvalidInputError
+        For a non-positive ``hours``.
+
+    Examples
+    --------
+    >>> from robustlmi.models.glucose import GlucoseEnvironment, K0_STABILISING
+    >>> env = GlucoseEnvironment(case=1)
+    >>> out = gain_outcome(env, K0_STABILISING, hours=1.0)
+    >>> out["stable"], out["min_bg_mg_dl"] >= 70
+    (True, True)
+    """
+    if not (hours > 0 and math.isfinite(hours)):
+        raise InvalidInputError(f"hours must be positive, got {hours!r}")
+    K = np.asarray(K, dtype=float).reshape(1, 2)
+    Q = np.eye(2) if Q is None else np.asarray(Q, dtype=float)
+    R = np.eye(1) if R is None else np.asarray(R, dtype=float)
+    chi0 = float(env.true_state()[1])
+    same = _continue(env.clone(), K, hours, T, Q, R)
+    # no noise and no meals: long steps are exact (the feedback is continuous in time)
+    calm = env.clone(disturbances=False)
+    half = _continue(calm, K, hours / 2, 30.0 * hours, Q, R)
+    rest = half if half["diverged"] else _continue(calm, K, hours / 2, 30.0 * hours, Q, R)
+    A = linearized_A(env.params)
+    eig = np.linalg.eigvals(A - env.B @ K)
+    g_half, g_end = abs(half["final_g_mg_dl"]), abs(rest["final_g_mg_dl"])
+    chi_half, chi_end = abs(half["final_chi"]), abs(rest["final_chi"])
+    contraction = math.exp(-0.5 * env.params.p2 * 30.0 * hours)
+    stable = (
+        not same["diverged"]
+        and not rest["diverged"]
+        and (g_end <= rest_g_mg_dl or g_end <= contraction * g_half)
+        and (chi_end <= 1e-8 or chi_end <= contraction * chi_half)
+    )
+    out = {
+        "time_min": float(env.time()),
+        "stable": bool(stable),
+        "chi_at_acceptance": chi0,
+        "rest_half_g_mg_dl": half["final_g_mg_dl"],
+        "rest_half_chi": half["final_chi"],
+        "rest_final_g_mg_dl": rest["final_g_mg_dl"],
+        "rest_final_chi": rest["final_chi"],
+        "rest_diverged": rest["diverged"],
+        "linearised_eigenvalues": sorted(float(e.real) for e in eig),
+        **same,
+    }
+    if K_reference is not None:
+        ref = _continue(env.clone(), np.asarray(K_reference, float).reshape(1, 2), hours, T, Q, R)
+        out.update({f"reference_{k}": v for k, v in ref.items()})
+    return out
+
+
 def simulate(
     scenario: str | Scenario = "fasting",
     case: int = 1,
@@ -282,6 +579,7 @@ def simulate(
     params: GlucoseParameters | None = None,
     K0: np.ndarray = K0_STABILISING,
     progress: bool = False,
+    outcome_hours: float | None = None,
 ) -> GlucoseRun:
     """Run one scenario with one controller in one uncertainty case.
 
@@ -292,13 +590,20 @@ def simulate(
         Uncertainty case 1–4 (Table 3).
     controller : {"robust", "robust-frequent", "optimal", "fixed"}
     seed : int or None
-        Seed of the noise (the same seed gives the same noise to every controller).
+        Seed of the noise (the same seed gives the same noise to every controller) and of the
+        probing signal.
     settings : ControllerSettings, optional
     params : GlucoseParameters, optional
     K0 : ndarray, shape (1, 2)
-        Initial gain (``u = -K0 x``); default :data:`~robustlmi.models.glucose.K0_STABILISING`.
+        Initial gain (``u = -K0 x``, paper's units); default
+        :data:`~robustlmi.models.glucose.K0_STABILISING`.
     progress : bool
         Show a tqdm progress bar over the updates.
+    outcome_hours : float, optional
+        For every accepted gain, simulate its true closed-loop outcome over this many hours
+        from the state of acceptance (:func:`gain_outcome`, with ``K0`` as the reference); the
+        results are in ``GlucoseRun.outcomes``. Frequent-mode fallback gains (orthant exits)
+        are checked too.
 
     Returns
     -------
@@ -315,6 +620,12 @@ def simulate(
     followed, if the length is not a multiple of ``N T``, by the remaining time under the last
     gain. A divergence of the loop (``chi`` or ``|g|`` beyond the environment's limits) ends the
     run; the metrics then have ``stable = False`` and ``diverged = True``.
+
+    Examples
+    --------
+    >>> run = simulate("fasting", 1, "fixed", settings=ControllerSettings())
+    >>> run.metrics["stable"], run.metrics["n_updates_accepted"]
+    (True, 0)
     """
     from robustlmi.learning import learn
 
@@ -324,6 +635,7 @@ def simulate(
     cs = uncertainty_case(case)
     st = settings if settings is not None else ControllerSettings()
     params = params if params is not None else GlucoseParameters()
+    probe = st.probing_signal(seed) if controller != "fixed" else None
     env = GlucoseEnvironment(
         params,
         cs,
@@ -331,24 +643,56 @@ def simulate(
         initial_bg_mg_dl=sc.initial_bg_mg_dl,
         seed=seed,
         meal_duration_min=sc.meal_duration_min,
+        probing=probe,
+        operating_point=st.operating_point,
+        chi_scale=st.chi_scale,
     )
-    Q = np.asarray(st.Q, dtype=float)
+    S = st.scaling
+    S_inv = np.linalg.inv(S)
+    Q = S_inv @ np.asarray(st.Q, dtype=float) @ S_inv  # the same cost in the scaled state
     R = np.array([[st.R]])
     K0 = np.asarray(K0, dtype=float).reshape(1, 2)
+    K0_ctrl = K0 @ S_inv
     window = st.n_intervals * st.T
     n_iter = int(math.floor(sc.minutes / window + 1e-9))
     records: list = []
+    outcomes: list = []
+    checking = [0.0]
+    history = None
+
+    def check(K, record, source: str) -> None:
+        begun = _time.perf_counter()
+        result = gain_outcome(env, K, hours=outcome_hours, T=st.T, Q=Q, R=R,
+                              K_reference=K0_ctrl)
+        result.update(iteration=int(record.iteration), mode=record.mode, source=source,
+                      decay_rate=float(record.decay_rate), status=record.status,
+                      K=(np.asarray(K) @ S).ravel().tolist())
+        outcomes.append(result)
+        checking[0] += _time.perf_counter() - begun
+
+    def on_record(record) -> None:
+        previous = records[-1].K_next if records else K0_ctrl
+        records.append(record)
+        if outcome_hours is None:
+            return
+        if record.orthant_exit and not np.array_equal(record.K, previous):
+            # frequent mode left its orthant: the loop switched to the general-mode fallback
+            # gain during this window; check that gain too (from the window's end)
+            check(record.K, record, "orthant fallback")
+        if record.accepted:
+            check(record.K_next, record, "accepted")
+
     started = _time.perf_counter()
-    K_now = K0
+    K_now = K0_ctrl
     try:
         if controller == "fixed" or n_iter == 0:
-            env.run(K0, max(1, int(round(sc.minutes / st.T))), st.T, Q, R)
+            env.run(K0_ctrl, max(1, int(round(sc.minutes / st.T))), st.T, Q, R)
         else:
             method = "optimal" if controller == "optimal" else "robust"
             mode = "frequent" if controller == "robust-frequent" else "general"
             history = learn(
                 env,
-                K0,
+                K0_ctrl,
                 Q,
                 R,
                 n_iterations=n_iter,
@@ -363,7 +707,17 @@ def simulate(
                 alpha_bound=st.alpha_bound,
                 drop_saturated=st.drop_for(controller),
                 progress=progress,
-                callback=records.append,
+                callback=on_record,
+                critic=st.critic,
+                saturation=env.input_limits if st.saturation_for(controller) else None,
+                gain_constraints=SIGN_CONSTRAINTS if st.signs_for(controller) else None,
+                holdout=st.holdout,
+                noise_variance=st.noise_variance,
+                min_fit_pvalue=st.min_fit_pvalue,
+                max_condition=st.max_condition,
+                max_saturated_share=st.max_saturated_share,
+                accumulate=st.accumulate,
+                max_buffer=st.max_buffer,
             )
             K_now = history.K
             rest = sc.minutes - env.time()
@@ -372,9 +726,10 @@ def simulate(
                 env.run(K_now, n_rest, rest / n_rest, Q, R)
     except GlucoseDivergenceError:
         pass
-    wall = _time.perf_counter() - started
+    wall = _time.perf_counter() - started - checking[0]
     traj = env.finish().arrays()
     accepted = [r for r in records if r.accepted]
+    gains = [np.asarray(r.K_next) @ S for r in accepted]
     first_meal = sc.meals[0][0] if sc.meals else None
     metrics = glucose_metrics(
         traj,
@@ -383,7 +738,7 @@ def simulate(
         peak_insulin=env.peak_u,
         first_meal_min=first_meal,
         diverged=env.diverged_at is not None,
-        gains=[r.K_next for r in accepted],
+        gains=gains,
     )
     certs = [
         {
@@ -397,7 +752,7 @@ def simulate(
     metrics.update(
         {
             "initial_gain": K0.tolist(),
-            "final_gain": (accepted[-1].K_next if accepted else K0).tolist(),
+            "final_gain": (gains[-1] if gains else K0).tolist(),
             "gain_times_min": [float(r.time) for r in accepted],
             "n_updates_attempted": len(records),
             "n_updates_accepted": len(accepted),
@@ -407,6 +762,7 @@ def simulate(
             "n_intervals_dropped_saturated": int(sum(r.n_dropped_saturated for r in records)),
             "diverged_at_min": env.diverged_at,
             "postprandial_peaks_mg_dl": postprandial_peaks(traj["t"], traj["bg_mg_dl"], sc.meals),
+            "outcome_check_time_s": checking[0],
         }
     )
     return GlucoseRun(
@@ -421,4 +777,7 @@ def simulate(
         wall_time=wall,
         diverged_at=env.diverged_at,
         K0=K0,
+        history=history,
+        outcomes=outcomes,
+        params=params,
     )

@@ -1,0 +1,311 @@
+"""Tests of learning with certified updates on the glucose model (issue 8, glucose part).
+
+The environment's off-policy integrals, the probing signal, the operating point and the clone
+used for the outcome checks are tested against closed forms and exact identities; the learning
+claims assert what the simulation shows with fixed seeds (see ``docs/glucose.md``, "Learning
+with certified updates", and ``examples/glucose_learning_study.py`` for the full study).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robustlmi import analysis, fit_value_function
+from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
+from robustlmi.models.glucose import (
+    DEFAULT_MEALS,
+    K0_AS_PRINTED,
+    K0_STABILISING,
+    GlucoseEnvironment,
+    GlucoseParameters,
+    UncertaintyCase,
+    linearized_A,
+)
+from robustlmi.models.glucose_study import (
+    SIGN_CONSTRAINTS,
+    ControllerSettings,
+    gain_outcome,
+    get_scenario,
+    simulate,
+)
+from robustlmi.offpolicy import fit_value_function_offpolicy
+from robustlmi.probing import PRBS, SumOfSinusoids
+
+Q = np.eye(2)
+R = np.eye(1)
+FREQUENCIES = [0.05, 0.13, 0.31, 0.7, 1.7]
+LEARNING = ControllerSettings(critic="off-policy", probing="sines", probing_amplitude=2.0)
+
+
+def _probe(kind: str):
+    if kind == "sines":
+        return SumOfSinusoids(2.0, FREQUENCIES, seed=1)
+    return PRBS(2.0, hold=3.0, seed=2)
+
+
+def _identity_residual(data, A, B, S) -> float:
+    """Relative residual of ``x_e'Sx_e - x_s'Sx_s = tr((SA + A'S) XX) + 2 tr(S B XU')``."""
+    lhs = np.einsum("ki,ij,kj->k", data.x_end, S, data.x_end) - np.einsum(
+        "ki,ij,kj->k", data.x_start, S, data.x_start
+    )
+    rhs = np.einsum("ij,kji->k", S @ A + A.T @ S, data.xx_integral) + 2 * np.einsum(
+        "ij,jl,kil->k", S, B, data.xu_integral
+    )
+    return float(np.max(np.abs(lhs - rhs)) / np.max(np.abs(lhs)))
+
+
+# ---------------------------------------------------------------------------- integrals
+@pytest.mark.parametrize("action", ["deviation", "absolute"])
+@pytest.mark.parametrize("kind", ["sines", "prbs"])
+def test_integrals_satisfy_the_offpolicy_identity_on_the_linearised_model(action, kind):
+    """Noise-free, linearised at the target: the recorded ∫xx^T and ∫xu^T (applied, saturated,
+    probed input) satisfy the linear Bellman identity for *every* symmetric S to 1e-6, and the
+    off-policy critic recovers the value kernel of K0; the on-policy critic does not."""
+    params = GlucoseParameters(insulin_action=action)
+    env = GlucoseEnvironment(params, 1, initial_bg_mg_dl=100.0, probing=_probe(kind),
+                             linearised=True)
+    data = env.run(K0_STABILISING, 30, 1.0, Q, R)
+    assert data.has_integrals and data.probed.all() and data.saturated.any()
+    A, B = linearized_A(params), params.B
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        M = rng.standard_normal((2, 2))
+        assert _identity_residual(data, A, B, M + M.T) < 1e-6
+    # the cost state and the integrals agree: cost = tr(Q XX) + tr(R UU)
+    cost = np.einsum("ij,kji->k", Q, data.xx_integral) + np.einsum(
+        "ij,kji->k", R, data.uu_integral
+    )
+    np.testing.assert_allclose(cost, data.cost, rtol=1e-9)
+    np.testing.assert_allclose(data.x_end[:-1], data.x_start[1:])  # one reading per instant
+    P = analysis.value_kernel(A, B, K0_STABILISING, Q, R)
+    est = fit_value_function_offpolicy(data.x_start, data.x_end, data.xx_integral,
+                                       data.xu_integral, K0_STABILISING, Q, R, B)
+    np.testing.assert_allclose(est.P_hat, P, rtol=1e-6)
+    on = fit_value_function(data.x_start, data.x_end, data.cost)
+    assert np.linalg.norm(on.P_hat - P) > 1e-2 * np.linalg.norm(P)
+
+
+def test_the_nonlinear_insulin_action_breaks_the_identity():
+    """The same check on the nonlinear plant fails by the size of the bilinear term -chi g: the
+    identity test above is not passed by construction."""
+    env = GlucoseEnvironment(GlucoseParameters(), 1, initial_bg_mg_dl=100.0,
+                             probing=_probe("sines"))
+    data = env.run(K0_STABILISING, 30, 1.0, Q, R)
+    assert _identity_residual(data, linearized_A(env.params), env.B, np.eye(2)) > 1e-3
+
+
+def test_integrals_use_the_measured_glucose_held_over_each_noise_step():
+    """Documented choice: the integrals use the measured state the controller feeds back, so
+    ∫g_meas = ∫g + v T per one-minute interval; ``integral_state="true"`` drops the v."""
+    envs = {s: GlucoseEnvironment(GlucoseParameters(), 4, seed=3, integral_state=s)
+            for s in ("measured", "true")}
+    data = {s: e.run(K0_STABILISING, 40, 1.0, Q, R) for s, e in envs.items()}
+    np.testing.assert_allclose(data["measured"].x_end, data["true"].x_end)  # same loop
+    v = np.array([envs["true"].noise_at(t)[1] for t in data["true"].t_start])
+    diff = data["measured"].x_integral[:, 0] - data["true"].x_integral[:, 0]
+    np.testing.assert_allclose(diff, v * 1.0, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(data["measured"].xx_integral[:, 1, 1],
+                               data["true"].xx_integral[:, 1, 1])
+
+
+def test_operating_point_records_the_shifted_data_exactly():
+    """With an operating point the controller's state and integrals are those of
+    ``IRLData.shifted``; with ``u_op > 0`` the input limits become ``(-u_op, inf)``."""
+    c = np.array([5.0, 0.002])
+    zero = np.zeros((1, 2))  # the same applied input in both: u = max(0, p)
+    plain = GlucoseEnvironment(GlucoseParameters(), 1, initial_bg_mg_dl=150.0,
+                               probing=_probe("sines"))
+    moved = GlucoseEnvironment(GlucoseParameters(), 1, initial_bg_mg_dl=150.0,
+                               probing=_probe("sines"), operating_point=(*c, 0.0))
+    a = plain.run(zero, 12, 1.0, Q, R).shifted(c)
+    b = moved.run(zero, 12, 1.0, Q, R)
+    # equal to the integrator's tolerance (atol 1e-7 on g; the two runs step differently)
+    for name in ("x_start", "x_end", "xx_integral", "xu_integral", "x_integral"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-6, atol=1e-6)
+    env = GlucoseEnvironment(GlucoseParameters(), 1, operating_point=(0.0, 0.0, 0.5))
+    assert env.input_limits == (-0.5, np.inf)
+    data = env.run(np.array([[0.01, 0.0]]), 5, 1.0, Q, R)  # 0.5 - 0.01 g < 0 at 290 mg/dL
+    assert data.saturated.any() and np.all(data.u_applied >= -0.5 - 1e-12)
+    with pytest.raises(InvalidInputError):
+        GlucoseEnvironment(operating_point=(0.0, 0.0, -1.0))
+
+
+def test_probing_is_bounded_clipped_and_flagged():
+    env = GlucoseEnvironment(probing=lambda t: 5.0 * np.sin(t), probing_bound=1.0)
+    values = np.array([env.probe(t) for t in np.linspace(0, 20, 400)])
+    assert np.max(np.abs(values)) == pytest.approx(1.0)
+    np.testing.assert_allclose(values, np.clip(5.0 * np.sin(np.linspace(0, 20, 400)), -1, 1))
+    with pytest.raises(InvalidInputError):
+        GlucoseEnvironment(probing=lambda t: 0.0)  # no amplitude and no bound
+    with pytest.raises(InvalidInputError):
+        GlucoseEnvironment(probing=_probe("sines"), probing_bound=-1.0)
+    assert not GlucoseEnvironment().run(K0_STABILISING, 2, 1.0, Q, R).probed.any()
+    sines = GlucoseEnvironment(probing=_probe("sines"))
+    assert all(abs(sines.probe(t)) <= 2.0 for t in np.linspace(0, 300, 900))
+
+
+def test_clone_continues_the_same_noise_and_meals():
+    env = GlucoseEnvironment(GlucoseParameters(), 4, DEFAULT_MEALS, seed=5)
+    env.run(K0_STABILISING, 50, 1.0, Q, R)
+    twin = env.clone()
+    a, b = env.run(K0_STABILISING, 30, 1.0, Q, R), twin.run(K0_STABILISING, 30, 1.0, Q, R)
+    np.testing.assert_array_equal(a.x_end, b.x_end)
+    calm = env.clone(disturbances=False)
+    assert calm.noise_at(env.time() + 3.0) == (0.0, 0.0)
+    assert calm.meal_rate(DEFAULT_MEALS[1][0] + 1.0) == 0.0  # later meals are cancelled
+
+
+# ---------------------------------------------------------------------------- settings
+def test_controller_defaults_certify_saturation_and_impose_the_signs():
+    d = ControllerSettings()
+    assert d.saturation_for("robust") and d.signs_for("robust-frequent")
+    assert not d.saturation_for("optimal") and not d.signs_for("fixed")
+    off = ControllerSettings(saturation_certificate=False, sign_constraints=False)
+    assert not off.saturation_for("robust") and not off.signs_for("robust")
+    assert SIGN_CONSTRAINTS.violation(K0_STABILISING) <= 0
+    assert SIGN_CONSTRAINTS.violation(K0_AS_PRINTED) > 0  # the printed reading has both wrong
+    with pytest.raises(InvalidInputError):
+        ControllerSettings(probing="sines")  # probing needs the off-policy critic
+    with pytest.raises(InvalidInputError):
+        ControllerSettings(critic="off-policy", probing="chirp")
+    with pytest.raises(InvalidInputError):
+        ControllerSettings(critic="bogus")
+    assert isinstance(LEARNING.probing_signal(0), SumOfSinusoids)
+    assert ControllerSettings().probing_signal(0) is None
+
+
+# ---------------------------------------------------------------------------- outcome check
+def test_gain_outcome_detects_a_destabilising_gain():
+    """The next-hours check can fail: K2 < -p2 / (p3 V) is positive feedback through chi."""
+    env = GlucoseEnvironment(GlucoseParameters(), 1)
+    env.run(K0_STABILISING, 5, 1.0, Q, R)  # chi > 0 now
+    good = gain_outcome(env, K0_STABILISING, hours=1.0)
+    bad = gain_outcome(env, np.array([[-0.27, -5.0]]), hours=1.0)
+    assert good["stable"] and not good["diverged"]
+    assert not bad["stable"]
+    assert max(bad["linearised_eigenvalues"]) > 0
+    assert env.time() == 5.0  # the environment itself is never advanced
+
+
+# ---------------------------------------------------------------------------- learning claims
+@pytest.fixture(scope="module")
+def fasting_case1():
+    scenario = get_scenario("fasting", hours=1.0)
+    return {mode: simulate(scenario, 1, mode, seed=0, settings=LEARNING, outcome_hours=2.0)
+            for mode in ("robust", "robust-frequent")}
+
+
+def test_case1_accepts_certified_updates_and_each_keeps_the_true_loop_stable(fasting_case1):
+    for mode, run in fasting_case1.items():
+        accepted = run.accepted
+        assert accepted, mode
+        checked = [o for o in run.outcomes if o["source"] == "accepted"]
+        assert len(checked) == len(accepted)
+        assert all(o["stable"] for o in run.outcomes)  # fallback gains included
+        for record, outcome in zip(accepted, checked, strict=True):
+            assert record.status == "certified" and record.decay_rate > 0
+            assert SIGN_CONSTRAINTS.violation(record.K_next) <= 1e-8
+            assert outcome["stable"] and not outcome["diverged"]
+            assert outcome["min_bg_mg_dl"] >= 70.0
+        assert run.metrics["stable"]
+
+
+def test_case1_learns_general_mode_nudges_frequent_mode_moves_far(fasting_case1):
+    """Measured: general-mode gains stay within 3 % of K0, frequent-mode gains shrink K2 by
+    more than half (towards "no insulin", which the linear certificate finds best in the
+    deviation reading)."""
+    _, general = fasting_case1["robust"].gain_history()
+    _, frequent = fasting_case1["robust-frequent"].gain_history()
+    k0 = K0_STABILISING.ravel()
+    assert not np.allclose(general[-1], k0, rtol=1e-3)  # it learns ...
+    assert np.allclose(general, k0, rtol=3e-2)  # ... a little
+    assert frequent[-1, 1] < 0.5 * k0[1]
+
+
+def test_frequent_mode_fallback_gains_are_checked_too():
+    """Case 2: the noisy measurement leaves the frequent-mode orthant; the general-mode fallback
+    gain the loop switches to is checked like an accepted one."""
+    run = simulate(get_scenario("fasting", hours=1.0), 2, "robust-frequent", seed=0,
+                   settings=LEARNING, outcome_hours=1.0)
+    fallbacks = [o for o in run.outcomes if o["source"] == "orthant fallback"]
+    assert run.metrics["n_orthant_exits"] >= 1 and fallbacks
+    assert all(o["stable"] and not o["diverged"] for o in run.outcomes)
+
+
+def test_case4_updates_are_refused_with_the_reason_recorded():
+    """Case 4 (measurement noise 1 mg/dL): no update is certified in the first hour; each refusal
+    names the box or the decay rate, never a silent acceptance."""
+    run = simulate(get_scenario("fasting", hours=1.0), 4, "robust", seed=0, settings=LEARNING)
+    assert run.metrics["n_updates_accepted"] == 0
+    assert set(run.metrics["update_status_counts"]) <= {
+        "box_not_positive_definite", "decay_rate_too_small", "actor_refused"}
+    assert all(r.message for r in run.records)
+
+
+def test_deviation_reading_probe_cannot_excite_glucose_at_the_target():
+    """Why probing does not help in the deviation reading: chi's effect on g vanishes at g = 0,
+    so at rest the regressor has rank 1 of 3, the weak pair being (g, g)."""
+    env = GlucoseEnvironment(GlucoseParameters(), 1, initial_bg_mg_dl=90.0,
+                             probing=_probe("sines"), linearised=True)
+    data = env.run(K0_STABILISING, 30, 1.0, Q, R)
+    with pytest.raises(InsufficientExcitationError) as info:
+        fit_value_function_offpolicy(data.x_start, data.x_end, data.xx_integral,
+                                     data.xu_integral, K0_STABILISING, Q, R, env.B)
+    assert info.value.rank == 1 and (0, 0) in info.value.weak_directions
+
+
+def test_process_noise_biases_the_bellman_estimate_beyond_its_box():
+    """Why cases 3-4 refuse at rest: process noise correlates with the state inside each
+    interval, which the Bellman equation omits. On the linearised model (no nonlinearity) with
+    process noise only, P_hat11 is far below the value kernel's and its box misses it."""
+    params = GlucoseParameters(insulin_action="absolute")  # probing then excites g
+    P = analysis.value_kernel(linearized_A(params), params.B, K0_STABILISING, Q, R)
+    noisy = GlucoseEnvironment(params, UncertaintyCase(0, 0.1, 0.0), seed=0,
+                               initial_bg_mg_dl=90.0, probing=_probe("sines"), linearised=True)
+    data = noisy.run(K0_STABILISING, 200, 1.0, Q, R)
+    est = fit_value_function_offpolicy(data.x_start, data.x_end, data.xx_integral,
+                                       data.xu_integral, K0_STABILISING, Q, R, params.B)
+    assert abs(est.P_hat[0, 0] - P[0, 0]) > est.D[0, 0]  # the box misses the truth
+    assert est.P_hat[0, 0] < 0.8 * P[0, 0]
+
+
+# ---------------------------------------------------------------------------- CLI and script
+def test_cli_learning_flags(tmp_path, capsys):
+    from robustlmi.glucose_cli import main
+
+    path = tmp_path / "m.json"
+    argv = ["--hours", "0.5", "--critic", "off-policy", "--probing", "prbs",
+            "--probing-amplitude", "1.5", "--outcome-hours", "0.5", "--json", str(path),
+            "--no-progress"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "destabilising: 0" in out
+    summary = json.loads(path.read_text())
+    assert summary["settings"]["probing"] == "prbs"
+    assert summary["settings"]["probing_amplitude"] == 1.5
+    assert summary["settings"]["saturation_certificate"] is True
+    assert summary["settings"]["sign_constraints"] is True
+    assert len(summary["outcomes"]) == summary["n_updates_accepted"]
+    assert main(["--probing", "sines", "--no-progress"]) == 2  # needs --critic off-policy
+    assert main(["--operating-point", "1,2", "--no-progress"]) == 2
+
+
+def test_learning_study_script_writes_its_summary(tmp_path):
+    path = Path(__file__).resolve().parents[1] / "examples" / "glucose_learning_study.py"
+    spec = importlib.util.spec_from_file_location("glucose_learning_study", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    argv = ["--out", str(tmp_path), "--seeds", "1", "--cases", "1", "--scenarios", "fasting",
+            "--hours", "1", "--no-variants", "--jobs", "1"]
+    assert module.main(argv) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    entry = summary["aggregates"]["main|robust|1|fasting"]
+    assert entry["accepted"] >= 1 and entry["all_certified"]
+    assert entry["outcomes_checked"] == entry["accepted"] + entry["fallback_gains_checked"]
+    assert entry["n_destabilising"] == 0
+    assert "Target of issue 8" in (tmp_path / "summary.md").read_text()
