@@ -578,16 +578,15 @@ class PolicyLMI:
             if S0 is None:
                 return -np.inf
             # smallest generalised eigenvalue of (-S0, H) via H = L L^T
-            Y = solve_triangular(self._H_factor, -S0, lower=True)
-            Y = solve_triangular(self._H_factor, Y.T, lower=True)
+            Y = self._H_factor_inverse @ (-S0) @ self._H_factor_inverse.T
             rates.append(float(np.linalg.eigvalsh(0.5 * (Y + Y.T))[0]))
         return min(rates)
 
     @property
-    def _H_factor(self) -> np.ndarray:
-        """Cholesky factor of ``H`` (cached)."""
-        factor = self.__dict__.get("_H_cholesky")
+    def _H_factor_inverse(self) -> np.ndarray:
+        """``L^{-1}`` for the Cholesky factor ``H = L L^T`` (cached)."""
+        factor = self.__dict__.get("_H_cholesky_inverse")
         if factor is None:
-            factor = np.linalg.cholesky(self.H)
-            object.__setattr__(self, "_H_cholesky", factor)
+            factor = solve_triangular(np.linalg.cholesky(self.H), np.eye(self.n), lower=True)
+            object.__setattr__(self, "_H_cholesky_inverse", factor)
         return factor

@@ -76,6 +76,7 @@ class _Reduced:
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
         self.L = linalg.cholesky(lmi.H, lower=True)
+        self.L_inverse = solve_triangular(self.L, np.eye(n), lower=True)
         self.beta = lmi.beta
         self.general = lmi.mode == "general"
         BKi = B @ lmi.K_current
@@ -95,8 +96,8 @@ class _Reduced:
         self._d_gamma2 = (self.Jt - self.beta**2 * self.Et) if self.general else self.Dt
 
     def _transform(self, X):
-        Y = solve_triangular(self.L, X, lower=True)
-        Y = solve_triangular(self.L, Y.T, lower=True)
+        """``L^{-1} X L^{-T}`` with the cached inverse factor (plain matrix products)."""
+        Y = self.L_inverse @ X @ self.L_inverse.T
         return 0.5 * (Y + Y.T)
 
     def matrix(self, gamma1, gamma2):
@@ -371,7 +372,7 @@ def _dual_matrix(reduced, gamma1, gamma2):
         system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
         weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
         Y = np.diag(weights / weights.sum())
-    V = solve_triangular(reduced.L, vectors, lower=True, trans=True)
+    V = reduced.L_inverse.T @ vectors  # L^{-T} U
     return V @ Y @ V.T
 
 
@@ -433,7 +434,8 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     Z = _dual_matrix(reduced, gamma1, gamma2)
     value, violation = _dual_terms(reduced, Z)
     best = bound(value, violation)
-    if violation > 0:
+    if violation > 0 and best - value > 1e-10 * max(1.0, abs(value)):
+        # the penalty is not negligible: mix in the dual matrix of a point just beyond
         for relative in (1e-10, 1e-8, 1e-6, 1e-4):
             Z_far = _dual_matrix(reduced, gamma1, gamma2 * (1 + relative))
             value_far, violation_far = _dual_terms(reduced, Z_far)
