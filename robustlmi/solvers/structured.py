@@ -439,6 +439,7 @@ def _certificate(reduced, gamma1, gamma2, alpha):
         for relative in (1e-10, 1e-8, 1e-6, 1e-4):
             Z_far = _dual_matrix(reduced, gamma1, gamma2 * (1 + relative))
             value_far, violation_far = _dual_terms(reduced, Z_far)
+            best = min(best, bound(value_far, violation_far))  # any Z is a valid bound
             if violation_far < 0:
                 # aim a little below zero so that rounding cannot leave it positive
                 target = max(violation_far, -1e-9 * abs(violation_far - violation) - 1e-15)
