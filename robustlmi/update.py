@@ -496,7 +496,7 @@ def robust_policy_update(
     if alpha <= alpha_tol:
         status = "infeasible" if outcome.status == "infeasible" else "decay_rate_too_small"
         return _refuse(
-            K, "decay_rate_too_small" if status != "infeasible" else status,
+            K, status,
             f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
             "no strict decrease can be certified for this box, so K is unchanged"
             + ("." if outcome.status == "optimal" else

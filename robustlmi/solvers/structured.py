@@ -157,21 +157,18 @@ class _Reduced:
 
     def derivative(self, k, gamma1):
         """``d(-N)/d gamma_k`` in the ``H = I`` coordinates (``k = 0``: gamma1, 1: gamma2)."""
-        if not self.general:
-            return self.Dt if k == 1 else np.zeros_like(self.Dt)
         if k == 1:
-            return self.Jt - self.beta**2 * self.Et
+            return self._d_gamma2
+        if not self.general:
+            return np.zeros_like(self.Dt)
         return -self.Gt + (self.beta**2 / gamma1**2) * self.Et
 
     def gradient(self, u, gamma1):
         """``(d alpha / d gamma1, d alpha / d gamma2)`` along the unit eigenvector ``u``."""
-        if not self.general:
-            return 0.0, float(u @ self.Dt @ u)
-        d2 = float(u @ (self.Jt - self.beta**2 * self.Et) @ u)
+        d2 = float(u @ self._d_gamma2 @ u)
         if not self.uses_gamma1:
             return 0.0, d2
-        d1 = float(u @ (-self.Gt + (self.beta**2 / gamma1**2) * self.Et) @ u)
-        return d1, d2
+        return float(u @ self.derivative(0, gamma1) @ u), d2
 
 
 def _bracket_root(func, start, lower_limit, upper_limit):
