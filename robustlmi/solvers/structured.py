@@ -41,7 +41,6 @@ import time
 import numpy as np
 from scipy import linalg, optimize
 
-from .._linalg import solve_triangular
 from . import FEASIBILITY_TOL, SolverOutcome
 
 __all__ = ["solve", "GAP_RTOL"]
@@ -64,19 +63,17 @@ class _Reduced:
         if saturated_vertex:  # Θ = 0: no K in the LMI, so no completed square
             self.W = np.zeros((lmi.m, n))
         else:
-            singular = linalg.svdvals(B)
+            # one thin SVD gives the rank test and (B^T B)^{-1} B^T P_hat = V S^{-1} U^T P_hat
+            U, singular, Vt = np.linalg.svd(B, full_matrices=False)
             if singular[-1] <= 1e-10 * singular[0]:
                 raise _Handoff("B lacks full column rank; the completed square does not apply")
-            self.W = linalg.lstsq(B, np.eye(n))[0] @ lmi.P_hat  # (B^T B)^{-1} B^T P_hat
-        # spectral norms used by the search and the certificate, computed once
+            self.W = Vt.T @ ((U.T @ lmi.P_hat) / singular[:, None])
+        # spectral norms used by the starting point and the gain cap, computed once
         self.W_norm = float(np.linalg.norm(self.W, 2))
         self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
-        self.BKi_norm = float(np.linalg.norm(B @ lmi.K_current, 2))
-        self.PB_norm = float(np.linalg.norm(lmi.P_hat @ B, 2))
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
-        self.L = linalg.cholesky(lmi.H, lower=True)
-        self.L_inverse = solve_triangular(self.L, np.eye(n), lower=True)
+        self.L_inverse = lmi._H_factor_inverse  # H = L L^T, shared with the verification
         self.beta = lmi.beta
         self.general = lmi.mode == "general"
         BKi = B @ lmi.K_current
@@ -94,6 +91,12 @@ class _Reduced:
         self.uses_gamma1 = lmi.uses_gamma1
         # d(-N)/d gamma2 is constant in the H = I coordinates
         self._d_gamma2 = (self.Jt - self.beta**2 * self.Et) if self.general else self.Dt
+        self._last = None  # (gamma1, gamma2, values, vectors) of the last full decomposition
+
+    @property
+    def PB_norm(self) -> float:
+        """``||P_hat B||`` (only the certificate's gain ceiling needs it)."""
+        return float(np.linalg.norm(self.lmi.P_hat @ self.lmi.B, 2))
 
     def _transform(self, X):
         """``L^{-1} X L^{-T}`` with the cached inverse factor (plain matrix products)."""
@@ -109,15 +112,23 @@ class _Reduced:
             S = S - gamma1 * self.Gt - (self.beta**2 / gamma1) * self.Et
         return S
 
+    def _decompose(self, gamma1, gamma2):
+        """Full eigendecomposition of ``-N(gamma)``, reused when asked again at the same point."""
+        last = self._last
+        if last is not None and last[0] == gamma1 and last[1] == gamma2:
+            return last[2], last[3]
+        self.evaluations += 1
+        values, vectors = np.linalg.eigh(self.matrix(gamma1, gamma2))
+        self._last = (gamma1, gamma2, values, vectors)
+        return values, vectors
+
     def evaluate(self, gamma1, gamma2, count: int = 1):
         """Smallest ``count`` eigenpairs of ``-N`` and the supergradient at the smallest."""
-        self.evaluations += 1
-        matrix = self.matrix(gamma1, gamma2)
-        if matrix.shape[0] <= 64:  # numpy's full eigh has far less call overhead here
-            values, vectors = np.linalg.eigh(matrix)
+        if self.lmi.n <= 64:  # numpy's full eigh has far less call overhead here
+            values, vectors = self._decompose(gamma1, gamma2)
             return values[:count], vectors[:, :count]
-        values, vectors = linalg.eigh(matrix, subset_by_index=[0, count - 1])
-        return values, vectors
+        self.evaluations += 1
+        return linalg.eigh(self.matrix(gamma1, gamma2), subset_by_index=[0, count - 1])
 
     def local_model(self, t):
         """Value, gradient and Hessian of ``alpha`` in ``t = log gamma`` (Newton's model).
@@ -128,12 +139,11 @@ class _Reduced:
         ``2 sum_j (u_0^T A_k u_j)(u_j^T A_l u_0) / (lambda_0 - lambda_j)``. Returns ``None``
         for the Hessian when the smallest eigenvalue is (nearly) multiple: ``alpha`` has a kink.
         """
-        self.evaluations += 1
         if self.uses_gamma1:
-            gamma1, gamma2 = np.exp(t)
+            gamma1, gamma2 = (float(g) for g in np.exp(t))
         else:
             gamma1, gamma2 = 1.0, float(np.exp(t[0]))
-        values, vectors = np.linalg.eigh(self.matrix(gamma1, gamma2))
+        values, vectors = self._decompose(gamma1, gamma2)
         u0 = vectors[:, 0]
         d2 = self._d_gamma2 @ u0
         if self.uses_gamma1:
@@ -205,6 +215,26 @@ def _maximise_1d(func, start, lower_limit, upper_limit):
     return optimize.brentq(func, a, b, xtol=1e-13, rtol=4 * np.finfo(float).eps), "interior"
 
 
+def _ascent_direction(hessian, gradient):
+    """Newton's step ``-h^{-1} g`` where ``h`` is negative definite, else a scaled gradient step.
+
+    ``h`` is at most 2 x 2, so its eigenvalues and inverse are written out (numpy's general
+    routines cost more in call overhead than the arithmetic here).
+    """
+    if gradient.size == 1:
+        curvature = float(hessian[0, 0])
+        if curvature < 0:
+            return gradient / -curvature
+        return gradient / max(1.0, abs(curvature))
+    a, b, d = float(hessian[0, 0]), float(hessian[0, 1]), float(hessian[1, 1])
+    mean, radius = 0.5 * (a + d), float(np.hypot(0.5 * (a - d), b))
+    if mean + radius < 0:  # both eigenvalues negative
+        det = a * d - b * b
+        g0, g1 = float(gradient[0]), float(gradient[1])
+        return np.array([-(d * g0 - b * g1) / det, -(a * g1 - b * g0) / det])
+    return gradient / max(1.0, abs(mean) + radius)
+
+
 def _newton(reduced, t, log_cap, *, max_iter: int = 60):
     """Damped, projected Newton ascent on ``alpha(exp(t))`` with ``t[-1] <= log_cap``.
 
@@ -216,22 +246,17 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
     t[-1] = min(t[-1], log_cap)
     value, gradient, hessian = reduced.local_model(t)
     for _ in range(max_iter):
-        free = np.ones(t.size, dtype=bool)
-        if t[-1] >= log_cap - 1e-12 and gradient[-1] > 0:
-            free[-1] = False  # held at the gain bound
-        g = gradient[free]
+        held = t[-1] >= log_cap - 1e-12 and gradient[-1] > 0  # held at the gain bound
+        g = gradient[:-1] if held else gradient
         if g.size == 0 or np.max(np.abs(g)) <= 1e-10 * max(1.0, abs(value)):
             return t
         if hessian is None:
             return None
-        h = hessian[np.ix_(free, free)]
-        curvature = np.linalg.eigvalsh(h)
-        if curvature[-1] < 0:
-            step_free = -np.linalg.solve(h, g)
-        else:  # not locally concave in log coordinates: a scaled gradient step
-            step_free = g / max(1.0, float(np.abs(curvature).max()))
         step = np.zeros_like(t)
-        step[free] = step_free
+        if held:
+            step[:-1] = _ascent_direction(hessian[:-1, :-1], g)
+        else:
+            step[:] = _ascent_direction(hessian, g)
         step_length = float(np.max(np.abs(step)))
         if step_length > 2.0:
             step *= 2.0 / step_length
@@ -251,24 +276,27 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
 
 
 def _starting_point(reduced, gamma2_cap, scale):
-    """``log gamma`` to start Newton from: the best of a coarse grid in ``gamma2``."""
+    """``log gamma`` to start Newton from.
+
+    ``gamma2`` makes ``||K*|| = ||gamma2 W||`` ten times ``||K_i||`` (capped at the gain
+    bound); ``gamma1`` balances ``gamma1 u^T G u`` against ``beta^2 / gamma1 u^T u`` with the
+    traces in the ``H = I`` coordinates standing in for the unknown eigenvector. On random
+    update problems (``benchmarks/bench.py``'s family and a wider one of random gains,
+    weights and box sizes, n = 2..64) this start needed fewer evaluations in all than the
+    best point of a coarse grid around ``||K_i|| / ||W||``, grid included.
+    """
     lmi = reduced.lmi
     W_norm = reduced.W_norm
     base2 = reduced.K_norm / W_norm if W_norm > 0 else 1.0
     if not np.isfinite(base2) or base2 <= 0:
         base2 = scale()["gamma2"]
-    gamma1 = 1.0
-    if reduced.uses_gamma1:
-        # gamma1 balances gamma1 u^T G u against beta^2 / gamma1 u^T u; the traces in the
-        # H = I coordinates stand in for the unknown eigenvector
-        trace_G = float(np.trace(reduced.Gt))
-        gamma1 = (lmi.beta * np.sqrt(float(np.trace(reduced.Et)) / trace_G) if trace_G > 0
-                  else 1.0)
-    grid = base2 * 10.0 ** np.arange(-2.0, 2.5, 2.0)
-    grid = grid[grid <= gamma2_cap] if np.any(grid <= gamma2_cap) else np.array([gamma2_cap])
-    values = [reduced.evaluate(gamma1, g)[0][0] for g in grid]
-    gamma2 = float(grid[int(np.argmax(values))])
-    return np.log([gamma1, gamma2]) if reduced.uses_gamma1 else np.log([gamma2])
+    gamma2 = min(10.0 * base2, gamma2_cap)
+    if not reduced.uses_gamma1:
+        return np.log([gamma2])
+    trace_G = float(np.trace(reduced.Gt))
+    gamma1 = (lmi.beta * np.sqrt(float(np.trace(reduced.Et)) / trace_G) if trace_G > 0
+              else 1.0)
+    return np.log([gamma1, gamma2])
 
 
 def _search(reduced, gamma2_cap, scale):
