@@ -9,7 +9,9 @@ the arithmetic the actor needs on such intervals:
   bounds of a linear image of a symmetric interval matrix, used for
   ``H_i = maximize(dP B K_i + K_i^T B^T dP, x)`` (Theorem 2);
 * :func:`worst_case_norm`, the exact ``beta = max ||dP||_2`` over ``|dP_ij| <= D_ij``
-  (DESIGN erratum 7).
+  (DESIGN erratum 7);
+* :func:`box_min_eigenvalue`, the exact smallest eigenvalue over the box ``P_hat ± D``
+  (Rohn's vertex theorem), the necessary and sufficient form of DESIGN erratum 8's check.
 """
 
 from __future__ import annotations
@@ -30,7 +32,12 @@ __all__ = [
     "linear_image_bounds",
     "symmetric_product_radius",
     "worst_case_norm",
+    "box_min_eigenvalue",
+    "MAX_EXACT_BOX_STATES",
 ]
+
+#: Largest ``n`` for which :func:`box_min_eigenvalue` enumerates the ``2^(n-1)`` vertices.
+MAX_EXACT_BOX_STATES = 12
 
 
 def _check_radius(D: np.ndarray, name: str = "D") -> None:
@@ -380,3 +387,82 @@ def worst_case_norm(D) -> float:
     if not np.allclose(D, D.T, rtol=1e-10, atol=0):
         raise InvalidInputError("D must be symmetric")
     return float(np.linalg.eigvalsh(0.5 * (D + D.T))[-1])
+
+
+def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> float:
+    r"""Exact ``min λ_min(P)`` over symmetric ``P`` with ``|P_ij - P_hat_ij| <= D_ij``.
+
+    Parameters
+    ----------
+    P_hat : array_like, shape (n, n)
+        Symmetric centre of the box.
+    D : array_like, shape (n, n)
+        Symmetric, elementwise non-negative radius.
+    max_states : int, optional
+        Largest ``n`` for which the ``2^(n-1)`` vertex matrices are enumerated (default
+        :data:`MAX_EXACT_BOX_STATES`). Above it the lower bound ``λ_min(P_hat) - ||D||_2`` is
+        returned instead.
+
+    Returns
+    -------
+    float
+        The smallest eigenvalue over the box (``n <= max_states``), or the lower bound
+        ``λ_min(P_hat) - ||D||_2`` (larger ``n``). The box holds only positive definite
+        matrices exactly when the exact value is positive.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes differ or are not square.
+    InvalidInputError
+        If ``D`` is not symmetric or has a negative entry.
+    NonFiniteError
+        For non-finite entries.
+
+    Notes
+    -----
+    ``λ_min`` is concave in ``P``, so its minimum over the box (a polytope) is attained at a
+    vertex, and for unit ``z`` with signs ``s = sign(z)``
+
+    .. math::
+        \min_{|\Delta_{ij}| \le D_{ij}} z^T (\hat P + \Delta) z
+        = z^T \hat P z - |z|^T D |z| = z^T (\hat P - T_s D T_s) z ,
+        \qquad T_s = \operatorname{diag}(s),
+
+    so the minimum is ``min_s λ_min(P_hat - T_s D T_s)`` over the ``2^(n-1)`` sign vectors with
+    ``s_1 = 1`` (``s`` and ``-s`` give the same matrix). This is Rohn's theorem on the positive
+    definiteness of symmetric interval matrices. DESIGN erratum 8 checks the sufficient
+    condition ``λ_min(P_hat) > ||D||_2`` instead, which can fail when the entries of ``P_hat``
+    have very different scales (``||D||_2`` is then set by the largest entry of ``D``).
+
+    References
+    ----------
+    J. Rohn, "Positive definiteness and stability of interval matrices", *SIAM J. Matrix
+    Anal. Appl.* 15(1), 1994, Theorem 2.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P_hat = np.array([[0.3, -0.4], [-0.4, 490.0]]); D = np.array([[0.2, 0.03], [0.03, 0.3]])
+    >>> bool(np.linalg.eigvalsh(P_hat)[0] > worst_case_norm(D))   # the sufficient test fails
+    False
+    >>> bool(box_min_eigenvalue(P_hat, D) > 0)                       # every P in the box is PD
+    True
+    """
+    P_hat = as_matrix("P_hat", P_hat)
+    D = as_matrix("D", D, P_hat.shape)
+    if P_hat.shape[0] != P_hat.shape[1]:
+        raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
+    _check_radius(D)
+    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
+        raise InvalidInputError("D must be symmetric")
+    n = P_hat.shape[0]
+    P_hat = 0.5 * (P_hat + P_hat.T)
+    D = 0.5 * (D + D.T)
+    if n > max_states:
+        return float(np.linalg.eigvalsh(P_hat)[0] - np.linalg.eigvalsh(D)[-1])
+    # rows of +-1 with a leading +1: every sign vector up to a global sign
+    codes = np.arange(2 ** (n - 1))[:, None] >> np.arange(n - 1)[None, :] & 1
+    signs = np.hstack([np.ones((codes.shape[0], 1)), 1.0 - 2.0 * codes])
+    vertices = P_hat[None] - signs[:, :, None] * D[None] * signs[:, None, :]
+    return float(np.linalg.eigvalsh(vertices)[:, 0].min())

@@ -18,6 +18,7 @@ import numpy as np
 
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
+from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
 from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI
 from .solvers import SOLVERS, default_solver, solve_lmi
 
@@ -72,6 +73,11 @@ class PolicyUpdateResult:
         ``||K||_2`` of the candidate and the bound imposed.
     beta, margin : float
         Worst-case norm of ``dP`` and ``λ_min(P_hat) - beta``.
+    box_min_eigenvalue : float
+        Smallest eigenvalue over the box ``P_hat ± D``: exact (Rohn's vertices,
+        :func:`robustlmi.intervals.box_min_eigenvalue`) when the quick test
+        ``margin > 0`` fails and ``n <= 12``, else the lower bound ``margin``. The update
+        needs it positive (DESIGN erratum 8).
     alpha_bound : str
         The ``alpha dP`` bound used.
     saturating : ndarray of bool or None
@@ -102,6 +108,7 @@ class PolicyUpdateResult:
     gain_bound: float = float("nan")
     beta: float = float("nan")
     margin: float = float("nan")
+    box_min_eigenvalue: float = float("nan")
     alpha_bound: str = "paper"
     saturating: np.ndarray | None = None
     constraint_violation: float = float("-inf")
@@ -380,10 +387,12 @@ def robust_policy_update(
         + \frac{\beta^2}{\gamma_1} I \preceq 0 .
 
     Frequent mode replaces the worst-case norm by the ``maximize`` bounds on the orthant of
-    ``x`` (Theorem 2). Before solving, ``λ_min(P_hat) > beta`` is required so that every ``P``
-    in the box is positive definite (DESIGN erratum 8). After solving, the decay rate reported
-    is the exact largest ``alpha`` for the returned ``(K, gamma1, gamma2)`` — the smallest
-    generalised eigenvalue of ``(-S_0, H)`` for the Schur complement ``S_0 + alpha H`` —
+    ``x`` (Theorem 2). Before solving, every ``P`` in the box must be positive definite
+    (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact
+    vertex test of :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the
+    decay rate reported is the exact largest ``alpha`` for the returned
+    ``(K, gamma1, gamma2)`` — the smallest generalised eigenvalue of ``(-S_0, H)`` for the Schur
+    complement ``S_0 + alpha H`` —
     and the assembled LMI is checked by eigenvalues against a tolerance of ten times the
     backend's feasibility tolerance, scaled by the size of the LMI's entries.
 
@@ -440,16 +449,23 @@ def robust_policy_update(
 
     lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
                     alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
-    common = dict(beta=lmi.beta, margin=eig_min - lmi.beta, gain_bound=gain_bound,
-                  alpha_bound=alpha_bound, sign_pattern=lmi.sign_pattern,
-                  saturating=saturating)
-    # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box.
-    if eig_min <= lmi.beta:
+    # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box. The
+    # quick test lambda_min(P_hat) > beta is sufficient; when it fails, Rohn's vertex test
+    # decides exactly (n <= MAX_EXACT_BOX_STATES).
+    margin = eig_min - lmi.beta
+    box_min = margin if margin > 0 else box_min_eigenvalue(P_hat, D)
+    common = dict(beta=lmi.beta, margin=margin, box_min_eigenvalue=box_min,
+                  gain_bound=gain_bound, alpha_bound=alpha_bound,
+                  sign_pattern=lmi.sign_pattern, saturating=saturating)
+    if box_min <= 1e-12 * max(1.0, float(np.abs(P_hat).max())):
+        exact = n <= MAX_EXACT_BOX_STATES
         return _refuse(
             K, "box_not_positive_definite",
-            f"lambda_min(P_hat) = {eig_min:.4g} <= beta = {lmi.beta:.4g}: the box P_hat ± D "
-            "contains matrices that are not positive definite, so no certificate is possible. "
-            "Collect more or better-excited data to shrink D.",
+            f"the box P_hat ± D contains matrices that are not positive definite "
+            f"(lambda_min(P_hat) = {eig_min:.4g}, beta = {lmi.beta:.4g}; smallest eigenvalue "
+            f"over the box {'' if exact else '>= '}{box_min:.4g}"
+            f"{'' if exact else f', the exact vertex test needs n <= {MAX_EXACT_BOX_STATES}'}"
+            "), so no certificate is possible. Collect more or better-excited data to shrink D.",
             mode, solver=backend, **common,
         )
 

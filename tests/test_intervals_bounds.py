@@ -168,3 +168,40 @@ def test_interval_errors_name_the_argument():
         intervals.worst_case_norm(np.array([[1.0, 0.5], [0.0, 1.0]]))
     with pytest.raises(InvalidInputError, match="non-finite|NaN"):
         intervals.maximize(np.zeros((2, 2)), np.ones((2, 2)), np.array([np.nan, 1.0]))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_box_min_eigenvalue_matches_enumeration_of_every_vertex(rng, n):
+    """Rohn's 2^(n-1) sign vertices give the same minimum as all 2^(n(n+1)/2) vertices (the
+    minimum of the concave λ_min over the box polytope is attained at one of them)."""
+    rows, cols = np.triu_indices(n)
+    for _ in range(60):
+        M = rng.standard_normal((n, n))
+        P_hat = M @ M.T + 0.05 * np.eye(n)
+        D = np.abs(rng.standard_normal((n, n)))
+        D = 0.4 * (D + D.T) * rng.uniform(0.1, 2.0)
+        brute = np.inf
+        for signs in itertools.product((-1.0, 1.0), repeat=rows.size):
+            delta = np.zeros((n, n))
+            delta[rows, cols] = signs
+            delta = delta + np.triu(delta, 1).T
+            brute = min(brute, np.linalg.eigvalsh(P_hat + delta * D)[0])
+        assert intervals.box_min_eigenvalue(P_hat, D) == pytest.approx(brute, abs=1e-10)
+
+
+def test_box_min_eigenvalue_is_sharper_than_the_norm_bound_and_falls_back_above_the_limit():
+    P_hat = np.array([[0.3, -0.43], [-0.43, 488.0]])
+    D = np.array([[0.19, 0.027], [0.027, 1.1]])
+    quick = np.linalg.eigvalsh(P_hat)[0] - intervals.worst_case_norm(D)
+    exact = intervals.box_min_eigenvalue(P_hat, D)
+    assert quick < 0 < exact
+    # every sampled member of the box is positive definite, and the exact value is attained
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        U = rng.uniform(-1, 1, (2, 2))
+        assert np.linalg.eigvalsh(P_hat + (np.triu(U) + np.triu(U, 1).T) * D)[0] >= exact - 1e-12
+    assert intervals.box_min_eigenvalue(P_hat, D, max_states=1) == pytest.approx(quick)
+    with pytest.raises(InvalidInputError, match="non-negative"):
+        intervals.box_min_eigenvalue(P_hat, -D)
+    with pytest.raises(ShapeError):
+        intervals.box_min_eigenvalue(P_hat, np.ones((3, 3)))

@@ -205,3 +205,66 @@ def test_saturated_onpolicy_data_break_the_old_certificate_and_the_new_path_hold
         for theta in (0.0, 1.0):
             residual = analysis.certificate_residual(A, B, theta * r.K_next, P, r.decay_rate)
             assert residual <= 1e-7 * np.abs(P).max()
+
+
+def _saturated_final_norm(A, B, K, x0, horizon=30.0):
+    """``||x(horizon)|| / ||x0||`` on the true plant under ``u = max(0, -K x)`` (stops at 1e3)."""
+
+    def blow_up(t, x):
+        return np.linalg.norm(x) - 1e3 * np.linalg.norm(x0)
+
+    blow_up.terminal = True
+    solution = integrate.solve_ivp(
+        lambda t, x: A @ x + B @ np.maximum(0.0, -K @ x), (0.0, horizon), x0,
+        events=blow_up, rtol=1e-9, atol=1e-12)
+    return float(np.linalg.norm(solution.y[:, -1]) / np.linalg.norm(x0))
+
+
+def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
+    """Issue 9's synthetic case, strong form: on a stable plant under one-sided saturation
+    ``u >= 0``, the paper's path (on-policy critic fed saturated intervals, nominal LMI)
+    certifies a gain that is unstable on the true plant, linear and saturated alike. The
+    saturation-aware path (off-policy critic, sector LMI) from the same data certifies only
+    gains whose certificate holds at both sector vertices for the true ``P``, and whose
+    saturated loop converges from every episode start.
+
+    The plant is member 1653 of the family below, found by running both paths on members
+    0-2999 and keeping those where an accepted gain of the old path destabilised the loop
+    (2 of 3000; 1653 is the one that also diverges under saturation).
+    """
+    import control
+
+    from robustlmi.learning import learn
+    from robustlmi.simulate import PlantEnvironment
+
+    rng = np.random.default_rng(1653)
+    A = rng.standard_normal((2, 2))
+    A -= (np.max(np.linalg.eigvals(A).real) + rng.uniform(0.05, 1)) * np.eye(2)
+    B = rng.standard_normal((2, 1))
+    K = rng.standard_normal((1, 2)) * rng.uniform(0.2, 5)
+    starts = 2 * rng.standard_normal((6, 2))
+    assert np.max(np.linalg.eigvals(A).real) < 0 and analysis.is_stabilizing(A, B, K)
+    plant = control.ss(A, B, np.eye(2), 0)
+    Q, R = np.eye(2), np.eye(1)
+    kw = dict(n_iterations=3, n_intervals=6, T=0.3, restart=lambda i: starts)
+
+    def env():
+        return PlantEnvironment(plant, starts[0], input_bounds=(0.0, np.inf), rng=1653)
+
+    old = learn(env(), K, Q, R, drop_saturated=False, **kw)
+    unstable = [r for r in old.records if r.accepted and r.true_stable is False]
+    assert unstable, [(r.status, r.true_stable) for r in old.records]
+    bad = unstable[0]
+    assert bad.decay_rate > 0 and bad.saturated_share > 0.5
+    assert np.max(np.linalg.eigvals(A - B @ bad.K_next).real) > 0
+    assert all(_saturated_final_norm(A, B, bad.K_next, x0) > 100 for x0 in starts)
+
+    new = learn(env(), K, Q, R, critic="off-policy", saturation=(0.0, np.inf), **kw)
+    accepted = [r for r in new.records if r.accepted]
+    assert accepted  # the new path is not safe by refusing everything
+    for r in accepted:
+        P = analysis.value_kernel(A, B, r.K, Q, R)
+        for theta in (0.0, 1.0):
+            residual = analysis.certificate_residual(A, B, theta * r.K_next, P, r.decay_rate)
+            assert residual <= 1e-7 * np.abs(P).max()
+        assert all(_saturated_final_norm(A, B, r.K_next, x0) < 1e-3 for x0 in starts)

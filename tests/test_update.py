@@ -370,3 +370,36 @@ def test_beta_is_reported(plant2):
     res = robust_policy_update(B, K, P, D, Q, R)
     assert np.isclose(res.beta, worst_case_norm(D))
     assert np.isclose(res.margin, np.linalg.eigvalsh(P)[0] - res.beta)
+
+
+def test_exact_box_test_admits_badly_scaled_boxes_and_the_certificate_still_holds(rng):
+    """A box whose entries have very different scales (like the glucose model's) fails the
+    quick test λ_min(P_hat) > ||D||_2 but contains only positive definite matrices; the
+    update then goes to the solver (its LMI may still be infeasible: β enters it
+    isotropically), and any certificate it returns holds for the true P inside the box."""
+    admitted = 0
+    for _ in range(40):
+        A, B, K = random_plant(rng, 2, 1)
+        scale = np.diag([1.0, 1.0 / 30.0])  # state 2 in units 30 times larger
+        A, B, K = scale @ A @ np.linalg.inv(scale), scale @ B, K @ np.linalg.inv(scale)
+        Q, R = np.eye(2), np.diag([1.0])
+        P = analysis.value_kernel(A, B, K, Q, R)
+        # relative radii: 40 % on the small diagonal entry, 0.3 % on the large one
+        relative = np.array([[0.4, 0.02], [0.02, 0.003]])
+        D = relative * np.sqrt(np.outer(np.diag(P), np.diag(P)))
+        U = rng.uniform(-1, 1, (2, 2))
+        P_hat = P + 0.5 * (np.triu(U) + np.triu(U, 1).T) * D
+        quick = np.linalg.eigvalsh(P_hat)[0] - worst_case_norm(D)
+        if quick > 0 or np.linalg.eigvalsh(P_hat)[0] <= 0:
+            continue
+        res = robust_policy_update(B, K, P_hat, D, Q, R, solver="clarabel")
+        assert res.margin == pytest.approx(quick)
+        if res.box_min_eigenvalue <= 0:
+            assert res.status == "box_not_positive_definite"
+            continue
+        assert res.status != "box_not_positive_definite"
+        admitted += 1
+        if res.success:
+            assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-7 * (
+                np.abs(P).max())
+    assert admitted >= 3
