@@ -102,14 +102,17 @@ def bench_updates(sizes, repeats, backends, modes):
                         mode=mode, x=inst["x"], gain_bound=bound, solver=backend)
 
                 seconds, result = median_time(call, reps)
+                # a refused update (best rate not positive) still solves the whole problem;
+                # its optimum is then the backend's own rate
+                alpha = result.decay_rate if result.success else result.solver_decay_rate
                 row = dict(n=n, m=inst["B"].shape[1], mode=mode, backend=str(backend),
                            used=result.solver, seconds=seconds, care_seconds=care,
-                           ratio_to_care=seconds / care, alpha=result.decay_rate,
-                           success=result.success)
+                           ratio_to_care=seconds / care, alpha=alpha,
+                           success=result.success, status=result.status)
                 rows.append(row)
                 print(f"n={n:4d} {mode:9s} {str(backend):10s} -> {result.solver:22s} "
                       f"{seconds * 1e3:10.2f} ms  {seconds / care:9.1f} x CARE  "
-                      f"alpha={result.decay_rate:.10g}", flush=True)
+                      f"alpha={alpha:.10g} ({result.status})", flush=True)
     return rows
 
 

@@ -228,9 +228,11 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     gains whose certificate holds at both sector vertices for the true ``P``, and whose
     saturated loop converges from every episode start.
 
-    The plant is member 1653 of the family below, found by running both paths on members
-    0-2999 and keeping those where an accepted gain of the old path destabilised the loop
-    (2 of 3000; 1653 is the one that also diverges under saturation).
+    The plant is member 1653 of the family below. A search ran the old path on about 900
+    members (seeds 0-600 and 1500-1800) and simulated every accepted gain on the true
+    saturated plant from the six starts: in six members (186, 207, 347, 514, 1653, 1742) an
+    accepted gain was linearly unstable, and in five of them it also diverged under
+    saturation; 1653 diverges from every start.
     """
     import control
 
