@@ -195,7 +195,42 @@ def _noise_vector(name: str, value, n: int) -> np.ndarray:
     return array
 
 
-class PlantEnvironment:
+class _StateProtocol:
+    """``state``, ``true_state``, ``time`` and ``reset`` of a simulated environment.
+
+    Subclasses keep the true state in ``_x``, the time in ``_t``, the last measurement in
+    ``_measured`` and define ``_measure(x)`` (which draws the measurement noise).
+    """
+
+    _x: np.ndarray
+    _t: float
+    _measured: np.ndarray
+
+    def _measure(self, x: np.ndarray) -> np.ndarray:  # pragma: no cover - always overridden
+        raise NotImplementedError
+
+    def state(self) -> np.ndarray:
+        """The current measured state."""
+        return self._measured.copy()
+
+    def true_state(self) -> np.ndarray:
+        """The current true state (for evaluation only)."""
+        return self._x.copy()
+
+    def time(self) -> float:
+        """The current time."""
+        return self._t
+
+    def reset(self, x0, t0: float = 0.0) -> None:
+        """Restart from ``x0`` at time ``t0`` (a new measurement is drawn)."""
+        x0 = as_float_array("x0", x0, ndim=1)
+        if x0.shape != self._x.shape:
+            raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
+        self._x, self._t = x0.copy(), float(t0)
+        self._measured = self._measure(self._x)
+
+
+class PlantEnvironment(_StateProtocol):
     """A simulated plant under ``u = -K x`` that yields :class:`IRLData`.
 
     Parameters
@@ -297,26 +332,6 @@ class PlantEnvironment:
         self._measured = self._measure(self._x)
 
     # ------------------------------------------------------------------ protocol
-    def state(self) -> np.ndarray:
-        """The current measured state."""
-        return self._measured.copy()
-
-    def true_state(self) -> np.ndarray:
-        """The current true state (for evaluation only)."""
-        return self._x.copy()
-
-    def time(self) -> float:
-        """The current time."""
-        return self._t
-
-    def reset(self, x0, t0: float = 0.0) -> None:
-        """Restart from ``x0`` at time ``t0``."""
-        x0 = as_float_array("x0", x0, ndim=1)
-        if x0.shape != self._x.shape:
-            raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
-        self._x, self._t = x0.copy(), float(t0)
-        self._measured = self._measure(self._x)
-
     def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
         """Apply ``u = -K x`` (plus probing) for ``n_intervals`` intervals and record them.
 

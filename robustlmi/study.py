@@ -135,7 +135,7 @@ from ._validation import as_float_array, as_matrix, as_symmetric
 from .exceptions import InvalidInputError, ShapeError
 from .intervals import sign_pattern
 from .learning import learn
-from .simulate import IRLData
+from .simulate import IRLData, _StateProtocol
 from .update import optimal_policy_update, robust_policy_update
 
 __all__ = [
@@ -354,7 +354,7 @@ def certificate_violation(A, B, K, K_next, Q, R, alpha: float, sign_pattern=None
 
 
 # ---------------------------------------------------------------------- environment
-class ExactLinearEnvironment:
+class ExactLinearEnvironment(_StateProtocol):
     """A linear plant under ``u = -K x`` with zero-order-hold process noise, propagated exactly.
 
     The study's environment. Its noise model is that of
@@ -428,26 +428,6 @@ class ExactLinearEnvironment:
         self._x = as_float_array("x0", x0, ndim=1).copy()
         if self._x.shape != (n,):
             raise ShapeError(f"x0 must have shape ({n},), got {self._x.shape}")
-        self._measured = self._measure(self._x)
-
-    def state(self) -> np.ndarray:
-        """The current measured state."""
-        return self._measured.copy()
-
-    def true_state(self) -> np.ndarray:
-        """The current true state (for evaluation only)."""
-        return self._x.copy()
-
-    def time(self) -> float:
-        """The current time."""
-        return self._t
-
-    def reset(self, x0, t0: float = 0.0) -> None:
-        """Restart from ``x0`` at time ``t0`` (a new measurement is drawn)."""
-        x0 = as_float_array("x0", x0, ndim=1)
-        if x0.shape != self._x.shape:
-            raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
-        self._x, self._t = x0.copy(), float(t0)
         self._measured = self._measure(self._x)
 
     def _measure(self, x):
