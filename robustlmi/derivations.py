@@ -1655,6 +1655,61 @@ def _v_beta_norm_exact() -> Verdict:
     )
 
 
+def _st_box_vertices() -> tuple[Statement, ...]:
+    return (
+        Statement(
+            r"\min_{|\Delta P_{ij}| \le D_{ij}} x^T (\hat P + \Delta P) x",
+            "=",
+            r"x^T (\hat P - T_s D T_s) x",
+            r"on the orthant $x = s \circ t$, $t \ge 0$, $T_s = \operatorname{diag}(s)$",
+        ),
+        Statement(
+            r"\min_{P \in \hat P \pm D} \lambda_{\min}(P)",
+            "=",
+            r"\min_{s} \lambda_{\min}(\hat P - T_s D T_s)",
+            "Rohn's vertex test (exact erratum-8 check)",
+        ),
+    )
+
+
+@_register(
+    "box_positive_definite_vertices",
+    "Erratum 8 (every P in the box positive definite), exact form used by "
+    "robust_policy_update when λ_min(P_hat) > β fails; Rohn (1994)",
+    KIND_TERMWISE,
+    "On each closed orthant x = s∘t, t >= 0: x^T T_s D T_s x = t^T D t; the form "
+    "x^T dP x + t^T D t is termwise non-negative for every admissible dP; and dP = -T_s D T_s "
+    "is admissible. So the orthant's worst member of the box is P_hat - T_s D T_s (n = 2, 3).",
+    _st_box_vertices,
+)
+def _v_box_positive_definite_vertices() -> Verdict:
+    parts = []
+    for n in (2, 3):
+        dP, D = _split_interval(n)
+        t = _vector("t", n, nonnegative=True)
+        failures, count = [], 0
+        for s in itertools.product((1, -1), repeat=n):
+            T = sp.diag(*s)
+            x = T * t
+            worst = -T * D * T
+            identity = verify_equality(_scalar(x.T * T * D * T * x), _scalar(t.T * D * t))
+            gap = verify_nonnegative(_scalar(x.T * dP * x) - _scalar(x.T * worst * x))
+            admissible = all(
+                sp.simplify(sp.Abs(worst[i, j]) - D[i, j]) == 0
+                for i in range(n) for j in range(n)
+            )
+            count += 3
+            for label, ok in (("identity", identity.passed), ("gap >= 0", gap.passed),
+                              ("admissible", admissible)):
+                if not ok:
+                    failures.append((s, label))
+        ok = not failures
+        parts.append((f"n={n}: {2**n} orthants x 3 statements",
+                      Verdict(ok, 0.0 if ok else float(len(failures)),
+                              f"{count} proofs" if ok else f"failed: {failures[0]}")))
+    return _combine(parts, "dP = A+ - A-, D = A+ + A- with A± >= 0 symmetric; x = s∘t, t >= 0")
+
+
 # ---- Theorem 1 ------------------------------------------------------------------------
 
 
