@@ -172,7 +172,7 @@ sphinx_gallery_conf = {
 # =========================================================================================
 GENERATED = HERE / "_generated"
 API = HERE / "api"
-OWNED_BY_OTHERS = ("glucose", "safety", "derivations")  # docs/<name>.md, if they exist
+OWNED_BY_OTHERS = ("glucose", "simglucose", "safety", "derivations")  # docs/<name>.md
 MINE = {"index", "errata", "api"}
 
 
