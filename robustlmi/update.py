@@ -392,9 +392,9 @@ def robust_policy_update(
     vertex test of :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the
     decay rate reported is the exact largest ``alpha`` for the returned
     ``(K, gamma1, gamma2)`` — the smallest generalised eigenvalue of ``(-S_0, H)`` for the Schur
-    complement ``S_0 + alpha H`` —
-    and the assembled LMI is checked by eigenvalues against a tolerance of ten times the
-    backend's feasibility tolerance, scaled by the size of the LMI's entries.
+    complement ``S_0 + alpha H`` — and the assembled LMI is checked by eigenvalues against a
+    tolerance of ten times the backend's feasibility tolerance, scaled by the size of the LMI's
+    entries.
 
     References
     ----------
@@ -458,14 +458,18 @@ def robust_policy_update(
                   gain_bound=gain_bound, alpha_bound=alpha_bound,
                   sign_pattern=lmi.sign_pattern, saturating=saturating)
     if box_min <= 1e-12 * max(1.0, float(np.abs(P_hat).max())):
-        exact = n <= MAX_EXACT_BOX_STATES
+        if n <= MAX_EXACT_BOX_STATES:
+            finding = (f"contains matrices that are not positive definite (lambda_min(P_hat) = "
+                       f"{eig_min:.4g}, beta = {lmi.beta:.4g}; smallest eigenvalue over the box "
+                       f"{box_min:.4g})")
+        else:
+            finding = (f"is not shown positive definite (lambda_min(P_hat) = {eig_min:.4g} <= "
+                       f"beta = {lmi.beta:.4g}; the exact vertex test needs n <= "
+                       f"{MAX_EXACT_BOX_STATES})")
         return _refuse(
             K, "box_not_positive_definite",
-            f"the box P_hat ± D contains matrices that are not positive definite "
-            f"(lambda_min(P_hat) = {eig_min:.4g}, beta = {lmi.beta:.4g}; smallest eigenvalue "
-            f"over the box {'' if exact else '>= '}{box_min:.4g}"
-            f"{'' if exact else f', the exact vertex test needs n <= {MAX_EXACT_BOX_STATES}'}"
-            "), so no certificate is possible. Collect more or better-excited data to shrink D.",
+            f"the box P_hat ± D {finding}, so no certificate is possible. Collect more or "
+            "better-excited data to shrink D.",
             mode, solver=backend, **common,
         )
 

@@ -403,3 +403,18 @@ def test_exact_box_test_admits_badly_scaled_boxes_and_the_certificate_still_hold
             assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-7 * (
                 np.abs(P).max())
     assert admitted >= 3
+
+
+def test_box_test_above_the_exact_limit_falls_back_to_the_quick_test():
+    """Above MAX_EXACT_BOX_STATES the vertex enumeration is skipped: a box failing the quick
+    test is refused as not *shown* positive definite, with both numbers."""
+    from robustlmi.intervals import MAX_EXACT_BOX_STATES
+
+    n = MAX_EXACT_BOX_STATES + 1
+    B = np.vstack([np.zeros((n - 1, 1)), np.ones((1, 1))])
+    P = np.eye(n)
+    D = np.full((n, n), 0.1)  # ||D||_2 = 0.1 n > 1 = lambda_min(P)
+    res = robust_policy_update(B, np.zeros((1, n)), P, D, np.eye(n), np.eye(1))
+    assert res.status == "box_not_positive_definite" and not res.success
+    assert res.box_min_eigenvalue == pytest.approx(1.0 - 0.1 * n)
+    assert "not shown positive definite" in res.message and f"n <= {n - 1}" in res.message
