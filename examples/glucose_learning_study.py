@@ -29,7 +29,6 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -42,6 +41,7 @@ from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters  # noqa: 
 from robustlmi.models.glucose_study import (  # noqa: E402
     ControllerSettings,
     get_scenario,
+    json_safe,
     simulate,
 )
 
@@ -64,21 +64,6 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "on-policy critic": (("robust",), {"critic": "on-policy", "probing": "none"}, "deviation"),
     "absolute reading": (("robust",), {}, "absolute"),
 }
-
-
-def _plain(value):
-    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def run_one(spec: dict) -> dict:
@@ -149,7 +134,7 @@ def run_one(spec: dict) -> dict:
 
         plt.close(figure)
         row["figure"] = Path(spec["figure"]).name
-    return _plain(row)
+    return json_safe(row)
 
 
 def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Path,
@@ -284,7 +269,7 @@ def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
 def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
     """Write ``summary.json`` and ``summary.md`` (every number computed from the runs)."""
     (out / "summary.json").write_text(
-        json.dumps(_plain({"meta": meta, "aggregates": agg, "runs": rows}), indent=1),
+        json.dumps(json_safe({"meta": meta, "aggregates": agg, "runs": rows}), indent=1),
         encoding="utf-8")
 
     def get(variant, controller, case, scope):

@@ -30,7 +30,7 @@ import numpy as np
 
 from robustlmi.models import glucose_plots as gp
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING
-from robustlmi.models.glucose_study import ControllerSettings, simulate
+from robustlmi.models.glucose_study import ControllerSettings, json_safe, simulate
 
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
@@ -55,18 +55,6 @@ def _job(scenario: str, case: int, label: str, seed: int, base: ControllerSettin
     settings = replace(base, **overrides)
     run = simulate(scenario, case, controller, seed=seed, settings=settings, K0=K0)
     return label, run
-
-
-def _jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return _jsonable(value.item())
-    return value
 
 
 def _fmt(value, digits: int = 3) -> str:
@@ -177,7 +165,7 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str]]:
 def write_summary(rows: list[dict], out: Path, meta: dict) -> None:
     """Write ``summary.json`` and ``summary.md``."""
     (out / "summary.json").write_text(
-        json.dumps(_jsonable({"meta": meta, "runs": rows}), indent=2), encoding="utf-8"
+        json.dumps(json_safe({"meta": meta, "runs": rows}), indent=2), encoding="utf-8"
     )
     cols = [
         ("scenario", "scenario"),

@@ -32,7 +32,6 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -43,6 +42,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING  # noqa: E402
+from robustlmi.models.glucose_study import json_safe  # noqa: E402
 from robustlmi.models.simglucose_bridge import (  # noqa: E402
     ADULT_PATIENTS,
     LEARNING_SETTINGS,
@@ -63,21 +63,6 @@ CONFIGURATIONS: dict[str, tuple[tuple[str, ...], float | str | None, float | Non
     "basal target, noise-free": (("fixed", "robust", "robust-frequent"), "basal", 0.0, {}),
     "basal target, noise-free, data buffer": (LEARNERS, "basal", 0.0, {"accumulate": True}),
 }
-
-
-def _plain(value):
-    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def run_one(spec: dict) -> dict:
@@ -145,7 +130,7 @@ def run_one(spec: dict) -> dict:
     if spec.get("keep_trace"):
         tr = run.trajectory
         row["trace"] = {"t": tr["t"][::5].tolist(), "bg": tr["bg_mg_dl"][::5].tolist()}
-    return _plain(row)
+    return json_safe(row)
 
 
 def build_specs(patients, seeds, hours, sensor_noise, outcome_hours, variants) -> list[dict]:
@@ -242,7 +227,7 @@ def _range(pair, digits: int = 3) -> str:
 def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
     """Write ``summary.json`` and ``summary.md`` (every number computed from the runs)."""
     (out / "summary.json").write_text(
-        json.dumps(_plain({"meta": meta, "aggregates": agg,
+        json.dumps(json_safe({"meta": meta, "aggregates": agg,
                            "runs": [{k: v for k, v in r.items() if k != "trace"}
                                     for r in rows]}), indent=1), encoding="utf-8")
     configs = [c for c in CONFIGURATIONS if any(r["config"] == c for r in rows)]

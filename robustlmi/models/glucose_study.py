@@ -64,6 +64,7 @@ __all__ = [
     "GlucoseRun",
     "simulate",
     "postprandial_peaks",
+    "json_safe",
 ]
 
 CONTROLLERS = ("robust", "robust-frequent", "optimal", "fixed")
@@ -781,3 +782,42 @@ def simulate(
         outcomes=outcomes,
         params=params,
     )
+
+
+def json_safe(value):
+    """A copy of ``value`` that :func:`json.dumps` accepts, for the study scripts' reports.
+
+    Parameters
+    ----------
+    value : object
+        Nested dicts, lists, tuples, numpy arrays and scalars, Python scalars.
+
+    Returns
+    -------
+    object
+        The same structure with numpy scalars and arrays turned into Python numbers and
+        lists, dict keys into strings, and non-finite floats (``nan``, ``inf``) into ``None``
+        (JSON has no representation for them).
+
+    Raises
+    ------
+    None
+        Objects of other types are returned unchanged (``json.dumps`` then decides).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> json_safe({"a": np.float64(1.5), 2: [np.nan, np.int64(3)], "b": np.eye(1)})
+    {'a': 1.5, '2': [None, 3], 'b': [[1.0]]}
+    """
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
