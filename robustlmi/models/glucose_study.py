@@ -293,6 +293,44 @@ class ControllerSettings:
             return False
         return True if self.sign_constraints is None else bool(self.sign_constraints)
 
+    def learn_options(self, controller: str, input_limits) -> dict:
+        """Keyword arguments of :func:`robustlmi.learning.learn` set by these settings.
+
+        Parameters
+        ----------
+        controller : str
+            One of :data:`CONTROLLERS` (or another robust controller name such as the
+            simglucose bridge's); decides ``drop_saturated``, the saturation certificate and
+            the sign constraints.
+        input_limits : tuple
+            The environment's ``(lower, upper)`` input limits, used as ``saturation=`` when
+            the saturation certificate is on.
+
+        Returns
+        -------
+        dict
+            ``n_intervals, T, confidence, joint, gain_bound, solver, alpha_bound,
+            drop_saturated, critic, saturation, gain_constraints, holdout, noise_variance,
+            min_fit_pvalue, max_condition, max_saturated_share, accumulate, max_buffer``.
+
+        Raises
+        ------
+        None
+            The settings were validated when they were made.
+        """
+        return dict(
+            n_intervals=self.n_intervals, T=self.T, confidence=self.confidence,
+            joint=self.joint, gain_bound=self.gain_bound, solver=self.solver,
+            alpha_bound=self.alpha_bound, drop_saturated=self.drop_for(controller),
+            critic=self.critic,
+            saturation=input_limits if self.saturation_for(controller) else None,
+            gain_constraints=SIGN_CONSTRAINTS if self.signs_for(controller) else None,
+            holdout=self.holdout, noise_variance=self.noise_variance,
+            min_fit_pvalue=self.min_fit_pvalue, max_condition=self.max_condition,
+            max_saturated_share=self.max_saturated_share, accumulate=self.accumulate,
+            max_buffer=self.max_buffer,
+        )
+
     @property
     def scaling(self) -> np.ndarray:
         """``S = diag(1, chi_scale)``: the controller's state is ``S x``, its gain ``K S^-1``."""
@@ -697,28 +735,11 @@ def simulate(
                 Q,
                 R,
                 n_iterations=n_iter,
-                n_intervals=st.n_intervals,
-                T=st.T,
                 method=method,
                 mode=mode,
-                confidence=st.confidence,
-                joint=st.joint,
-                gain_bound=st.gain_bound,
-                solver=st.solver,
-                alpha_bound=st.alpha_bound,
-                drop_saturated=st.drop_for(controller),
                 progress=progress,
                 callback=on_record,
-                critic=st.critic,
-                saturation=env.input_limits if st.saturation_for(controller) else None,
-                gain_constraints=SIGN_CONSTRAINTS if st.signs_for(controller) else None,
-                holdout=st.holdout,
-                noise_variance=st.noise_variance,
-                min_fit_pvalue=st.min_fit_pvalue,
-                max_condition=st.max_condition,
-                max_saturated_share=st.max_saturated_share,
-                accumulate=st.accumulate,
-                max_buffer=st.max_buffer,
+                **st.learn_options(controller, env.input_limits),
             )
             K_now = history.K
             rest = sc.minutes - env.time()

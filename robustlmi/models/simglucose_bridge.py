@@ -101,7 +101,7 @@ from .glucose import (
     glucose_metrics,
     meal_schedule,
 )
-from .glucose_study import SIGN_CONSTRAINTS, ControllerSettings, postprandial_peaks
+from .glucose_study import ControllerSettings, postprandial_peaks
 
 __all__ = [
     "INSTALL_HINT",
@@ -1213,28 +1213,11 @@ def simulate(
             history = learn(
                 env, K0, Q, R,
                 n_iterations=minutes // window,
-                n_intervals=st.n_intervals,
-                T=st.T,
                 method="robust",
                 mode="frequent" if controller == "robust-frequent" else "general",
-                confidence=st.confidence,
-                joint=st.joint,
-                gain_bound=st.gain_bound,
-                solver=st.solver,
-                alpha_bound=st.alpha_bound,
-                drop_saturated=st.drop_for(controller),
                 progress=progress,
                 callback=on_record,
-                critic=st.critic,
-                saturation=env.input_limits if st.saturation_for(controller) else None,
-                gain_constraints=SIGN_CONSTRAINTS if st.signs_for(controller) else None,
-                holdout=st.holdout,
-                noise_variance=st.noise_variance,
-                min_fit_pvalue=st.min_fit_pvalue,
-                max_condition=st.max_condition,
-                max_saturated_share=st.max_saturated_share,
-                accumulate=st.accumulate,
-                max_buffer=st.max_buffer,
+                **st.learn_options(controller, env.input_limits),
             )
             K_now = history.K
             rest = minutes - int(env.time())
