@@ -14,6 +14,7 @@ Two classic designs are provided, each with a hard amplitude bound:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from ._validation import as_float_array, as_positive_scalar
 from .exceptions import InvalidInputError
 
-__all__ = ["ProbingSignal", "SumOfSinusoids", "PRBS"]
+__all__ = ["ProbingSignal", "SumOfSinusoids", "PRBS", "probing_bound"]
 
 
 class ProbingSignal:
@@ -117,3 +118,43 @@ class PRBS(ProbingSignal):
         index = int(np.floor(t / self.hold))
         rng = np.random.default_rng([0 if self.seed is None else self.seed, max(index, 0)])
         return self.amplitude * rng.choice([-1.0, 1.0], self.amplitude.size)
+
+
+def probing_bound(probing, bound: float | None = None) -> float:
+    """The hard bound ``max |p(t)|`` of a probing signal, checked.
+
+    Parameters
+    ----------
+    probing : callable
+        The signal ``p(t)``.
+    bound : float, optional
+        The bound; by default the largest entry of the signal's ``amplitude`` attribute
+        (:class:`SumOfSinusoids`, :class:`PRBS`).
+
+    Returns
+    -------
+    float
+        A finite, non-negative bound.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``probing`` is not callable, has no ``amplitude`` when ``bound`` is None, or the
+        bound is not finite and non-negative.
+
+    Examples
+    --------
+    >>> probing_bound(SumOfSinusoids(amplitude=2.0, frequencies=[0.1, 0.3]))
+    2.0
+    """
+    if not callable(probing):
+        raise InvalidInputError("probing must be a callable p(t) or None")
+    if bound is None:
+        amplitude = getattr(probing, "amplitude", None)
+        if amplitude is None:
+            raise InvalidInputError("probing_bound is required for a signal without amplitude")
+        bound = float(np.max(np.abs(np.atleast_1d(amplitude))))
+    bound = float(bound)
+    if not (math.isfinite(bound) and bound >= 0):
+        raise InvalidInputError(f"probing_bound must be finite and >= 0, got {bound!r}")
+    return bound

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from robustlmi.exceptions import InvalidInputError, SimulationError
-from robustlmi.probing import PRBS, SumOfSinusoids
+from robustlmi.probing import PRBS, SumOfSinusoids, probing_bound
 from robustlmi.simulate import IRLData
 
 __all__ = [
@@ -482,17 +482,7 @@ class GlucoseEnvironment:
             self.probing, self.probing_bound = None, 0.0
             self._probe_kind, self._probe_data = "none", None
             return
-        if not callable(probing):
-            raise InvalidInputError("probing must be a callable p(t) or None")
-        if bound is None:
-            amplitude = getattr(probing, "amplitude", None)
-            if amplitude is None:
-                raise InvalidInputError("probing_bound is required for a signal without amplitude")
-            bound = float(np.max(np.abs(np.atleast_1d(amplitude))))
-        bound = float(bound)
-        if not (math.isfinite(bound) and bound >= 0):
-            raise InvalidInputError(f"probing_bound must be finite and >= 0, got {bound!r}")
-        self.probing, self.probing_bound = probing, bound
+        self.probing, self.probing_bound = probing, probing_bound(probing, bound)
         if isinstance(probing, SumOfSinusoids):
             self._probe_kind = "sines"
             self._probe_data = (

@@ -94,6 +94,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..exceptions import InvalidInputError, SimulationError
+from ..probing import probing_bound
 from .glucose import (
     DEFAULT_MEALS,
     K0_STABILISING,
@@ -694,17 +695,7 @@ class SimglucoseEnvironment:
         if probing is None:
             self.probing, self.probing_bound = None, 0.0
             return
-        if not callable(probing):
-            raise InvalidInputError("probing must be a callable p(t) or None")
-        if bound is None:
-            amplitude = getattr(probing, "amplitude", None)
-            if amplitude is None:
-                raise InvalidInputError("probing_bound is required for a signal without amplitude")
-            bound = float(np.max(np.abs(np.atleast_1d(amplitude))))
-        bound = float(bound)
-        if not (math.isfinite(bound) and bound >= 0):
-            raise InvalidInputError(f"probing_bound must be finite and >= 0, got {bound!r}")
-        self.probing, self.probing_bound = probing, bound
+        self.probing, self.probing_bound = probing, probing_bound(probing, bound)
 
     def probe(self, t: float) -> float:
         """The probing input at time ``t`` (min), clipped to its bound; 0 without probing."""
