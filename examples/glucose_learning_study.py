@@ -44,6 +44,7 @@ from robustlmi.models.glucose_study import (  # noqa: E402
     json_safe,
     simulate,
 )
+from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
 
 #: The learning configuration of the study: off-policy critic (valid under the saturation and
 #: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
@@ -245,16 +246,6 @@ def aggregate(rows: list[dict]) -> dict:
             entry["metrics_vs_fixed"] = metrics
         out["|".join(map(str, (variant, controller, case, scope)))] = entry
     return out
-
-
-def _f(value, digits: int = 3) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "**no**"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value)
 
 
 def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import sys
 import time
@@ -31,6 +30,7 @@ import numpy as np
 from robustlmi.models import glucose_plots as gp
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING
 from robustlmi.models.glucose_study import ControllerSettings, json_safe, simulate
+from robustlmi.models.glucose_study import format_cell as _fmt
 
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
@@ -55,18 +55,6 @@ def _job(scenario: str, case: int, label: str, seed: int, base: ControllerSettin
     settings = replace(base, **overrides)
     run = simulate(scenario, case, controller, seed=seed, settings=settings, K0=K0)
     return label, run
-
-
-def _fmt(value, digits: int = 3) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "**no**"
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            return "–"
-        return f"{value:.{digits}g}"
-    return str(value)
 
 
 def claims(rows: list[dict]) -> list[tuple[str, str, str]]:

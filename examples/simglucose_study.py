@@ -42,6 +42,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING  # noqa: E402
+from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
 from robustlmi.models.glucose_study import json_safe  # noqa: E402
 from robustlmi.models.simglucose_bridge import (  # noqa: E402
     ADULT_PATIENTS,
@@ -208,16 +209,6 @@ def aggregate(rows: list[dict]) -> dict:
         }
         out[f"{config}|{controller}"] = entry
     return out
-
-
-def _f(value, digits: int = 3) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "**no**"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value)
 
 
 def _range(pair, digits: int = 3) -> str:

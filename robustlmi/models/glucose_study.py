@@ -65,6 +65,7 @@ __all__ = [
     "simulate",
     "postprandial_peaks",
     "json_safe",
+    "format_cell",
 ]
 
 CONTROLLERS = ("robust", "robust-frequent", "optimal", "fixed")
@@ -842,3 +843,36 @@ def json_safe(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def format_cell(value, digits: int = 3) -> str:
+    """A value as a cell of the study scripts' Markdown tables.
+
+    Parameters
+    ----------
+    value : object
+        ``None`` and non-finite floats print as ``–``; booleans as ``yes`` / ``**no**``;
+        floats with ``digits`` significant digits; anything else with :func:`str`.
+    digits : int, optional
+        Significant digits of a float (default 3).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    None
+
+    Examples
+    --------
+    >>> [format_cell(v) for v in (None, True, False, 0.123456, float("nan"), 7)]
+    ['–', 'yes', '**no**', '0.123', '–', '7']
+    """
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "**no**"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" if math.isfinite(value) else "–"
+    return str(value)
