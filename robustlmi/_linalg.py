@@ -1,5 +1,9 @@
 """Small dense linear-algebra helpers (private).
 
+* :func:`solve_triangular`: triangular solves that avoid threaded BLAS for small systems;
+* :func:`integral_gramian`: ``∫_0^T e^{F^T s} W e^{F s} ds`` by Van Loan's block exponential on a
+  short sub-step, doubled back up exactly.
+
 Triangular solves with a matrix right-hand side go through BLAS ``trsm``, which OpenBLAS runs
 multi-threaded even for 16 x 16 systems; on a machine whose cores are busy with other work,
 those threads wait for each other and a 2 x 2 solve was measured at several milliseconds
@@ -10,10 +14,13 @@ larger ones call LAPACK.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy import linalg
 from scipy.linalg import lapack
 
-__all__ = ["solve_triangular"]
+__all__ = ["solve_triangular", "integral_gramian"]
 
 #: Largest order solved by substitution rather than LAPACK.
 _SUBSTITUTION_MAX = 64
@@ -53,3 +60,29 @@ def solve_triangular(T: np.ndarray, B: np.ndarray, *, lower: bool, trans: bool =
             X[i] -= T[i, i + 1 :] @ X[i + 1 :]
         X[i] /= diagonal[i]
     return X[:, 0] if vector else X
+
+
+def integral_gramian(F: np.ndarray, W: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(e^{F T}, ∫_0^T e^{F^T s} W e^{F s} ds)`` for square ``F`` and symmetric ``W``.
+
+    Van Loan's block exponential ``expm([[-F^T, W], [0, F]] h)`` loses accuracy when
+    ``||F|| h`` is large: its blocks grow like ``e^{2 |lambda| h}`` and the Gramian is a
+    difference of such terms. So it is evaluated on ``h = T / 2^k`` with ``||F||_1 h <= 1/2``
+    and doubled back up exactly, ``G_{2h} = G_h + Phi_h^T G_h Phi_h`` (a sum of positive
+    semidefinite terms when ``W`` is), ``Phi_{2h} = Phi_h^2``. The controllability form
+    ``∫ e^{A s} X e^{A^T s} ds`` is the call with ``F = A^T``.
+    """
+    n = F.shape[0]
+    size = float(np.linalg.norm(F, 1)) * T
+    doublings = int(math.ceil(math.log2(size / 0.5))) if size > 0.5 else 0
+    block = np.zeros((2 * n, 2 * n))
+    block[:n, :n] = -F.T
+    block[:n, n:] = W
+    block[n:, n:] = F
+    expo = linalg.expm(block * (T / 2.0**doublings))
+    transition = expo[n:, n:]
+    gramian = transition.T @ expo[:n, n:]
+    for _ in range(doublings):
+        gramian = gramian + transition.T @ gramian @ transition
+        transition = transition @ transition
+    return transition, 0.5 * (gramian + gramian.T)

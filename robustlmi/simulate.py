@@ -29,6 +29,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy import integrate, linalg
 
+from ._linalg import integral_gramian
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
 from .exceptions import InputTypeError, InvalidInputError, ShapeError, SimulationError
 from .intervals import sign_pattern
@@ -422,27 +423,10 @@ class PlantEnvironment(_StateProtocol):
                 return 0.5 * (G + G.T)
         else:
             # Van Loan's block exponential loses accuracy over a long interval of a fast loop
-            # (its diagonal blocks e^{-A T} and e^{A^T T} diverge). Evaluate it on h = T / 2^k,
-            # small enough that ||A_cl|| h <= 1/2, and double back up exactly:
-            # G_{2h}(X) = G_h(X) + Φ_h G_h(X) Φ_h^T.
-            doublings = max(0, int(np.ceil(np.log2(max(np.linalg.norm(closed, 1) * T, 1e-300)
-                                                  / 0.5))))
-            h = T / 2**doublings
-            phi_h = linalg.expm(closed * h)
-            steps = [phi_h]
-            for _ in range(doublings - 1):
-                steps.append(steps[-1] @ steps[-1])
-
+            # (its diagonal blocks e^{-A T} and e^{A^T T} diverge): evaluated on a short
+            # sub-step and doubled back up exactly (integral_gramian, with F = A_cl^T).
             def gramian(x):
-                vl = np.zeros((2 * n, 2 * n))
-                vl[:n, :n] = -closed
-                vl[:n, n:] = np.outer(x, x)
-                vl[n:, n:] = closed.T
-                expo = linalg.expm(vl * h)
-                G = expo[n:, n:].T @ expo[:n, n:]
-                for phi in steps[:doublings]:
-                    G = G + phi @ G @ phi.T
-                return 0.5 * (G + G.T)
+                return integral_gramian(closed.T, np.outer(x, x), T)[1]
 
         def step(K_, T_):
             x = self._x

@@ -131,6 +131,7 @@ import numpy as np
 from scipy import linalg
 
 from . import analysis
+from ._linalg import integral_gramian
 from ._validation import as_float_array, as_matrix, as_symmetric
 from .exceptions import InvalidInputError, ShapeError
 from .intervals import sign_pattern
@@ -436,13 +437,8 @@ class ExactLinearEnvironment(_StateProtocol):
         return x.copy()
 
     def _propagators(self, K, Q, R, h):
-        """Transition and cost Gramian of one sub-step of the augmented system ``[x; w]``.
-
-        Van Loan's block exponential loses accuracy when ``||A - B K|| h`` is large (its
-        blocks grow like ``exp(2 |lambda| h)`` and the Gramian is a difference of such
-        terms). So it is evaluated on ``h / 2^k`` with ``||F||_1 h / 2^k <= 1/2`` and doubled
-        back up, ``G_{2h} = G_h + Phi_h^T G_h Phi_h``, a sum of positive semidefinite terms.
-        """
+        """Transition and cost Gramian of one sub-step of the augmented system ``[x; w]``
+        (:func:`robustlmi._linalg.integral_gramian`: Van Loan on a short sub-step, doubled)."""
         key = (K.tobytes(), Q.tobytes(), R.tobytes(), h)
         if key not in self._cache:
             n = self.true_A.shape[0]
@@ -451,20 +447,8 @@ class ExactLinearEnvironment(_StateProtocol):
             F[:n, n:] = np.eye(n)
             weight = np.zeros((2 * n, 2 * n))
             weight[:n, :n] = Q + K.T @ R @ K
-            size = float(np.linalg.norm(F, 1)) * h
-            doublings = int(math.ceil(math.log2(size / 0.5))) if size > 0.5 else 0
-            small = h / 2.0**doublings
-            block = np.zeros((4 * n, 4 * n))
-            block[: 2 * n, : 2 * n] = -F.T
-            block[: 2 * n, 2 * n :] = weight
-            block[2 * n :, 2 * n :] = F
-            expo = linalg.expm(block * small)
-            transition = expo[2 * n :, 2 * n :]
-            gramian = transition.T @ expo[: 2 * n, 2 * n :]
-            for _ in range(doublings):
-                gramian = gramian + transition.T @ gramian @ transition
-                transition = transition @ transition
-            self._cache = {key: (transition[:n], 0.5 * (gramian + gramian.T))}
+            transition, gramian = integral_gramian(F, weight, h)
+            self._cache = {key: (transition[:n], gramian)}
         return self._cache[key]
 
     def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
