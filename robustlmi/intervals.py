@@ -33,11 +33,17 @@ __all__ = [
     "symmetric_product_radius",
     "worst_case_norm",
     "box_min_eigenvalue",
+    "box_vertices",
     "MAX_EXACT_BOX_STATES",
+    "MAX_BOX_VERTEX_ENTRIES",
 ]
 
 #: Largest ``n`` for which :func:`box_min_eigenvalue` enumerates the ``2^(n-1)`` vertices.
 MAX_EXACT_BOX_STATES = 12
+
+#: Largest number of uncertain upper-triangle entries of ``D`` whose ``2^k`` box vertices
+#: :func:`box_vertices` enumerates (``k = 10`` is every entry of a 4-state kernel).
+MAX_BOX_VERTEX_ENTRIES = 10
 
 
 def _check_radius(D: np.ndarray, name: str = "D") -> None:
@@ -466,3 +472,79 @@ def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> f
     signs = np.hstack([np.ones((codes.shape[0], 1)), 1.0 - 2.0 * codes])
     vertices = P_hat[None] - signs[:, :, None] * D[None] * signs[:, None, :]
     return float(np.linalg.eigvalsh(vertices)[:, 0].min())
+
+
+def box_vertices(P_hat, D, *, max_entries: int = MAX_BOX_VERTEX_ENTRIES) -> np.ndarray:
+    r"""Every vertex of the box of symmetric ``P`` with ``|P_ij - P_hat_ij| <= D_ij``.
+
+    Parameters
+    ----------
+    P_hat : array_like, shape (n, n)
+        Symmetric centre of the box.
+    D : array_like, shape (n, n)
+        Symmetric, elementwise non-negative radius. Entries with ``D_ij = 0`` are fixed.
+    max_entries : int, optional
+        Largest number ``k`` of uncertain upper-triangle entries (``D_ij > 0``, ``i <= j``);
+        default :data:`MAX_BOX_VERTEX_ENTRIES`.
+
+    Returns
+    -------
+    ndarray, shape (2**k, n, n)
+        The vertex matrices ``P_hat + sum_e s_e D_e E_e``, ``s_e = ±1``, where ``E_e`` is the
+        symmetric unit matrix of entry ``e``. With ``k = 0`` the only vertex is ``P_hat``.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes differ or are not square.
+    InvalidInputError
+        If ``D`` is not symmetric, has a negative entry, or has more than ``max_entries``
+        uncertain entries (the enumeration is exponential in ``k``).
+    NonFiniteError
+        For non-finite entries.
+
+    Notes
+    -----
+    The box is the polytope ``{P_hat + sum_e t_e D_e E_e : |t_e| <= 1}`` in the space of
+    symmetric matrices, the convex hull of these ``2^k`` vertices. A matrix function that is
+    affine in ``P``, such as the Lyapunov derivative ``-Q_i + P B (K_i - Θ K) + (.)^T + alpha P``
+    of a policy update, is negative semidefinite on the whole box exactly when it is at every
+    vertex (a convex combination of negative semidefinite matrices is negative semidefinite).
+    This is what ``mode="vertex"`` of :func:`robustlmi.robust_policy_update` imposes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P_hat = np.array([[2.0, 0.5], [0.5, 1.0]]); D = np.array([[0.1, 0.0], [0.0, 0.2]])
+    >>> V = box_vertices(P_hat, D)
+    >>> V.shape
+    (4, 2, 2)
+    >>> sorted({(float(v[0, 0]), float(v[1, 1])) for v in V})
+    [(1.9, 0.8), (1.9, 1.2), (2.1, 0.8), (2.1, 1.2)]
+    """
+    P_hat = as_matrix("P_hat", P_hat)
+    D = as_matrix("D", D, P_hat.shape)
+    if P_hat.shape[0] != P_hat.shape[1]:
+        raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
+    _check_radius(D)
+    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
+        raise InvalidInputError("D must be symmetric")
+    P_hat = 0.5 * (P_hat + P_hat.T)
+    D = 0.5 * (D + D.T)
+    rows, cols = np.triu_indices(P_hat.shape[0])
+    uncertain = D[rows, cols] > 0
+    rows, cols = rows[uncertain], cols[uncertain]
+    k = rows.size
+    if k > max_entries:
+        raise InvalidInputError(
+            f"D has {k} uncertain entries on and above the diagonal; enumerating the 2^{k} "
+            f"vertices of the box is limited to {max_entries} (use mode='general' for larger "
+            "kernels)"
+        )
+    signs = 1.0 - 2.0 * (np.arange(2**k)[:, None] >> np.arange(k)[None, :] & 1)
+    vertices = np.repeat(P_hat[None], 2**k, axis=0)
+    steps = signs * D[rows, cols][None, :]
+    vertices[:, rows, cols] += steps
+    off = rows != cols
+    vertices[:, cols[off], rows[off]] += steps[:, off]
+    return vertices

@@ -3,7 +3,7 @@
 :func:`learn` drives any *environment* (see :class:`Environment`) with one of three update
 rules, so that robust RL and optimal RL can be compared on the same plant:
 
-* ``"robust"``: :func:`robustlmi.robust_policy_update` (general or frequent mode);
+* ``"robust"``: :func:`robustlmi.robust_policy_update` (general, frequent or vertex mode);
 * ``"optimal"``: the Vrabie/Kleinman step :func:`robustlmi.optimal_policy_update`;
 * ``"fixed"``: keep ``K_0`` (the critic still runs, for diagnostics).
 
@@ -34,6 +34,7 @@ from ._validation import as_matrix, as_symmetric
 from .critic import fit_value_function
 from .exceptions import InvalidInputError, RobustLMIError
 from .intervals import sign_pattern
+from .lmi import MODES
 from .offpolicy import fit_value_function_offpolicy
 from .simulate import IRLData
 from .update import default_gain_bound, optimal_policy_update, robust_policy_update
@@ -127,7 +128,8 @@ class IterationRecord:
     n_samples, n_dropped_saturated : int
         Intervals used, and intervals dropped because the input saturated.
     mode : str
-        Update mode actually used (``"general"``, ``"frequent"``, ``"optimal"``, ``"fixed"``).
+        Update mode actually used (``"general"``, ``"frequent"``, ``"vertex"``, ``"optimal"``,
+        ``"fixed"``).
     sign_pattern : ndarray or None
         Orthant of a frequent-mode certificate.
     orthant_exit : bool
@@ -316,8 +318,8 @@ def learn(
     T : float
         Interval length.
     method : {"robust", "optimal", "fixed"}, optional
-    mode : {"general", "frequent"}, optional
-        Robust update mode.
+    mode : {"general", "frequent", "vertex"}, optional
+        Robust update mode (see :func:`robustlmi.robust_policy_update`).
     confidence, joint, quantile : optional
         Passed to :func:`robustlmi.fit_value_function`.
     gain_bound, solver, alpha_bound : optional
@@ -407,8 +409,8 @@ def learn(
     """
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
-    if mode not in ("general", "frequent"):
-        raise InvalidInputError(f"mode must be 'general' or 'frequent', got {mode!r}")
+    if mode not in MODES:
+        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
     if critic not in CRITICS:
         raise InvalidInputError(f"critic must be one of {CRITICS}, got {critic!r}")
     B = as_matrix("env.B", env.B)

@@ -47,6 +47,20 @@ mode is imposed at every vertex with ``B K_{i+1}`` replaced by ``B Θ K_{i+1}``,
 with its own multipliers ``(γ1, γ2)``. The all-saturated vertex ``Θ = 0`` is the open-loop
 condition, still free of ``A`` by the Lyapunov identity of ``K_i`` (as in Theorem 1).
 
+Vertex mode (this library's extension, exact for the box): by the Lyapunov identity of
+``K_i`` the true kernel ``P`` gives ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P =
+-Q - K_i^T R K_i + P B (K_i - Θ K) + (.)^T + alpha P``, which is affine in ``P``. It is
+``⪯ 0`` for every ``P`` of the box ``|P - P_hat| <= D`` exactly when it is at the ``2^k``
+vertices of the box (:func:`robustlmi.intervals.box_vertices`), so
+:class:`VertexLMI` imposes
+
+.. math::
+    -Q - K_i^T R K_i + P_v B (K_i - Θ K) + (K_i - Θ K)^T B^T P_v + \alpha P_v \preceq 0
+
+at every box vertex ``P_v`` and sector vertex ``Θ``, with no Young bound and no multiplier.
+Theorem 1's LMI implies it (its norm ball ``||P - P_hat||_2 <= beta`` contains the box), so its
+optimal ``alpha`` is never smaller.
+
 Structural constraints on the gain are linear: elementwise ``lower <= K <= upper`` and
 ``A_K vec(K) <= b`` (``vec`` row by row), see :class:`GainConstraints`.
 """
@@ -58,10 +72,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._linalg import solve_triangular
-from .intervals import maximize, sign_pattern, symmetric_product_radius, worst_case_norm
+from .exceptions import InvalidInputError
+from .intervals import (
+    box_vertices,
+    maximize,
+    sign_pattern,
+    symmetric_product_radius,
+    worst_case_norm,
+)
 
 __all__ = [
     "PolicyLMI",
+    "VertexLMI",
     "GainConstraints",
     "ALPHA_BOUNDS",
     "MODES",
@@ -70,7 +92,7 @@ __all__ = [
     "svec_indices",
 ]
 
-MODES = ("general", "frequent")
+MODES = ("general", "frequent", "vertex")
 ALPHA_BOUNDS = ("paper", "young", "tight")
 
 
@@ -226,8 +248,51 @@ def saturation_vertices(saturating) -> tuple[np.ndarray, ...]:
     return tuple(vertices)
 
 
+class _GainBoundLMI:
+    """Sizes, the gain-bound LMI and the linear gain constraints, shared by both LMI classes.
+
+    Subclasses provide ``B``, ``gain_bound``, ``constraints`` and ``n_variables``; ``K``
+    occupies the first ``m n`` entries of ``z`` (row-major).
+    """
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return self.B.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+        return self.B.shape[1]
+
+    @property
+    def zeta(self) -> float:
+        """``zeta = gain_bound**2`` of the gain-bound LMI."""
+        return float(self.gain_bound) ** 2
+
+    def gain_matrix(self, K) -> np.ndarray:
+        """Assemble ``G = [[zeta I, K^T], [K, I]]`` (``G ⪰ 0`` iff ``||K||_2^2 <= zeta``)."""
+        n, m = self.n, self.m
+        K = np.asarray(K, dtype=float).reshape(m, n)
+        G = np.zeros((n + m, n + m))
+        G[:n, :n] = self.zeta * np.eye(n)
+        G[n:, n:] = np.eye(m)
+        G[n:, :n] = K
+        G[:n, n:] = K.T
+        return G
+
+    def linear_constraints(self) -> tuple[np.ndarray, np.ndarray]:
+        """The gain constraints as ``G_lin z <= h`` on the whole decision vector."""
+        if self.constraints is None:
+            return np.zeros((0, self.n_variables)), np.zeros(0)
+        G, h = self.constraints.rows(self.m, self.n)
+        padded = np.zeros((G.shape[0], self.n_variables))
+        padded[:, : self.m * self.n] = G
+        return padded, h
+
+
 @dataclass(frozen=True)
-class PolicyLMI:
+class PolicyLMI(_GainBoundLMI):
     """The LMI data of one policy update, in the notation of the paper.
 
     Parameters
@@ -277,6 +342,11 @@ class PolicyLMI:
     H: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        if self.mode not in ("general", "frequent"):
+            raise InvalidInputError(
+                f"PolicyLMI mode must be 'general' or 'frequent', got {self.mode!r} (vertex mode "
+                "is VertexLMI)"
+            )
         n = self.n
         identity = np.eye(n)
         B, K_i, P_hat = self.B, self.K_current, self.P_hat
@@ -316,17 +386,6 @@ class PolicyLMI:
         object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
         object.__setattr__(self, "H", 0.5 * (H + H.T))
 
-    # ------------------------------------------------------------------ sizes and layout
-    @property
-    def n(self) -> int:
-        """Number of states."""
-        return self.B.shape[0]
-
-    @property
-    def m(self) -> int:
-        """Number of inputs."""
-        return self.B.shape[1]
-
     @property
     def uses_gamma1(self) -> bool:
         """General mode with ``beta > 0`` has the third block and ``gamma1``."""
@@ -358,11 +417,6 @@ class PolicyLMI:
     def n_variables(self) -> int:
         """Length of ``z``."""
         return self.m * self.n + len(self.variable_names)
-
-    @property
-    def zeta(self) -> float:
-        """``zeta = gain_bound**2`` of the gain-bound LMI."""
-        return float(self.gain_bound) ** 2
 
     def variable_scale(self) -> np.ndarray:
         """Typical magnitudes of the entries of ``z``, for the backends to solve in ``z / scale``.
@@ -482,26 +536,6 @@ class PolicyLMI:
         return [self.stability_matrix(K, alpha, g1, g2, vertex=k)
                 for k, (g1, g2) in enumerate(pairs)]
 
-    def gain_matrix(self, K) -> np.ndarray:
-        """Assemble ``G = [[zeta I, K^T], [K, I]]`` (``G ⪰ 0`` iff ``||K||_2^2 <= zeta``)."""
-        n, m = self.n, self.m
-        K = np.asarray(K, dtype=float).reshape(m, n)
-        G = np.zeros((n + m, n + m))
-        G[:n, :n] = self.zeta * np.eye(n)
-        G[n:, n:] = np.eye(m)
-        G[n:, :n] = K
-        G[:n, n:] = K.T
-        return G
-
-    def linear_constraints(self) -> tuple[np.ndarray, np.ndarray]:
-        """The gain constraints as ``G_lin z <= h`` on the whole decision vector."""
-        if self.constraints is None:
-            return np.zeros((0, self.n_variables)), np.zeros(0)
-        G, h = self.constraints.rows(self.m, self.n)
-        padded = np.zeros((G.shape[0], self.n_variables))
-        padded[:, : self.m * self.n] = G
-        return padded, h
-
     def _evaluate(self, z) -> tuple[list[np.ndarray], np.ndarray]:
         return self.stability_matrices(z), self.gain_matrix(self.unpack(z)[0])
 
@@ -590,3 +624,176 @@ class PolicyLMI:
             factor = solve_triangular(np.linalg.cholesky(self.H), np.eye(self.n), lower=True)
             object.__setattr__(self, "_H_cholesky_inverse", factor)
         return factor
+
+
+@dataclass(frozen=True)
+class VertexLMI(_GainBoundLMI):
+    r"""The exact robust policy-update LMI over the box: one LMI per box and sector vertex.
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+        Input matrix.
+    K_current : ndarray, shape (m, n)
+        The gain ``K_i`` whose value kernel was estimated.
+    P_hat, D : ndarray, shape (n, n)
+        Centre and radius of the interval on ``P``; at most
+        :data:`~robustlmi.intervals.MAX_BOX_VERTEX_ENTRIES` entries of ``D`` on and above the
+        diagonal may be positive.
+    Q, R : ndarray
+        Cost weights, ``(n, n)`` and ``(m, m)``.
+    gain_bound : float
+        Bound on ``||K_{i+1}||_2``; ``zeta = gain_bound**2``.
+    saturating : ndarray of bool, shape (m,), optional
+        Inputs that can saturate (sector condition); default none.
+    constraints : GainConstraints, optional
+        Linear constraints on ``K_{i+1}``.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``D`` has more uncertain entries than the vertex enumeration allows.
+
+    Notes
+    -----
+    The decision vector is ``z = (vec K, alpha)``. For box vertex ``P_v`` and sector vertex
+    ``Θ`` the stability LMI is
+
+    .. math::
+        F_{v,Θ}(K, \alpha) = -Q - K_i^T R K_i + P_v B (K_i - Θ K) + (K_i - Θ K)^T B^T P_v
+        + \alpha P_v \preceq 0 ,
+
+    the Lyapunov derivative ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P`` written with the
+    identity ``P (A - B K_i) + (A - B K_i)^T P = -Q - K_i^T R K_i`` (Lemma 1), which removes
+    ``A``. It is affine in ``P``, so the vertex LMIs hold if and only if the decrease
+    ``Vdot <= -alpha V`` holds for every ``P`` in the box and every ``θ ∈ [0, 1]^k``. The
+    symbolic check is ``vertex_mode_is_exact_on_the_box`` in :mod:`robustlmi.derivations`.
+
+    References
+    ----------
+    Ngo & Godtliebsen, Lemma 1 and Theorem 1 (of which this is the exact robust counterpart);
+    S. Boyd, L. El Ghaoui, E. Feron, V. Balakrishnan, *Linear Matrix Inequalities in System and
+    Control Theory*, SIAM 1994, Section 5.1 (polytopic uncertainty).
+    """
+
+    B: np.ndarray
+    K_current: np.ndarray
+    P_hat: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    gain_bound: float = 1.0
+    saturating: np.ndarray | None = None
+    constraints: GainConstraints | None = None
+    mode: str = field(default="vertex", init=False)
+    vertices: tuple = field(init=False, repr=False)
+    P_vertices: np.ndarray = field(init=False, repr=False)
+    beta: float = field(init=False)
+    sign_pattern: None = field(default=None, init=False)
+    M0: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beta", worst_case_norm(self.D))
+        object.__setattr__(self, "P_vertices", box_vertices(self.P_hat, self.D))
+        saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
+                      else np.asarray(self.saturating, dtype=bool))
+        object.__setattr__(self, "vertices", saturation_vertices(saturating))
+        # F_{v,Θ}(0, 0) = -Q_i + P_v B K_i + K_i^T B^T P_v for every box vertex (Lemma 1)
+        PBKi = self.P_vertices @ (self.B @ self.K_current)
+        M0 = -self.Q - self.K_current.T @ self.R @ self.K_current + PBKi + np.swapaxes(PBKi, 1, 2)
+        object.__setattr__(self, "M0", 0.5 * (M0 + np.swapaxes(M0, 1, 2)))
+
+    uses_gamma1 = False
+    variable_names = ("alpha",)
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of stability LMIs: box vertices times sector vertices."""
+        return len(self.P_vertices) * len(self.vertices)
+
+    @property
+    def n_variables(self) -> int:
+        """Length of ``z = (vec K, alpha)``."""
+        return self.m * self.n + 1
+
+    @property
+    def stability_size(self) -> int:
+        """Order of each stability LMI: ``n``."""
+        return self.n
+
+    def variable_scale(self) -> np.ndarray:
+        """Typical magnitudes of ``z``: ``gain_bound / sqrt(m)`` for ``K``, 1 for ``alpha``."""
+        gain_scale = max(float(self.gain_bound), np.finfo(float).tiny)
+        return np.concatenate([np.full(self.m * self.n, gain_scale / np.sqrt(self.m)), [1.0]])
+
+    def pack(self, K, alpha, gamma1=0.0, gamma2=0.0, extra=()) -> np.ndarray:
+        """The decision vector ``z``; the multiplier arguments exist for the common interface
+        and are ignored (vertex mode has none)."""
+        return np.concatenate([np.asarray(K, dtype=float).ravel(), [float(alpha)]])
+
+    def unpack_all(self, z) -> tuple[np.ndarray, float, list[tuple[float, float]]]:
+        """``(K, alpha, [(nan, nan)])``: vertex mode has no multipliers."""
+        z = np.asarray(z, dtype=float)
+        K = z[: self.m * self.n].reshape(self.m, self.n)
+        return K, float(z[self.m * self.n]), [(float("nan"), float("nan"))]
+
+    def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
+        """``(K, alpha, nan, nan)``."""
+        K, alpha, _ = self.unpack_all(z)
+        return K, alpha, float("nan"), float("nan")
+
+    def _shifts(self, K) -> np.ndarray:
+        """``P_v B Θ K + (.)^T`` for every (sector vertex, box vertex): ``(n_vertices, n, n)``."""
+        K = np.asarray(K, dtype=float).reshape(self.m, self.n)
+        blocks = []
+        for theta in self.vertices:
+            PBK = self.P_vertices @ (self.B @ (theta[:, None] * K))
+            blocks.append(PBK + np.swapaxes(PBK, 1, 2))
+        return np.concatenate(blocks)
+
+    def _P_stack(self) -> np.ndarray:
+        return np.concatenate([self.P_vertices] * len(self.vertices))
+
+    def stability_stack(self, K, alpha) -> np.ndarray:
+        """Every ``F_{v,Θ}(K, alpha)``, sector vertex by sector vertex, shape
+        ``(n_vertices, n, n)``."""
+        base = np.concatenate([self.M0] * len(self.vertices))
+        return base - self._shifts(K) + float(alpha) * self._P_stack()
+
+    def stability_matrices(self, z) -> list[np.ndarray]:
+        """The stability LMIs ``F_{v,Θ}`` at ``z``."""
+        K, alpha, _ = self.unpack_all(z)
+        return list(self.stability_stack(K, alpha))
+
+    def affine_form(self):
+        """Coefficients of ``F_j(z) = F0_j + sum z_k F_{j,k}`` and ``G(z) = G0 + sum z_k G_k``,
+        in the layout of :meth:`PolicyLMI.affine_form` (one entry per stability LMI)."""
+        nz, mn = self.n_variables, self.m * self.n
+        F0 = list(np.concatenate([self.M0] * len(self.vertices)))
+        coefficients = np.empty((nz, len(F0), self.n, self.n))
+        for k in range(mn):
+            unit = np.zeros(mn)
+            unit[k] = 1.0
+            coefficients[k] = -self._shifts(unit)
+        coefficients[mn] = self._P_stack()
+        F_coefficients = [coefficients[:, j] for j in range(len(F0))]
+        G0 = self.gain_matrix(np.zeros((self.m, self.n)))
+        G_coefficients = np.zeros((nz,) + G0.shape)
+        for k in range(mn):
+            unit = np.zeros(mn)
+            unit[k] = 1.0
+            G_coefficients[k] = self.gain_matrix(unit) - G0
+        return F0, F_coefficients, G0, G_coefficients
+
+    def exact_decay_rate(self, K, gamma1=0.0, gamma2=0.0, extra=()) -> float:
+        """The largest ``alpha`` with every ``F_{v,Θ}(K, alpha) ⪯ 0``: the smallest generalised
+        eigenvalue of ``(-F_{v,Θ}(K, 0), P_v)`` over all vertices (``-inf`` if a box vertex is
+        not positive definite). The multiplier arguments are ignored."""
+        P_stack = self._P_stack()
+        try:
+            L = np.linalg.cholesky(P_stack)
+        except np.linalg.LinAlgError:
+            return -np.inf
+        L_inv = np.linalg.inv(L)
+        Y = L_inv @ (-self.stability_stack(K, 0.0)) @ np.swapaxes(L_inv, 1, 2)
+        return float(np.linalg.eigvalsh(0.5 * (Y + np.swapaxes(Y, 1, 2)))[:, 0].min())

@@ -19,7 +19,7 @@ import numpy as np
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
-from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI
+from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI, VertexLMI
 from .solvers import SOLVERS, default_solver, solve_lmi
 
 __all__ = [
@@ -46,7 +46,8 @@ class PolicyUpdateResult:
     decay_rate : float
         Certified ``alpha`` (``nan`` for the optimal-RL baseline, which has no certificate).
     gamma1, gamma2 : float
-        Multipliers of Lemma 2 at the solution (``nan`` where not used).
+        Multipliers of Lemma 2 at the solution (``nan`` where not used, and always in vertex
+        mode, which has none).
     success : bool
         Whether a new, certified gain is returned.
     status : str
@@ -57,7 +58,7 @@ class PolicyUpdateResult:
     solver : str
         Backend that produced the candidate (``"closed-form"`` for the baseline).
     mode : str
-        ``"general"``, ``"frequent"`` or ``"optimal"``.
+        ``"general"``, ``"frequent"``, ``"vertex"`` or ``"optimal"``.
     sign_pattern : ndarray or None
         Frequent mode: the orthant ``s`` (``±1``) on which the certificate holds.
     K_previous : ndarray
@@ -79,7 +80,7 @@ class PolicyUpdateResult:
         ``margin > 0`` fails and ``n <= 12``, else the lower bound ``margin``. The update
         needs it positive (DESIGN erratum 8).
     alpha_bound : str
-        The ``alpha dP`` bound used.
+        The ``alpha dP`` bound used (vertex mode has none to bound: ``alpha P_v`` is exact).
     saturating : ndarray of bool or None
         Inputs covered by the sector (saturation) certificate.
     constraint_violation : float
@@ -325,9 +326,13 @@ def robust_policy_update(
     Q, R : array_like
         Cost weights (``Q ⪰ 0`` of shape ``(n, n)``, ``R ≻ 0`` of shape ``(m, m)``), the same
         used by the critic.
-    mode : {"general", "frequent"}, optional
-        ``"general"`` (Theorem 1, any sign pattern) or ``"frequent"`` (Theorem 2, valid while
-        the state stays in the closed orthant of ``x``).
+    mode : {"general", "frequent", "vertex"}, optional
+        ``"general"`` (Theorem 1, any sign pattern), ``"frequent"`` (Theorem 2, valid while
+        the state stays in the closed orthant of ``x``) or ``"vertex"`` (this library's exact
+        robust counterpart: the Lyapunov decrease at every vertex of the box, any sign pattern,
+        never a smaller ``alpha`` than ``"general"``; at most
+        :data:`~robustlmi.intervals.MAX_BOX_VERTEX_ENTRIES` uncertain entries of ``D`` on and
+        above the diagonal, solved by Clarabel).
     gain_bound : float, optional
         Bound on ``||K_{i+1}||_2``; the LMI ``[[gain_bound² I, K^T], [K, I]] ⪰ 0``. Default
         :func:`default_gain_bound`.
@@ -337,7 +342,8 @@ def robust_policy_update(
         Backend. ``None`` (default) uses ``"structured"``, the exact reduction of
         :mod:`robustlmi.solvers.structured`, which proves its answer on every call and
         otherwise hands off to Clarabel (``n <= 12``) or PICOS + CVXOPT (``n > 12``); the
-        result's ``solver`` then reads e.g. ``"structured->clarabel"``.
+        result's ``solver`` then reads e.g. ``"structured->clarabel"``. Vertex mode is solved
+        by ``"clarabel"`` (``None`` picks it).
     alpha_bound : {"paper", "young", "tight"}, optional
         Bound on the ``alpha dP`` term; ``"paper"`` (default) is the printed one, the others are
         tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
@@ -365,7 +371,8 @@ def robust_policy_update(
     ShapeError, NonFiniteError, InvalidInputError, InputTypeError
         For inconsistent shapes, NaN or infinite entries, an asymmetric ``P_hat`` or ``D``, a
         negative entry of ``D``, an unknown ``mode``, ``solver`` or ``alpha_bound``,
-        ``gain_bound <= 0``, or a missing ``x`` in frequent mode.
+        ``gain_bound <= 0``, a missing ``x`` in frequent mode, or, in vertex mode, a backend
+        other than Clarabel or too many uncertain entries of ``D``.
     NotPositiveDefiniteError
         If ``P_hat`` is not positive definite: it cannot be the value kernel of a stabilising
         gain.
@@ -387,7 +394,15 @@ def robust_policy_update(
         + \frac{\beta^2}{\gamma_1} I \preceq 0 .
 
     Frequent mode replaces the worst-case norm by the ``maximize`` bounds on the orthant of
-    ``x`` (Theorem 2). Before solving, every ``P`` in the box must be positive definite
+    ``x`` (Theorem 2). Vertex mode imposes, at every vertex ``P_v`` of the box and every sector
+    vertex ``Θ``,
+
+    .. math::
+        -Q - K_i^T R K_i + P_v B (K_i - Θ K) + (K_i - Θ K)^T B^T P_v + \alpha P_v \preceq 0 ,
+
+    which is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for every ``P`` in the box, by
+    Lemma 1 and convexity (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
+    generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. Before solving, every ``P`` in the box must be positive definite
     (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact
     vertex test of :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the
     decay rate reported is the exact largest ``alpha`` for the returned
@@ -445,10 +460,18 @@ def robust_policy_update(
     if saturating is not None and saturating.sum() > 6:
         raise InvalidInputError("saturation: at most 6 saturating inputs (2^6 sector vertices)")
     constraints = as_gain_constraints(gain_constraints, B.shape[1], n)
-    backend = default_solver(n) if solver is None else solver
-
-    lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
-                    alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
+    if mode == "vertex":
+        if solver not in (None, "clarabel"):
+            raise InvalidInputError(
+                f"solver={solver!r} does not solve mode='vertex'; use solver=None or 'clarabel'"
+            )
+        backend = "clarabel"
+        lmi = VertexLMI(B, K, P_hat, D, Q, R, gain_bound=gain_bound, saturating=saturating,
+                        constraints=constraints)
+    else:
+        backend = default_solver(n) if solver is None else solver
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
+                        alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
     # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box. The
     # quick test lambda_min(P_hat) > beta is sufficient; when it fails, Rohn's vertex test
     # decides exactly (n <= MAX_EXACT_BOX_STATES).
@@ -526,7 +549,8 @@ def robust_policy_update(
         )
     note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
     note += handoff_note
-    where = "" if mode == "general" else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}"
+    where = ("" if mode != "frequent"
+             else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}")
     if saturating is not None and saturating.any():
         where += f" and every saturation of inputs {np.flatnonzero(saturating).tolist()}"
     return PolicyUpdateResult(

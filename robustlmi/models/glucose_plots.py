@@ -44,6 +44,7 @@ def _label(run, by: str) -> str:
         name = {
             "robust": "robust RL",
             "robust-frequent": "robust RL (frequent)",
+            "robust-vertex": "robust RL (vertex)",
             "optimal": "optimal RL",
             "fixed": "fixed K0",
         }.get(run.controller, run.controller)

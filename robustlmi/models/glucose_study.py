@@ -7,6 +7,8 @@ controller:
 * ``"robust-frequent"`` — robust RL, frequent mode (Theorem 2); the core loop watches the
   orthant interval by interval and falls back to the general-mode gain when the state leaves
   it (DESIGN erratum 10);
+* ``"robust-vertex"`` — robust RL, vertex mode: the exact Lyapunov decrease at every vertex of
+  the critic's box (:class:`robustlmi.lmi.VertexLMI`, this library's extension);
 * ``"optimal"`` — the optimal-RL baseline of Vrabie et al., ``K = R^{-1} B^T P_hat``;
 * ``"fixed"`` — the initial policy ``K0`` throughout.
 
@@ -58,6 +60,7 @@ __all__ = [
     "get_scenario",
     "ControllerSettings",
     "CONTROLLERS",
+    "ROBUST_MODES",
     "PROBING_KINDS",
     "SIGN_CONSTRAINTS",
     "gain_outcome",
@@ -68,7 +71,10 @@ __all__ = [
     "format_cell",
 ]
 
-CONTROLLERS = ("robust", "robust-frequent", "optimal", "fixed")
+CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "optimal", "fixed")
+
+#: Robust update mode of each robust controller.
+ROBUST_MODES = {"robust": "general", "robust-frequent": "frequent", "robust-vertex": "vertex"}
 
 
 @dataclass(frozen=True)
@@ -628,7 +634,7 @@ def simulate(
     scenario : {"fasting", "meals"} or Scenario
     case : int
         Uncertainty case 1–4 (Table 3).
-    controller : {"robust", "robust-frequent", "optimal", "fixed"}
+    controller : {"robust", "robust-frequent", "robust-vertex", "optimal", "fixed"}
     seed : int or None
         Seed of the noise (the same seed gives the same noise to every controller) and of the
         probing signal.
@@ -729,7 +735,7 @@ def simulate(
             env.run(K0_ctrl, max(1, int(round(sc.minutes / st.T))), st.T, Q, R)
         else:
             method = "optimal" if controller == "optimal" else "robust"
-            mode = "frequent" if controller == "robust-frequent" else "general"
+            mode = ROBUST_MODES.get(controller, "general")
             history = learn(
                 env,
                 K0_ctrl,
