@@ -3605,16 +3605,17 @@ def _v_vertex_mode() -> Verdict:
         entries = [(i, j) for j in range(n) for i in range(j + 1)]
         t = sp.symbols(f"t1:{len(entries) + 1}", real=True)
         radius = sp.symbols(f"d1:{len(entries) + 1}", nonnegative=True)
-
-        def unit(i, j):
+        units = []
+        for i, j in entries:
             E = sp.zeros(n, n)
             E[i, j] = E[j, i] = 1
-            return E
+            units.append(E)
 
-        def box_point(coordinates):
-            return pb.P_hat + sum((c * r * unit(i, j) for c, r, (i, j)
-                                   in zip(coordinates, radius, entries, strict=True)),
-                                  sp.zeros(n, n))
+        steps = tuple(zip(radius, units, strict=True))
+
+        def box_point(coordinates, centre=pb.P_hat, steps=steps):
+            return centre + sum((c * r * E for c, (r, E) in zip(coordinates, steps, strict=True)),
+                                sp.zeros(*centre.shape))
 
         interpolation, total = sp.zeros(n, n), sp.Integer(0)
         for signs in itertools.product((1, -1), repeat=len(entries)):

@@ -402,14 +402,14 @@ def robust_policy_update(
 
     which is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for every ``P`` in the box, by
     Lemma 1 and convexity (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
-    generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. Before solving, every ``P`` in the box must be positive definite
-    (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact
-    vertex test of :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the
-    decay rate reported is the exact largest ``alpha`` for the returned
-    ``(K, gamma1, gamma2)`` — the smallest generalised eigenvalue of ``(-S_0, H)`` for the Schur
-    complement ``S_0 + alpha H`` — and the assembled LMI is checked by eigenvalues against a
-    tolerance of ten times the backend's feasibility tolerance, scaled by the size of the LMI's
-    entries.
+    generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. Before solving, every
+    ``P`` in the box must be positive definite (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is
+    tried first and, when it fails, the exact vertex test of
+    :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the decay rate
+    reported is the exact largest ``alpha`` for the returned ``(K, gamma1, gamma2)`` — the
+    smallest generalised eigenvalue of ``(-S_0, H)`` for the Schur complement
+    ``S_0 + alpha H`` — and the assembled LMI is checked by eigenvalues against a tolerance of
+    ten times the backend's feasibility tolerance, scaled by the size of the LMI's entries.
 
     References
     ----------

@@ -30,7 +30,7 @@ def picos_vertex_alpha(B, K_i, P_hat, D, Q, R, gain_bound, thetas=(1.0,), signs=
     alpha = picos.RealVariable("alpha")
     for choice in itertools.product((-1.0, 1.0), repeat=len(entries)):
         P = P_hat.copy()
-        for sign, (i, j) in zip(choice, entries):
+        for sign, (i, j) in zip(choice, entries, strict=True):
             P[i, j] += sign * D[i, j]
             P[j, i] = P[i, j]
         fixed = picos.Constant(-Qi + P @ B @ K_i + K_i.T @ B.T @ P)
