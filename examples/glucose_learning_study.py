@@ -2,7 +2,8 @@
 
 Robust RL with the off-policy critic, a bounded probing signal, the saturation certificate and
 the physiological sign constraints runs over all four uncertainty cases of Table 3, both
-scenarios (fasting 4 h, a 24-h day with meals), several seeds and both update modes. For
+scenarios (fasting 4 h, a 24-h day with meals), several seeds and three update modes
+(general, frequent, and the exact vertex mode). For
 *every* accepted gain the true nonlinear closed loop is simulated from the state of acceptance
 with that gain held fixed for the next hours (same meals and noise; and at rest), and the
 outcome is recorded next to the initial policy's from the same state
@@ -39,6 +40,7 @@ import numpy as np  # noqa: E402
 
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters  # noqa: E402
 from robustlmi.models.glucose_study import (  # noqa: E402
+    ROBUST_MODES,
     ControllerSettings,
     get_scenario,
     json_safe,
@@ -50,15 +52,15 @@ from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
 #: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
 #: (saturation certificate and sign constraints on).
 LEARNING = ControllerSettings(critic="off-policy", probing="sines", probing_amplitude=2.0)
-MODES = {"robust": "general", "robust-frequent": "frequent"}
+MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
 OUTCOME_HOURS = 4.0
 
 #: Variants: label -> (controllers, settings overrides, insulin-action reading).
 VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
-    "no sign constraints": (("robust", "robust-frequent"), {"sign_constraints": False},
-                            "deviation"),
+    "no sign constraints": (("robust", "robust-frequent", "robust-vertex"),
+                            {"sign_constraints": False}, "deviation"),
     "model checks": (("robust",), {"holdout": 0.3, "min_fit_pvalue": 0.01}, "deviation"),
     "no probing": (("robust",), {"probing": "none"}, "deviation"),
     "probing 10": (("robust",), {"probing_amplitude": 10.0}, "deviation"),
@@ -146,7 +148,7 @@ def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Pat
     for scenario in scenarios:
         for case in cases:
             for seed in seeds:
-                for controller in ("robust", "robust-frequent", "fixed"):
+                for controller in (*MODES, "fixed"):
                     spec = dict(base, variant="main", scenario=scenario, case=case, seed=seed,
                                 controller=controller)
                     if seed == seeds[0] and scenario == "meals" and controller != "fixed":
@@ -286,23 +288,22 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
         "are every accepted gain plus every general-mode fallback gain that a frequent-mode "
         "orthant exit put in force.",
         "",
-        "| case | general: accepted / day | frequent: accepted / day | runs with an acceptance "
-        "(general, frequent) | destabilising gains / gains checked | target met (general, "
-        "frequent) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| case | " + " | ".join(f"{mode}: accepted / day" for mode in MODES.values())
+        + " | runs with an acceptance (" + ", ".join(MODES.values()) + ") | destabilising "
+        "gains / gains checked | target met (" + ", ".join(MODES.values()) + ") |",
+        "| --- " * (len(MODES) + 4) + "|",
     ]
     for case in cases:
-        g, fr = get("main", "robust", case, "both"), get("main", "robust-frequent", case, "both")
-        if g is None or fr is None:
+        entries = [get("main", controller, case, "both") for controller in MODES]
+        if any(e is None for e in entries):
             continue
+        rates = " | ".join(f"{e['accepted']} in {e['simulated_days']:.2f} d = "
+                           f"{_f(e['accepted_per_day'])}" for e in entries)
+        runs = ", ".join(f"{e['runs_with_an_acceptance']}/{e['runs']}" for e in entries)
+        met = ", ".join(_f(e["accepted_per_day"] >= 1) for e in entries)
         lines.append(
-            f"| {case} | {g['accepted']} in {g['simulated_days']:.2f} d = "
-            f"{_f(g['accepted_per_day'])} | {fr['accepted']} in {fr['simulated_days']:.2f} d = "
-            f"{_f(fr['accepted_per_day'])} | {g['runs_with_an_acceptance']}/{g['runs']}, "
-            f"{fr['runs_with_an_acceptance']}/{fr['runs']} | "
-            f"{g['n_destabilising'] + fr['n_destabilising']} of "
-            f"{g['outcomes_checked'] + fr['outcomes_checked']} | "
-            f"{_f(g['accepted_per_day'] >= 1)}, {_f(fr['accepted_per_day'] >= 1)} |")
+            f"| {case} | {rates} | {runs} | {sum(e['n_destabilising'] for e in entries)} of "
+            f"{sum(e['outcomes_checked'] for e in entries)} | {met} |")
     lines += [
         "",
         "## Per scenario: accepted updates, how the gain moves",
@@ -431,7 +432,7 @@ def gain_figure(rows: list[dict], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     first = min(r["seed"] for r in rows)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = plt.subplots(2, len(MODES), figsize=(5 * len(MODES), 6), sharex=True)
     for col, controller in enumerate(MODES):
         for r in rows:
             if (r["variant"], r["scenario"], r["seed"], r["controller"]) != (

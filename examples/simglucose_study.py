@@ -42,8 +42,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING  # noqa: E402
+from robustlmi.models.glucose_study import ROBUST_MODES, json_safe  # noqa: E402
 from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
-from robustlmi.models.glucose_study import json_safe  # noqa: E402
 from robustlmi.models.simglucose_bridge import (  # noqa: E402
     ADULT_PATIENTS,
     LEARNING_SETTINGS,
@@ -51,17 +51,18 @@ from robustlmi.models.simglucose_bridge import (  # noqa: E402
 )
 
 OUTCOME_HOURS = 4.0
-LEARNERS = ("robust", "robust-frequent")
-MODES = {"robust": "general", "robust-frequent": "frequent"}
+LEARNERS = ("robust", "robust-frequent", "robust-vertex")
+MODES = {controller: ROBUST_MODES[controller] for controller in LEARNERS}
 LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
-          "robust RL, frequent", "basal-bolus": "simglucose basal-bolus"}
+          "robust RL, frequent", "robust-vertex": "robust RL, vertex",
+          "basal-bolus": "simglucose basal-bolus"}
 
 #: label -> (controllers, learner's origin, sensor noise (None: --sensor-noise), overrides)
 CONFIGURATIONS: dict[str, tuple[tuple[str, ...], float | str | None, float | None, dict]] = {
-    "main": (("fixed", "robust", "robust-frequent", "basal-bolus"), None, None, {}),
-    "noise-free": (("fixed", "robust", "robust-frequent", "basal-bolus"), None, 0.0, {}),
-    "basal target": (("fixed", "robust", "robust-frequent"), "basal", None, {}),
-    "basal target, noise-free": (("fixed", "robust", "robust-frequent"), "basal", 0.0, {}),
+    "main": (("fixed", *LEARNERS, "basal-bolus"), None, None, {}),
+    "noise-free": (("fixed", *LEARNERS, "basal-bolus"), None, 0.0, {}),
+    "basal target": (("fixed", *LEARNERS), "basal", None, {}),
+    "basal target, noise-free": (("fixed", *LEARNERS), "basal", 0.0, {}),
     "basal target, noise-free, data buffer": (LEARNERS, "basal", 0.0, {"accumulate": True}),
 }
 

@@ -102,7 +102,7 @@ from .glucose import (
     glucose_metrics,
     meal_schedule,
 )
-from .glucose_study import ControllerSettings, postprandial_peaks
+from .glucose_study import ROBUST_MODES, ControllerSettings, postprandial_peaks
 
 __all__ = [
     "INSTALL_HINT",
@@ -127,7 +127,7 @@ INSTALL_HINT = 'pip install "robustlmi[simglucose]"'
 ADULT_PATIENTS: tuple[str, ...] = tuple(f"adult#{k:03d}" for k in range(1, 11))
 
 #: Controllers of :func:`simulate`.
-CONTROLLERS = ("fixed", "robust", "robust-frequent", "basal-bolus")
+CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "basal-bolus")
 
 #: The learning configuration of the glucose study (``examples/glucose_learning_study.py``):
 #: off-policy critic, sum-of-sinusoids probing bounded by 2 µIU/mL, and the robust controllers'
@@ -1116,7 +1116,7 @@ def simulate(
     ----------
     patient_name : str
         A simglucose virtual patient.
-    controller : {"fixed", "robust", "robust-frequent", "basal-bolus"}
+    controller : {"fixed", "robust", "robust-frequent", "robust-vertex", "basal-bolus"}
         The fixed initial gain ``K0``; robust RL in general or frequent mode
         (:func:`robustlmi.learning.learn`); or simglucose's ``BBController`` (basal rate, and
         at each meal a bolus ``CHO / CR`` plus ``(CGM - 140) / CF`` when ``CGM > 150``).
@@ -1205,7 +1205,7 @@ def simulate(
                 env, K0, Q, R,
                 n_iterations=minutes // window,
                 method="robust",
-                mode="frequent" if controller == "robust-frequent" else "general",
+                mode=ROBUST_MODES[controller],
                 progress=progress,
                 callback=on_record,
                 **st.learn_options(controller, env.input_limits),
