@@ -247,6 +247,25 @@ def test_case4_updates_are_refused_with_the_reason_recorded():
     assert all(r.message for r in run.records)
 
 
+def test_vertex_mode_certifies_case3_where_general_mode_cannot():
+    """Case 3 (process and measurement noise 0.1), first hour of fasting, same data until the
+    first acceptance: general mode certifies nothing. Theorem 1 bounds dP B K_i + (.)^T by
+    gamma1 K_i^T B^T B K_i + (beta^2 / gamma1) I, which is isotropic while B K_i (~72.6) acts on
+    chi only, so no gamma1 serves both the chi-chi and the g-g entry (P_hat11 ~ 0.3). Vertex mode
+    is exact on the box and certifies; its gains keep the true loop at rest for the next
+    hours."""
+    scenario = get_scenario("fasting", hours=1.0)
+    general = simulate(scenario, 3, "robust", seed=0, settings=LEARNING)
+    vertex = simulate(scenario, 3, "robust-vertex", seed=0, settings=LEARNING, outcome_hours=2.0)
+    assert general.metrics["n_updates_accepted"] == 0
+    assert vertex.accepted and all(r.mode == "vertex" for r in vertex.records)
+    for record in vertex.accepted:
+        assert record.status == "certified" and record.decay_rate > 0
+        assert SIGN_CONSTRAINTS.violation(record.K_next) <= 1e-8
+    assert vertex.outcomes and all(o["stable"] and not o["diverged"] for o in vertex.outcomes)
+    assert min(o["min_bg_mg_dl"] for o in vertex.outcomes) >= 70.0
+
+
 def test_deviation_reading_probe_cannot_excite_glucose_at_the_target():
     """Why probing does not help in the deviation reading: chi's effect on g vanishes at g = 0,
     so at rest the regressor has rank 1 of 3, the weak pair being (g, g)."""
