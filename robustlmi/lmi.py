@@ -765,17 +765,29 @@ class VertexLMI(_GainBoundLMI):
         K, alpha, _ = self.unpack_all(z)
         return list(self.stability_stack(K, alpha))
 
+    def congruence(self) -> np.ndarray:
+        """Diagonal ``s`` with ``s_i = 1 / sqrt(P_hat_ii)``: the backends solve
+        ``diag(s) F diag(s) ⪯ 0``, equivalent to ``F ⪯ 0`` and balanced when the kernel's
+        entries have very different scales (ones if a diagonal entry is not positive)."""
+        diagonal = np.diag(self.P_hat)
+        if np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
+            return 1.0 / np.sqrt(diagonal)
+        return np.ones(self.n)
+
     def affine_form(self):
         """Coefficients of ``F_j(z) = F0_j + sum z_k F_{j,k}`` and ``G(z) = G0 + sum z_k G_k``,
-        in the layout of :meth:`PolicyLMI.affine_form` (one entry per stability LMI)."""
+        in the layout of :meth:`PolicyLMI.affine_form` (one entry per stability LMI), each
+        stability LMI balanced by the congruence :meth:`congruence` (verification uses the
+        unbalanced :meth:`stability_matrices`)."""
         nz, mn = self.n_variables, self.m * self.n
-        F0 = list(np.concatenate([self.M0] * len(self.vertices)))
+        balance = np.outer(self.congruence(), self.congruence())
+        F0 = list(np.concatenate([self.M0] * len(self.vertices)) * balance)
         coefficients = np.empty((nz, len(F0), self.n, self.n))
         for k in range(mn):
             unit = np.zeros(mn)
             unit[k] = 1.0
-            coefficients[k] = -self._shifts(unit)
-        coefficients[mn] = self._P_stack()
+            coefficients[k] = -self._shifts(unit) * balance
+        coefficients[mn] = self._P_stack() * balance
         F_coefficients = [coefficients[:, j] for j in range(len(F0))]
         G0 = self.gain_matrix(np.zeros((self.m, self.n)))
         G_coefficients = np.zeros((nz,) + G0.shape)

@@ -205,6 +205,20 @@ def test_vertex_saturation_certificate_holds_at_both_sector_vertices(rng):
         assert x @ P @ x <= V0 * np.exp(-res.decay_rate * dt * steps) * 1.01
 
 
+def test_badly_scaled_junk_box_is_refused_with_a_reason_not_a_solver_failure():
+    """A critic estimate from unexcited data (P_hat11 ~ 1e12 +- 9e11, glucose model at rest):
+    balanced by the congruence diag(P_hat)^(-1/2), Clarabel solves it and the update is
+    refused for its decay rate (Clarabel reported InsufficientProgress without balancing)."""
+    B = np.array([[0.0], [0.273]])
+    K = np.array([[-2.5632, 407.8425]])
+    P_hat = np.array([[9.06255656e11, -4.73748169], [-4.73748169, 7.46780935e2]])
+    D = np.array([[8.54123625e11, 6.45239708e-2], [6.45239708e-2, 5.84545078e-13]])
+    res = robust_policy_update(B, K, P_hat, D, np.eye(2), np.eye(1), mode="vertex",
+                               saturation=(0.0, np.inf))
+    assert res.status == "decay_rate_too_small" and np.array_equal(res.K, K)
+    assert res.solver_status == "optimal"
+
+
 def test_vertex_gain_constraints_match_independent_formulation(rng):
     A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1, sizes=((2, 1),)))
     lower = np.array([[-np.inf, K[0, 1]]])
@@ -224,8 +238,11 @@ def test_vertex_lmi_exact_rate_and_affine_form(rng):
     F0, coefficients, G0, G_coefficients = lmi.affine_form()
     z = rng.standard_normal(lmi.n_variables)
     assembled = lmi.stability_matrices(z)
+    balance = np.diag(lmi.congruence())  # the backends solve diag(s) F diag(s) ⪯ 0
+    assert np.allclose(balance, np.diag(1 / np.sqrt(np.diag(P_hat))))
     for j, F in enumerate(assembled):
-        assert np.allclose(F0[j] + np.tensordot(z, coefficients[j], axes=1), F)
+        assert np.allclose(F0[j] + np.tensordot(z, coefficients[j], axes=1),
+                           balance @ F @ balance)
     assert np.allclose(G0 + np.tensordot(z, G_coefficients, axes=1), lmi.gain_matrix(z[:6]))
     K_new = rng.standard_normal(K.shape)
     rate = lmi.exact_decay_rate(K_new)
