@@ -206,17 +206,22 @@ def test_vertex_saturation_certificate_holds_at_both_sector_vertices(rng):
 
 
 def test_badly_scaled_junk_box_is_refused_with_a_reason_not_a_solver_failure():
-    """A critic estimate from unexcited data (P_hat11 ~ 1e12 +- 9e11, glucose model at rest):
-    balanced by the congruence diag(P_hat)^(-1/2), Clarabel solves it and the update is
-    refused for its decay rate (Clarabel reported InsufficientProgress without balancing)."""
+    """A critic estimate from unexcited data (glucose study, fasting, case 1, seed 4, 150 min:
+    P_hat11 ~ 9e11 +- 8.5e11, P_hat22 ~ 747 +- 6e-13). Balanced by the congruence
+    diag(P_hat)^(-1/2), Clarabel solves it to optimality and the update is refused for its
+    decay rate; unbalanced, Clarabel stopped with InsufficientProgress (solver_failed) or
+    'inaccurate' for gain bounds 100-1000."""
     B = np.array([[0.0], [0.273]])
-    K = np.array([[-2.5632, 407.8425]])
-    P_hat = np.array([[9.06255656e11, -4.73748169], [-4.73748169, 7.46780935e2]])
-    D = np.array([[8.54123625e11, 6.45239708e-2], [6.45239708e-2, 5.84545078e-13]])
-    res = robust_policy_update(B, K, P_hat, D, np.eye(2), np.eye(1), mode="vertex",
-                               saturation=(0.0, np.inf))
-    assert res.status == "decay_rate_too_small" and np.array_equal(res.K, K)
-    assert res.solver_status == "optimal"
+    K = np.array([[-2.56319164, 407.8424773]])
+    P_hat = np.array([[9.06255656e11, -4.73748169e00], [-4.73748169e00, 7.46780935e02]])
+    D = np.array([[8.54123625e11, 6.45239708e-02], [6.45239708e-02, 5.84545078e-13]])
+    signs = {"lower": np.array([[-np.inf, 0.0]]), "upper": np.array([[0.0, np.inf]])}
+    for gain_bound in (100.0, 532.0, 1000.0):
+        res = robust_policy_update(B, K, P_hat, D, np.eye(2), np.eye(1), mode="vertex",
+                                   saturation=(0.0, np.inf), gain_constraints=signs,
+                                   gain_bound=gain_bound)
+        assert res.status == "decay_rate_too_small" and np.array_equal(res.K, K)
+        assert res.solver_status == "optimal"
 
 
 def test_vertex_gain_constraints_match_independent_formulation(rng):
