@@ -304,9 +304,9 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
         "",
         "## Per patient (main configuration; TIR %, min–max BG, accepted updates)",
         "",
-        "| patient | Gb | fixed K0 | robust RL, general | robust RL, frequent | "
-        "simglucose basal-bolus |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| patient | Gb | "
+        + " | ".join(LABELS[c] for c in ("fixed", *LEARNERS, "basal-bolus")) + " |",
+        "| --- " * (len(LEARNERS) + 4) + "|",
     ]
     for patient in meta["patients"]:
         cells = []
