@@ -1,6 +1,6 @@
-"""Benchmarks: policy-update time against n per backend and mode, the critic against N, and a
-24-hour glucose day with learning. Prints tables of medians and ratios measured in this run;
-writes JSON. Run with ``make bench`` (never part of the tests).
+"""Benchmarks: policy-update time against n per backend and mode, vertex mode against general
+mode, the critic against N, and a 24-hour glucose day with learning. Prints tables of medians
+and ratios measured in this run; writes JSON. Run with ``make bench`` (never part of the tests).
 
 Every update instance is a random plant with ``m = max(1, n // 4)`` inputs, an LQR-like
 stabilising gain, its true value kernel ``P`` and a box ``P_hat ± D`` around it with
@@ -157,6 +157,33 @@ def bench_glucose(repeats):
     return dict(scenario="meals", hours=24, case=3, controller="robust", seconds=seconds)
 
 
+def bench_vertex(repeats, sizes=(2, 3, 4)):
+    """Vertex mode against general mode on the same instances (``2^(n(n+1)/2)`` vertices)."""
+    rows = []
+    print("\nvertex mode (exact on the box) against general mode, same instance and bound:")
+    for n in sizes:
+        inst = make_instance(n, seed=100 + n)
+        bound = 2.0 * np.linalg.norm(inst["K"], 2)
+        times, results = {}, {}
+        for mode in ("general", "vertex"):
+            def call(mode=mode, inst=inst, bound=bound):
+                return robust_policy_update(inst["B"], inst["K"], inst["P_hat"], inst["D"],
+                                            inst["Q"], inst["R"], mode=mode, gain_bound=bound)
+
+            times[mode], results[mode] = median_time(call, repeats)
+        ratio = times["vertex"] / times["general"]
+        gain = results["vertex"].decay_rate / results["general"].decay_rate
+        rows.append(dict(n=n, vertices=2 ** (n * (n + 1) // 2),
+                         general_seconds=times["general"], vertex_seconds=times["vertex"],
+                         time_ratio=ratio, general_alpha=results["general"].decay_rate,
+                         vertex_alpha=results["vertex"].decay_rate, alpha_ratio=gain))
+        print(f"  n={n} ({rows[-1]['vertices']:4d} vertices): general "
+              f"{1e3 * times['general']:7.2f} ms, vertex {1e3 * times['vertex']:7.2f} ms "
+              f"({ratio:5.1f}x the time); alpha {results['general'].decay_rate:.4g} -> "
+              f"{results['vertex'].decay_rate:.4g} ({gain:.2f}x)", flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
@@ -189,11 +216,13 @@ def main(argv=None) -> int:
         summary["largest_n_general_ratio_to_care"] = big[0]["ratio_to_care"]
         print(f"n={max(sizes)} general, bound inactive: {big[0]['ratio_to_care']:.1f}x the "
               "CARE time")
+    vertex = bench_vertex(repeats)
     critic = bench_critic([100, 1_000, 10_000, 100_000], repeats)
     glucose = bench_glucose(max(1, repeats // 2))
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(dict(updates=updates, growth_exponents=fits,
-                                         summary=summary, critic=critic, glucose=glucose),
+                                         summary=summary, vertex=vertex, critic=critic,
+                                         glucose=glucose),
                                     indent=2))
     print(f"\nwrote {args.json}")
     return 0
