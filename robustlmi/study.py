@@ -191,6 +191,9 @@ REQUIRED_KEYS = (
 NUMERICAL_COVER_RTOL = 1e-9
 
 _MODES = ("general", "frequent")
+#: Every robust mode a study may cross; vertex mode needs ``n <= 4`` (its box vertices).
+_ALL_MODES = ("general", "frequent", "vertex")
+_VERTEX_MAX_STATES = 4
 _BOXES = ("per_coefficient", "joint")
 
 
@@ -511,7 +514,7 @@ class RunSpec:
         Whether ``A`` is Hurwitz (open-loop stable).
     A, B, Q, R, K0 : ndarray
         Plant, weights and initial stabilising gain.
-    mode : {"general", "frequent"}
+    mode : {"general", "frequent", "vertex"}
     box : {"per_coefficient", "joint"}
     noise_case : int
     process_noise, measurement_noise : float
@@ -946,9 +949,11 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
         "certificate_tol": tol,
         "confidence": confidence,
     }
+    reported = [mode for mode in _ALL_MODES
+                if mode in _MODES or any(e["run_mode"] == mode for e in entries)]
     report["by_mode"] = {mode: _robust_counts([e for e in entries if e["run_mode"] == mode], tol)
-                         for mode in _MODES}
-    for mode in _MODES:  # the mode of the accepted update itself (frequent runs fall back)
+                         for mode in reported}
+    for mode in reported:  # the mode of the accepted update itself (frequent runs fall back)
         report["by_mode"][mode]["accepted_updates_of_this_mode"] = sum(
             e["accepted"] and e["mode"] == mode for e in entries)
     report["by_box"] = {box: _coverage([e for e in entries if e["box"] == box], confidence,
@@ -1133,7 +1138,8 @@ def safety_study(
     budgets : sequence of float, optional
         Sample-budget factors ``c``: each window has at least ``c n (n + 1) / 2`` intervals.
     modes : sequence of str, optional
-        Robust update modes to cross (default ``("general", "frequent")``).
+        Robust update modes to cross (default ``("general", "frequent")``; ``"vertex"`` too,
+        with ``states`` at most 4).
     boxes : sequence of str, optional
         ``"per_coefficient"`` (the paper's intervals) and/or ``"joint"`` (Bonferroni).
     intervals_per_episode : int, optional
@@ -1177,8 +1183,13 @@ def safety_study(
     """
     if int(runs) < 1:
         raise InvalidInputError(f"runs must be >= 1, got {runs}")
-    if not set(modes) <= set(_MODES) or not set(boxes) <= set(_BOXES):
-        raise InvalidInputError(f"modes must be among {_MODES} and boxes among {_BOXES}")
+    if not set(modes) <= set(_ALL_MODES) or not set(boxes) <= set(_BOXES):
+        raise InvalidInputError(f"modes must be among {_ALL_MODES} and boxes among {_BOXES}")
+    if "vertex" in modes and states[1] > _VERTEX_MAX_STATES:
+        raise InvalidInputError(
+            f"states: vertex mode enumerates the 2^(n(n+1)/2) vertices of the box and is limited "
+            f"to n <= {_VERTEX_MAX_STATES}, got states={tuple(states)}"
+        )
     if not set(noise_cases) <= set(GLUCOSE_NOISE_CASES):
         raise InvalidInputError(f"noise_cases must be among {sorted(GLUCOSE_NOISE_CASES)}")
     from joblib import Parallel, delayed
@@ -1282,6 +1293,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="joblib backend: loky (default), threading, dask or ray")
     parser.add_argument("--scheduler", default=None,
                         help="dask scheduler or ray cluster address (with --backend dask/ray)")
+    parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=_ALL_MODES,
+                        help="robust update modes to cross (general frequent)")
+    parser.add_argument("--max-states", type=int, default=6,
+                        help="largest n of the random plants (6; at most 4 with vertex mode)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     if args.backend == "dask":  # pragma: no cover - needs dask.distributed
@@ -1296,6 +1311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         register_ray()
     report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
                           n_iterations=args.iterations, backend=args.backend,
+                          modes=tuple(args.modes), states=(2, args.max_states),
                           progress=not args.no_progress, out=args.out)
     print(format_summary(report))
     print(f"report and plot in {args.out}")
@@ -1335,9 +1351,9 @@ def format_summary(report: dict) -> str:
         f"runs {report['runs']}, update attempts {report['updates_attempted']}",
         f"robust RL: accepted {report['robust_accepted_updates']}, rejected "
         f"{report['robust_rejected_updates']} {report['robust_rejected_by_reason']}",
-        f"robust RL: destabilising accepted updates {report['robust_destabilizing_updates']} "
-        f"(general {modes['general']['destabilizing']}, frequent "
-        f"{modes['frequent']['destabilizing']})",
+        f"robust RL: destabilising accepted updates {report['robust_destabilizing_updates']} ("
+        + ", ".join(f"{mode} {counts['destabilizing']}" for mode, counts in modes.items())
+        + ")",
         f"robust RL: certificate failures on the true plant "
         f"{report['robust_certificate_failures']} of {report['robust_certificate_checked']}; "
         f"with a covering box {report['robust_certificate_failures_covered']} of "
