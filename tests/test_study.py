@@ -113,11 +113,30 @@ def test_cli_writes_report(tmp_path):
     assert report["runs"] == 2 and set(REQUIRED_KEYS) <= set(report)
 
 
+def test_vertex_mode_study_keeps_every_covered_certificate(tmp_path):
+    """Vertex mode crossed with general mode (n <= 3): accepted vertex-mode certificates hold
+    on the true plant whenever the box covers the true P, and the CLI reports the mode."""
+    from robustlmi.study import main
+
+    report = safety_study(12, seed=4, n_jobs=1, modes=("general", "vertex"), **TINY)
+    vertex = report["by_mode"]["vertex"]
+    assert vertex["accepted"] >= 1 and vertex["destabilizing"] == 0
+    assert report["robust_certificate_checked_covered"] >= 1
+    assert report["robust_certificate_failures_covered"] == 0
+    status = main(["--runs", "2", "--jobs", "1", "--out", str(tmp_path), "--iterations", "1",
+                   "--no-progress", "--modes", "vertex", "--max-states", "3"])
+    assert status == 0
+    saved = json.loads((tmp_path / "report.json").read_text())
+    assert "vertex" in saved["by_mode"]
+
+
 def test_bad_study_arguments_raise():
     with pytest.raises(InvalidInputError, match="runs must be"):
         safety_study(0, progress=False)
     with pytest.raises(InvalidInputError, match="modes"):
         safety_study(1, modes=("sometimes",), progress=False)
+    with pytest.raises(InvalidInputError, match="states: vertex mode"):
+        safety_study(1, modes=("vertex",), states=(2, 6), progress=False)
     with pytest.raises(InvalidInputError, match="noise_cases"):
         safety_study(1, noise_cases=(5,), progress=False)
 
