@@ -797,15 +797,28 @@ class VertexLMI(_GainBoundLMI):
             G_coefficients[k] = self.gain_matrix(unit) - G0
         return F0, F_coefficients, G0, G_coefficients
 
+    @staticmethod
+    def _rates(F, P) -> np.ndarray:
+        """Smallest generalised eigenvalue of ``(-F_j, P_j)`` for stacks ``F``, ``P``
+        (``-inf`` everywhere if a ``P_j`` is not positive definite)."""
+        try:
+            L = np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return np.full(len(P), -np.inf)
+        L_inv = np.linalg.inv(L)
+        Y = L_inv @ (-F) @ np.swapaxes(L_inv, 1, 2)
+        return np.linalg.eigvalsh(0.5 * (Y + np.swapaxes(Y, 1, 2)))[:, 0]
+
     def exact_decay_rate(self, K, gamma1=0.0, gamma2=0.0, extra=()) -> float:
         """The largest ``alpha`` with every ``F_{v,Θ}(K, alpha) ⪯ 0``: the smallest generalised
         eigenvalue of ``(-F_{v,Θ}(K, 0), P_v)`` over all vertices (``-inf`` if a box vertex is
         not positive definite). The multiplier arguments are ignored."""
-        P_stack = self._P_stack()
-        try:
-            L = np.linalg.cholesky(P_stack)
-        except np.linalg.LinAlgError:
-            return -np.inf
-        L_inv = np.linalg.inv(L)
-        Y = L_inv @ (-self.stability_stack(K, 0.0)) @ np.swapaxes(L_inv, 1, 2)
-        return float(np.linalg.eigvalsh(0.5 * (Y + np.swapaxes(Y, 1, 2)))[:, 0].min())
+        return float(self._rates(self.stability_stack(K, 0.0), self._P_stack()).min())
+
+    def open_loop_rate(self) -> float:
+        """The cap on ``alpha`` set by the sector vertex ``Θ = 0``, where every input is
+        saturated and the loop is open: ``F_{v,0}`` does not depend on ``K``, so no gain can be
+        certified a larger rate. ``inf`` unless every input saturates."""
+        if not self.vertices or np.any(self.vertices[-1]):
+            return float("inf")
+        return float(self._rates(self.M0, self.P_vertices).min())

@@ -402,7 +402,9 @@ def robust_policy_update(
 
     which is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for every ``P`` in the box, by
     Lemma 1 and convexity (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
-    generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. Before solving, every
+    generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. When every input
+    saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate caps
+    ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve. Before solving, every
     ``P`` in the box must be positive definite (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is
     tried first and, when it fails, the exact vertex test of
     :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the decay rate
@@ -496,6 +498,19 @@ def robust_policy_update(
             mode, solver=backend, **common,
         )
 
+    if mode == "vertex":
+        # Θ = 0 (every input saturated) is the open loop: its vertex LMIs do not contain K, so
+        # their exact rate caps alpha for every gain and decides a hopeless box without a solve
+        cap = lmi.open_loop_rate()
+        if cap <= alpha_tol:
+            return _refuse(
+                K, "decay_rate_too_small",
+                f"with every input saturated the loop is open, and over the box its decrease "
+                f"caps the decay rate at {cap:.4g} <= alpha_tol = {alpha_tol:.3g} for every "
+                "gain (exact, no solve needed), so K is unchanged. Shrink D in the directions "
+                "that P_hat B K_i amplifies.",
+                mode, solver=backend, **common,
+            )
     outcome = solve_lmi(lmi, backend, **(solver_options or {}))
     backend = outcome.solver  # e.g. "structured->clarabel" after a hand-off
     handoff = outcome.info.get("handoff_reason")

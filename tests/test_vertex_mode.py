@@ -13,8 +13,9 @@ from robustlmi import analysis, robust_policy_update
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.intervals import MAX_BOX_VERTEX_ENTRIES, box_vertices
 from robustlmi.learning import learn
-from robustlmi.lmi import VertexLMI
+from robustlmi.lmi import GainConstraints, VertexLMI
 from robustlmi.simulate import PlantEnvironment
+from robustlmi.solvers import solve_lmi
 
 from .test_update import instances, plant_with_kernel
 
@@ -205,23 +206,65 @@ def test_vertex_saturation_certificate_holds_at_both_sector_vertices(rng):
         assert x @ P @ x <= V0 * np.exp(-res.decay_rate * dt * steps) * 1.01
 
 
-def test_badly_scaled_junk_box_is_refused_with_a_reason_not_a_solver_failure():
+def test_balancing_lets_clarabel_solve_a_badly_scaled_junk_box():
     """A critic estimate from unexcited data (glucose study, fasting, case 1, seed 4, 150 min:
     P_hat11 ~ 9e11 +- 8.5e11, P_hat22 ~ 747 +- 6e-13). Balanced by the congruence
-    diag(P_hat)^(-1/2), Clarabel solves it to optimality and the update is refused for its
-    decay rate; unbalanced, Clarabel stopped with InsufficientProgress (solver_failed) or
-    'inaccurate' for gain bounds 100-1000."""
+    diag(P_hat)^(-1/2), Clarabel solves the vertex LMIs to optimality for gain bounds 100-1000;
+    unbalanced it stopped with InsufficientProgress or AlmostSolved. The update itself is
+    refused by the exact open-loop cap (here ~ -5e-11, i.e. no strict decrease)."""
     B = np.array([[0.0], [0.273]])
     K = np.array([[-2.56319164, 407.8424773]])
     P_hat = np.array([[9.06255656e11, -4.73748169e00], [-4.73748169e00, 7.46780935e02]])
     D = np.array([[8.54123625e11, 6.45239708e-02], [6.45239708e-02, 5.84545078e-13]])
-    signs = {"lower": np.array([[-np.inf, 0.0]]), "upper": np.array([[0.0, np.inf]])}
+    signs = GainConstraints(lower=np.array([[-np.inf, 0.0]]), upper=np.array([[0.0, np.inf]]))
     for gain_bound in (100.0, 532.0, 1000.0):
+        lmi = VertexLMI(B, K, P_hat, D, np.eye(2), np.eye(1), gain_bound=gain_bound,
+                        saturating=np.array([True]), constraints=signs)
+        assert solve_lmi(lmi, "clarabel").status == "optimal"
         res = robust_policy_update(B, K, P_hat, D, np.eye(2), np.eye(1), mode="vertex",
                                    saturation=(0.0, np.inf), gain_constraints=signs,
                                    gain_bound=gain_bound)
         assert res.status == "decay_rate_too_small" and np.array_equal(res.K, K)
-        assert res.solver_status == "optimal"
+
+
+def test_open_loop_vertex_caps_alpha_and_decides_hopeless_boxes(rng):
+    """With every input saturated the vertex LMIs do not contain K: their exact rate is an
+    upper bound of the optimum (checked against the independent PICOS model), and a box whose
+    cap is not positive is refused before any solve."""
+    A = np.array([[-1.0, 0.5], [0.0, -2.0]])  # open-loop stable
+    B = np.array([[0.0], [1.0]])
+    K = np.array([[0.5, 1.0]])
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    W = Q + K.T @ R @ K
+    for fraction in (0.01, 0.05, 0.2):
+        D = fraction * np.abs(P)
+        lmi = VertexLMI(B, K, P, D, Q, R, gain_bound=10.0, saturating=np.array([True]))
+        by_hand = min(
+            np.linalg.eigvalsh(np.linalg.solve(np.linalg.cholesky(V), np.linalg.solve(
+                np.linalg.cholesky(V), -(-W + V @ B @ K + K.T @ B.T @ V)).T))[0]
+            for V in box_vertices(P, D))
+        assert np.isclose(lmi.open_loop_rate(), by_hand, rtol=1e-10)
+        optimum = picos_vertex_alpha(B, K, P, D, Q, R, 10.0, thetas=(1.0, 0.0))
+        assert optimum <= lmi.open_loop_rate() * (1 + 1e-6) + 1e-8
+    # the glucose model at the target under K0: a box of 1 % of each entry is positive
+    # definite, but P B K0 amplifies D22 by 2 b K2 ~ 145 against an open-loop margin of ~ 27
+    A = np.array([[-0.2, 0.0], [0.0, -0.028]])
+    B = np.array([[0.0], [0.273]])
+    K = np.array([[-0.27, 266.0]])
+    P = analysis.value_kernel(A, B, K, Q, R)
+    hopeless = 0.01 * np.abs(P)
+    lmi = VertexLMI(B, K, P, hopeless, Q, R, gain_bound=600.0, saturating=np.array([True]))
+    assert lmi.open_loop_rate() <= 0
+    res = robust_policy_update(B, K, P, hopeless, Q, R, mode="vertex", gain_bound=600.0,
+                               saturation=(0.0, np.inf))
+    assert res.status == "decay_rate_too_small" and "caps the decay rate" in res.message
+    assert res.solver_status == ""  # decided without a solve
+    assert picos_vertex_alpha(B, K, P, hopeless, Q, R, 600.0, thetas=(1.0, 0.0)) <= 1e-6
+    unsaturated = robust_policy_update(B, K, P, hopeless, Q, R, mode="vertex", gain_bound=600.0)
+    assert unsaturated.success  # the cap is the open-loop vertex's, nothing else
+    without = VertexLMI(B, K, P, hopeless, Q, R, gain_bound=600.0)
+    assert without.open_loop_rate() == np.inf  # no saturation, no open-loop vertex
 
 
 def test_vertex_gain_constraints_match_independent_formulation(rng):
