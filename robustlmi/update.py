@@ -403,10 +403,10 @@ def robust_policy_update(
     which is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for every ``P`` in the box, by
     Lemma 1 and convexity (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
     generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. When every input
-    saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate caps
-    ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve. Before solving, every
-    ``P`` in the box must be positive definite (DESIGN erratum 8): ``λ_min(P_hat) > beta`` is
-    tried first and, when it fails, the exact vertex test of
+    saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate
+    caps ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve.
+    Before solving, every ``P`` in the box must be positive definite (DESIGN erratum 8):
+    ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact vertex test of
     :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the decay rate
     reported is the exact largest ``alpha`` for the returned ``(K, gamma1, gamma2)`` — the
     smallest generalised eigenvalue of ``(-S_0, H)`` for the Schur complement
