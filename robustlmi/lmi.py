@@ -67,6 +67,7 @@ Structural constraints on the gain are linear: elementwise ``lower <= K <= upper
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -127,10 +128,18 @@ def svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     >>> bool(scale[1] == 2 ** 0.5)
     True
     """
+    return _svec_indices(int(d))
+
+
+@functools.lru_cache(maxsize=64)
+def _svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # cached (vertex mode assembles one cone per vertex, thousands at n = 4); read-only arrays
     cols, rows = np.tril_indices(d)  # (row, col) of the lower triangle, row-major, transposed
     order = np.lexsort((rows, cols))
     rows, cols = rows[order], cols[order]
     scale = np.where(rows == cols, 1.0, np.sqrt(2.0))
+    for array in (rows, cols, scale):
+        array.setflags(write=False)
     return rows, cols, scale
 
 
