@@ -395,6 +395,18 @@ def worst_case_norm(D) -> float:
     return float(np.linalg.eigvalsh(0.5 * (D + D.T))[-1])
 
 
+def _as_box(P_hat, D) -> tuple[np.ndarray, np.ndarray]:
+    """Validated, symmetrised centre and radius of a symmetric interval box."""
+    P_hat = as_matrix("P_hat", P_hat)
+    D = as_matrix("D", D, P_hat.shape)
+    if P_hat.shape[0] != P_hat.shape[1]:
+        raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
+    _check_radius(D)
+    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
+        raise InvalidInputError("D must be symmetric")
+    return 0.5 * (P_hat + P_hat.T), 0.5 * (D + D.T)
+
+
 def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> float:
     r"""Exact ``min λ_min(P)`` over symmetric ``P`` with ``|P_ij - P_hat_ij| <= D_ij``.
 
@@ -455,16 +467,8 @@ def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> f
     >>> bool(box_min_eigenvalue(P_hat, D) > 0)                       # every P in the box is PD
     True
     """
-    P_hat = as_matrix("P_hat", P_hat)
-    D = as_matrix("D", D, P_hat.shape)
-    if P_hat.shape[0] != P_hat.shape[1]:
-        raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
-    _check_radius(D)
-    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
-        raise InvalidInputError("D must be symmetric")
+    P_hat, D = _as_box(P_hat, D)
     n = P_hat.shape[0]
-    P_hat = 0.5 * (P_hat + P_hat.T)
-    D = 0.5 * (D + D.T)
     if n > max_states:
         return float(np.linalg.eigvalsh(P_hat)[0] - np.linalg.eigvalsh(D)[-1])
     # rows of +-1 with a leading +1: every sign vector up to a global sign
@@ -522,15 +526,7 @@ def box_vertices(P_hat, D, *, max_entries: int = MAX_BOX_VERTEX_ENTRIES) -> np.n
     >>> sorted({(float(v[0, 0]), float(v[1, 1])) for v in V})
     [(1.9, 0.8), (1.9, 1.2), (2.1, 0.8), (2.1, 1.2)]
     """
-    P_hat = as_matrix("P_hat", P_hat)
-    D = as_matrix("D", D, P_hat.shape)
-    if P_hat.shape[0] != P_hat.shape[1]:
-        raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
-    _check_radius(D)
-    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
-        raise InvalidInputError("D must be symmetric")
-    P_hat = 0.5 * (P_hat + P_hat.T)
-    D = 0.5 * (D + D.T)
+    P_hat, D = _as_box(P_hat, D)
     rows, cols = np.triu_indices(P_hat.shape[0])
     uncertain = D[rows, cols] > 0
     rows, cols = rows[uncertain], cols[uncertain]
