@@ -51,8 +51,10 @@ from robustlmi.models.simglucose_bridge import (  # noqa: E402
 )
 
 OUTCOME_HOURS = 4.0
-LEARNERS = ("robust", "robust-frequent", "robust-vertex")
-MODES = {controller: ROBUST_MODES[controller] for controller in LEARNERS}
+LEARNERS = tuple(ROBUST_MODES)  # robust, robust-frequent, robust-vertex
+MODES = ROBUST_MODES
+#: Marker of each learner's accepted gains in the figure.
+MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s"}
 LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
           "robust RL, frequent", "robust-vertex": "robust RL, vertex",
           "basal-bolus": "simglucose basal-bolus"}
@@ -371,12 +373,12 @@ def figure(rows: list[dict], path: Path) -> Path:
         if r["controller"] in LEARNERS and r["gains"]:
             t = np.asarray(r["gain_times_min"]) / 60.0 + 6.0
             K2 = np.asarray(r["gains"])[:, 1]
-            marker = "o" if r["controller"] == "robust" else "^"
-            axes[2].plot(t, K2, marker, ms=4, alpha=0.6)
+            axes[2].plot(t, K2, MARKERS[r["controller"]], ms=4, alpha=0.6)
     axes[2].axhline(K0_STABILISING[0, 1], color="k", lw=0.8, label="K0")
     axes[2].set_xlabel("clock time of acceptance (h)")
     axes[2].set_ylabel("accepted K2")
-    axes[2].set_title("every accepted gain, all configurations (o general, ^ frequent)")
+    legend = ", ".join(f"{MARKERS[c]} {MODES[c]}" for c in LEARNERS)
+    axes[2].set_title(f"every accepted gain, all configurations ({legend})")
     axes[2].legend(fontsize=8)
     for ax in axes:
         ax.grid(True, alpha=0.3)
