@@ -197,11 +197,15 @@ def _noise_vector(name: str, value, n: int) -> np.ndarray:
 
 
 class _StateProtocol:
-    """``state``, ``true_state``, ``time`` and ``reset`` of a simulated environment.
+    """``state``, ``true_state``, ``time``, ``reset`` and the checks of ``run``'s arguments of
+    a simulated linear-plant environment.
 
-    Subclasses keep the true state in ``_x``, the time in ``_t``, the last measurement in
-    ``_measured`` and define ``_measure(x)`` (which draws the measurement noise).
+    Subclasses keep the input matrix in ``B``, the true state in ``_x``, the time in ``_t``,
+    the last measurement in ``_measured`` and define ``_measure(x)`` (which draws the
+    measurement noise).
     """
+
+    B: np.ndarray
 
     _x: np.ndarray
     _t: float
@@ -229,6 +233,17 @@ class _StateProtocol:
             raise ShapeError(f"x0 must have shape {self._x.shape}, got {x0.shape}")
         self._x, self._t = x0.copy(), float(t0)
         self._measured = self._measure(self._x)
+
+    def _run_arguments(self, K, n_intervals, T, Q, R):
+        """``run``'s arguments checked: ``(K, n_intervals, T, Q, R)`` as arrays and numbers."""
+        n, m = self.B.shape
+        K = as_matrix("K", K, (m, n))
+        Q = as_symmetric("Q", Q, n, psd="psd")
+        R = as_symmetric("R", R, m, psd="psd")
+        T = as_positive_scalar("T", T)
+        if int(n_intervals) < 1:
+            raise InvalidInputError(f"n_intervals must be >= 1, got {n_intervals}")
+        return K, int(n_intervals), T, Q, R
 
 
 class PlantEnvironment(_StateProtocol):
@@ -349,13 +364,7 @@ class PlantEnvironment(_StateProtocol):
         IRLData
             With the integrals ``∫xx^T``, ``∫xu^T``, ``∫uu^T`` and ``∫x`` of every interval.
         """
-        n, m = self.B.shape
-        K = as_matrix("K", K, (m, n))
-        Q = as_symmetric("Q", Q, n, psd="psd")
-        R = as_symmetric("R", R, m, psd="psd")
-        T = as_positive_scalar("T", T)
-        if int(n_intervals) < 1:
-            raise InvalidInputError(f"n_intervals must be >= 1, got {n_intervals}")
+        K, n_intervals, T, Q, R = self._run_arguments(K, n_intervals, T, Q, R)
         exact = (
             self.true_A is not None
             and self.input_bounds is None

@@ -132,7 +132,7 @@ from scipy import linalg
 
 from . import analysis
 from ._linalg import integral_gramian
-from ._validation import as_float_array, as_matrix, as_symmetric
+from ._validation import as_float_array, as_matrix
 from .exceptions import InvalidInputError, ShapeError
 from .intervals import sign_pattern
 from .learning import learn
@@ -469,13 +469,9 @@ class ExactLinearEnvironment(_StateProtocol):
         -------
         IRLData
         """
-        n, m = self.B.shape
-        K = as_matrix("K", K, (m, n))
-        Q = as_symmetric("Q", Q, n, psd="psd")
-        R = as_symmetric("R", R, m, psd="psd")
-        if not T > 0 or int(n_intervals) < 1:
-            raise InvalidInputError("T must be > 0 and n_intervals >= 1")
-        h = float(T) / self.substeps
+        K, n_intervals, T, Q, R = self._run_arguments(K, n_intervals, T, Q, R)
+        n = self.B.shape[0]
+        h = T / self.substeps
         transition, gramian = self._propagators(K, Q, R, h)
         self.gains_applied.append(K.copy())
         rows = []
