@@ -17,6 +17,8 @@ from robustlmi.exceptions import (
 )
 from robustlmi.intervals import sign_pattern, worst_case_norm
 from robustlmi.lmi import PolicyLMI
+from robustlmi.solvers import FEASIBILITY_TOL
+from robustlmi.solvers.structured import GAP_RTOL
 
 from .conftest import random_plant
 
@@ -145,13 +147,24 @@ def test_backends_agree_on_alpha(rng, mode):
             assert np.isclose(a.decay_rate, b.decay_rate, rtol=1e-5, atol=0)
 
 
-def cvxpy_reference_alpha(B, K_i, P_hat, D, Q, R, gain_bound, mode="general", x=None):
-    """Theorems 1-2 written from scratch in cvxpy (independent of robustlmi.lmi)."""
+#: Clarabel's default gap and feasibility tolerances (``tol_gap_rel``, ``tol_feas``), which
+#: the cvxpy reference below is solved with: its optimum is known to this accuracy at best.
+REFERENCE_TOL = 1e-8
+
+
+def cvxpy_reference_model(B, K_i, P_hat, D, Q, R, gain_bound, mode="general", x=None):
+    """Theorems 1-2 written from scratch in cvxpy (independent of robustlmi.lmi).
+
+    Returns the problem, its variables ``(K, alpha, gamma1, gamma2)`` (``gamma1`` is ``None``
+    in frequent mode) and the two symmetric matrix expressions ``(F, G)`` of the constraints
+    ``F ⪯ 0`` (decrease) and ``G ⪰ 0`` (gain bound).
+    """
     n, m = B.shape
     I = np.eye(n)
     beta = np.linalg.norm(D, 2)
     K = cp.Variable((m, n))
     alpha = cp.Variable()
+    g1 = None
     g2 = cp.Variable(nonneg=True)
     base = -Q - K_i.T @ R @ K_i + P_hat @ B @ K_i + K_i.T @ B.T @ P_hat
     PBK = P_hat @ B @ K
@@ -180,25 +193,50 @@ def cvxpy_reference_alpha(B, K_i, P_hat, D, Q, R, gain_bound, mode="general", x=
         F = cp.bmat([[V, (B @ K).T], [B @ K, -g2 * I]])
     Fs = 0.5 * (F + F.T)
     Gb = cp.bmat([[gain_bound**2 * I, K.T], [K, np.eye(m)]])
-    problem = cp.Problem(cp.Maximize(alpha), [Fs << 0, 0.5 * (Gb + Gb.T) >> 0])
+    Gs = 0.5 * (Gb + Gb.T)
+    problem = cp.Problem(cp.Maximize(alpha), [Fs << 0, Gs >> 0])
+    return problem, (K, alpha, g1, g2), (Fs, Gs)
+
+
+def cvxpy_reference_alpha(B, K_i, P_hat, D, Q, R, gain_bound, mode="general", x=None):
+    """Status and optimal ``alpha`` of :func:`cvxpy_reference_model` (cvxpy + Clarabel)."""
+    problem, (_, alpha, _, _), _ = cvxpy_reference_model(
+        B, K_i, P_hat, D, Q, R, gain_bound, mode, x)
     problem.solve(solver=cp.CLARABEL)
     return problem.status, alpha.value
 
 
 @pytest.mark.parametrize("mode", ["general", "frequent"])
 def test_alpha_matches_independent_cvxpy_formulation(rng, mode):
+    """Two checks against the LMIs written again in cvxpy. (1) Our point ``(K, alpha,
+    gamma1, gamma2)`` is feasible in the independent model, to our solver's feasibility
+    tolerance: our ``alpha`` is achievable. (2) The reference's optimum is not above ours by
+    more than the reference's own tolerance: ours is optimal. The reference may fall *short*
+    of ours: its problems can be badly scaled (``gamma2`` ~ 3e4 at the optimum in one instance
+    here), and Clarabel then stops 2e-5 below an optimum that (1) shows is attained."""
     checked = 0
     for A, B, K, Q, R, P, P_hat, D in instances(rng, 6):
         x = rng.standard_normal(A.shape[0])
         bound = 1.5 * np.linalg.norm(K, 2)
         res = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, gain_bound=bound)
-        status, alpha = cvxpy_reference_alpha(B, K, P_hat, D, Q, R, bound, mode, x)
-        if res.success:
-            assert status == "optimal"
-            assert np.isclose(res.decay_rate, alpha, rtol=1e-5, atol=0)
-            checked += 1
-        else:
-            assert status != "optimal" or alpha <= 1e-6
+        problem, (K_var, alpha, g1, g2), (F, G) = cvxpy_reference_model(
+            B, K, P_hat, D, Q, R, bound, mode, x)
+        problem.solve(solver=cp.CLARABEL)
+        if not res.success:
+            assert problem.status != "optimal" or alpha.value <= 1e-6
+            continue
+        assert problem.status == "optimal"
+        reference = float(alpha.value)
+        # our stated accuracy (the structured path's duality gap) plus the reference's
+        assert reference <= (res.decay_rate + GAP_RTOL * abs(res.decay_rate)
+                             + REFERENCE_TOL * (1 + abs(reference)))
+        K_var.value, alpha.value, g2.value = res.K, res.decay_rate, res.gamma2
+        if g1 is not None:
+            g1.value = res.gamma1
+        scale = 1 + np.abs(F.value).max()
+        assert np.linalg.eigvalsh(F.value).max() <= FEASIBILITY_TOL * scale
+        assert np.linalg.eigvalsh(G.value).min() >= -FEASIBILITY_TOL * (1 + bound**2)
+        checked += 1
     assert checked >= 3
 
 

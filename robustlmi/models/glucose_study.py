@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .._optional import import_optional
 from ..exceptions import InvalidInputError
 from ..learning import CRITICS
 from ..lmi import GainConstraints
@@ -69,6 +70,7 @@ __all__ = [
     "postprandial_peaks",
     "json_safe",
     "format_cell",
+    "parallel_map",
 ]
 
 CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "optimal", "fixed")
@@ -882,3 +884,52 @@ def format_cell(value, digits: int = 3) -> str:
     if isinstance(value, float):
         return f"{value:.{digits}g}" if math.isfinite(value) else "–"
     return str(value)
+
+
+def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs",
+                 progress: bool = True) -> list:
+    """``[function(item) for item in items]`` on ``jobs`` workers, with a progress bar.
+
+    The study scripts' one way of running independent jobs: joblib when ``jobs != 1``, a plain
+    loop otherwise, and in both cases a tqdm bar that advances as each job finishes, so that a
+    long run is never silent.
+
+    Parameters
+    ----------
+    function : callable
+        Called once per item; must be picklable when ``jobs != 1``.
+    items : sequence
+        Arguments, one per job.
+    jobs : int, optional
+        Workers (joblib's ``n_jobs``: ``-1`` for all cores); default 1.
+    desc : str, optional
+        Label of the progress bar.
+    progress : bool, optional
+        Show the bar (default True).
+
+    Returns
+    -------
+    list
+        The results, in the order of ``items``.
+
+    Raises
+    ------
+    ImportError
+        If ``jobs != 1`` and joblib is missing, or ``progress`` and tqdm is missing; the message
+        names the command that installs the ``study`` extra.
+    InvalidInputError
+        If ``jobs`` is 0 or not an integer.
+    """
+    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs == 0:
+        raise InvalidInputError(f"jobs must be a non-zero integer (-1 for all cores), got {jobs!r}")
+    items = list(items)
+    if jobs == 1:
+        stream = (function(item) for item in items)
+    else:
+        joblib = import_optional("joblib", "running jobs in parallel")
+        stream = joblib.Parallel(n_jobs=int(jobs), return_as="generator")(
+            joblib.delayed(function)(item) for item in items)
+    if progress:
+        tqdm = import_optional("tqdm.auto", "a progress bar").tqdm
+        stream = tqdm(stream, total=len(items), desc=desc, unit="run")
+    return list(stream)
