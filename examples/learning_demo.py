@@ -9,7 +9,9 @@ measurements. Two data budgets are run, each over many seeds:
 For each accepted update the true closed loop is checked (A is known to the simulation only).
 Nothing here is asserted: the script reports what it measures. Run:
 
-    python examples/learning_demo.py [--seeds 50] [--json out/learning_demo.json]
+    python examples/learning_demo.py [--seeds 50] [--jobs 2] [--json out/learning_demo.json]
+
+A progress bar advances per seed (``--no-progress`` turns it off).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import control
 import numpy as np
 
 from robustlmi.learning import learn
+from robustlmi.models.glucose_study import parallel_map
 from robustlmi.simulate import PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -51,34 +54,47 @@ def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8):
                  T=regime["T"], method=method, restart=restart)
 
 
-def summarise(method: str, regime: dict, seeds: int) -> dict:
+def outcome(task) -> dict:
+    """Counts of one seeded run ``(method, seed, regime)``."""
+    method, seed, regime = task
+    history = run_one(method, seed, regime)
+    bad = [r for r in history.records if r.accepted and not r.true_stable]
+    covered_failures = sum(
+        1 for r in history.records
+        if r.accepted and r.box_covered and r.certificate_residual is not None
+        and r.certificate_residual > 1e-7
+    )
+    return dict(accepted=history.n_accepted, destabilising=len(bad),
+                covered_failures=covered_failures)
+
+
+def summarise(method: str, seeds: int, outcomes: list[dict]) -> dict:
     """Counts over seeded runs: accepted updates, destabilising ones, runs destabilised."""
-    accepted = destabilising = runs_destabilised = covered_failures = 0
-    for seed in range(seeds):
-        history = run_one(method, seed, regime)
-        bad = [r for r in history.records if r.accepted and not r.true_stable]
-        accepted += history.n_accepted
-        destabilising += len(bad)
-        runs_destabilised += bool(bad)
-        covered_failures += sum(
-            1 for r in history.records
-            if r.accepted and r.box_covered and r.certificate_residual is not None
-            and r.certificate_residual > 1e-7
-        )
-    return dict(method=method, runs=seeds, accepted_updates=accepted,
-                destabilising_updates=destabilising, runs_destabilised=runs_destabilised,
-                certificate_failures_when_covered=covered_failures)
+    return dict(method=method, runs=seeds,
+                accepted_updates=sum(o["accepted"] for o in outcomes),
+                destabilising_updates=sum(o["destabilising"] for o in outcomes),
+                runs_destabilised=sum(o["destabilising"] > 0 for o in outcomes),
+                certificate_failures_when_covered=sum(o["covered_failures"] for o in outcomes))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=50)
+    parser.add_argument("--seeds", type=int, default=50, help="seeds per method and regime")
+    parser.add_argument("--jobs", type=int, default=1, help="parallel jobs (joblib), default 1")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error(f"--seeds must be at least 1, got {args.seeds}")
     started = time.perf_counter()
     report = {}
+    methods = ("robust", "optimal")
     for name, regime in REGIMES.items():
-        report[name] = {m: summarise(m, regime, args.seeds) for m in ("robust", "optimal")}
+        tasks = [(m, seed, regime) for m in methods for seed in range(args.seeds)]
+        outcomes = parallel_map(outcome, tasks, jobs=args.jobs, desc=f"{name} data",
+                                progress=not args.no_progress)
+        report[name] = {m: summarise(m, args.seeds, outcomes[k * args.seeds:(k + 1) * args.seeds])
+                        for k, m in enumerate(methods)}
         print(f"\n{name} data ({regime})")
         for method, row in report[name].items():
             print(f"  {method:8s} accepted {row['accepted_updates']:4d}, destabilising "

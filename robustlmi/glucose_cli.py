@@ -17,6 +17,8 @@ import json
 import sys
 import time
 
+from robustlmi import __version__
+
 __all__ = ["main", "build_parser"]
 
 
@@ -33,8 +35,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="robustlmi-glucose",
         description="Simulate the paper's glucose-insulin model under robust RL, optimal RL or "
-        "the fixed initial policy (Ngo & Godtliebsen, Section 3). Units: see docs/glucose.md.",
+        "the fixed initial policy (Ngo & Godtliebsen, Section 3). Units and interpretation: "
+        "the page 'The glucose-insulin example' of the robustlmi documentation.",
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     p.add_argument(
         "--scenario",
         choices=sorted(SCENARIOS),
@@ -234,6 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.plot:  # before the run: a missing extra must not cost a whole simulation
+        try:
+            from robustlmi.models.glucose_plots import plot_run
+        except ImportError as exc:
+            parser.error(f"--plot: {exc}")
     from robustlmi.models.glucose import GlucoseParameters
     from robustlmi.models.glucose_study import ControllerSettings, get_scenario, simulate
 
@@ -333,8 +342,6 @@ def main(argv: list[str] | None = None) -> int:
             json.dump(summary, fh, indent=2, allow_nan=True)
         print(f"metrics written to {args.json}")
     if args.plot:
-        from robustlmi.models.glucose_plots import plot_run
-
         plot_run(run, args.plot)
         print(f"plot written to {args.plot}")
     print(f"wall time {wall:.2f} s")

@@ -30,6 +30,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from . import analysis
+from ._optional import import_optional
 from ._validation import as_matrix, as_symmetric
 from .critic import fit_value_function
 from .exceptions import InvalidInputError, RobustLMIError
@@ -690,8 +691,7 @@ def plot_diagnostics(history: LearningHistory, path=None, *, title: str | None =
     >>> len(figure.axes)  # condition number on top, margin below
     2
     """
-    import matplotlib
-
+    matplotlib = import_optional("matplotlib", "plot_diagnostics")
     if path is not None:
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt

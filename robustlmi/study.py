@@ -132,6 +132,7 @@ from scipy import linalg
 
 from . import analysis
 from ._linalg import integral_gramian
+from ._optional import import_optional
 from ._validation import as_float_array, as_matrix
 from .exceptions import InvalidInputError, ShapeError
 from .intervals import sign_pattern
@@ -1031,8 +1032,7 @@ def plot_summary(report: dict, path) -> Path:
     ...     plot_summary(report, Path(folder) / "summary.png").stat().st_size > 0
     True
     """
-    import matplotlib
-
+    matplotlib = import_optional("matplotlib", "plot_summary")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -1188,7 +1188,8 @@ def safety_study(
         )
     if not set(noise_cases) <= set(GLUCOSE_NOISE_CASES):
         raise InvalidInputError(f"noise_cases must be among {sorted(GLUCOSE_NOISE_CASES)}")
-    from joblib import Parallel, delayed
+    joblib = import_optional("joblib", "the safety study")
+    Parallel, delayed = joblib.Parallel, joblib.delayed
 
     design_options = dict(states=tuple(states), inputs=tuple(inputs), modes=tuple(modes),
                           boxes=tuple(boxes), noise_cases=tuple(noise_cases),
@@ -1205,8 +1206,7 @@ def safety_study(
     results = []
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
+        tqdm = import_optional("tqdm.auto", "the safety study's progress bar").tqdm
         bar = tqdm(total=int(runs), desc="safety study", unit="run")
     try:
         for result in parallel(tasks):
@@ -1305,10 +1305,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         ray.init(address=args.scheduler)
         register_ray()
-    report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
-                          n_iterations=args.iterations, backend=args.backend,
-                          modes=tuple(args.modes), states=(2, args.max_states),
-                          progress=not args.no_progress, out=args.out)
+    try:
+        # every extra the run needs, checked before the first run rather than after the last
+        import_optional("joblib", "the safety study")
+        import_optional("matplotlib", "the safety study's plot")
+        if not args.no_progress:
+            import_optional("tqdm.auto", "the safety study's progress bar (or --no-progress)")
+        report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
+                              n_iterations=args.iterations, backend=args.backend,
+                              modes=tuple(args.modes), states=(2, args.max_states),
+                              progress=not args.no_progress, out=args.out)
+    except ImportError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
     print(format_summary(report))
     print(f"report and plot in {args.out}")
     return 1 if report["robust_certificate_failures_covered"] else 0

@@ -150,3 +150,21 @@ def test_default_gain_bound_is_fixed_for_the_run():
                                   learning_demo.R)
     assert np.isclose(history.gain_bound, expected)
     assert all(np.linalg.norm(K, 2) <= expected * (1 + 1e-6) for K in history.gains)
+
+
+def test_learning_demo_counts_the_same_on_one_or_two_workers(tmp_path):
+    """The demo script's report from two joblib workers equals a serial run seed by seed, and
+    its counts are those of the runs themselves."""
+    serial, parallel = tmp_path / "serial.json", tmp_path / "parallel.json"
+    assert learning_demo.main(["--seeds", "2", "--json", str(serial), "--no-progress"]) == 0
+    assert learning_demo.main(["--seeds", "2", "--jobs", "2", "--json", str(parallel),
+                               "--no-progress"]) == 0
+    report = json.loads(serial.read_text())
+    assert report == json.loads(parallel.read_text())
+    rich = report["rich"]["robust"]
+    runs = [learning_demo.run_one("robust", seed, learning_demo.REGIMES["rich"])
+            for seed in range(2)]
+    assert rich["runs"] == 2
+    assert rich["accepted_updates"] == sum(h.n_accepted for h in runs)
+    with pytest.raises(SystemExit):
+        learning_demo.main(["--seeds", "0"])

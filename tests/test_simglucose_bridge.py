@@ -1,6 +1,7 @@
 """Tests of the optional simglucose bridge (:mod:`robustlmi.models.simglucose_bridge`).
 
-Skipped when simglucose is not installed (``pip install "robustlmi[simglucose]"``). The
+Skipped when simglucose is not installed (``pip install "robustlmi[simglucose]"``), except in
+CI (``CI`` set in the environment), which installs every extra and must run them. The
 controller's insulin-action filter is checked against a numerical solution of its ODE, the
 environment's off-policy integrals against the filter's exact identities, the insulin
 calibration against direct open-loop simulations of the patient, the fast parameter access
@@ -10,12 +11,16 @@ short learning run against the saturation certificate it claims.
 
 from __future__ import annotations
 
+import importlib
+import os
 import sys
 
 import numpy as np
 import pytest
 
-simglucose = pytest.importorskip("simglucose")
+# CI installs the extra: there a missing simglucose is an error, not a skip
+simglucose = (importlib.import_module("simglucose") if os.environ.get("CI")
+              else pytest.importorskip("simglucose"))
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
