@@ -919,6 +919,11 @@ def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs"
         names the command that installs the ``study`` extra.
     InvalidInputError
         If ``jobs`` is 0 or not an integer.
+
+    Examples
+    --------
+    >>> parallel_map(abs, [-3, 1, -2], jobs=2, progress=False)
+    [3, 1, 2]
     """
     if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs == 0:
         raise InvalidInputError(f"jobs must be a non-zero integer (-1 for all cores), got {jobs!r}")
