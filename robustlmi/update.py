@@ -525,6 +525,17 @@ def robust_policy_update(
         )
     K_new, alpha_solver, pairs = lmi.unpack_all(outcome.z)
     gamma1, gamma2 = pairs[0]
+    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries; a gain
+    # that exceeds the bound within that tolerance is scaled onto it (Eq. 22 / errata E6 must
+    # hold exactly, whatever the size of the bound), and everything below is verified for the
+    # scaled gain
+    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
+    gain_ok = gain_eig >= -10.0 * outcome.tolerance * max(1.0, lmi.zeta)
+    gain_norm = float(np.linalg.norm(K_new, 2))
+    if gain_ok and gain_norm > gain_bound:
+        K_new = K_new * (gain_bound / gain_norm)
+        gain_norm = float(np.linalg.norm(K_new, 2))
+    gain_ok = gain_ok and gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
     alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
     alpha = alpha_exact - _ALPHA_BACKOFF * max(1.0, abs(alpha_exact))
     if np.isfinite(alpha):
@@ -534,10 +545,6 @@ def robust_policy_update(
     else:
         scale, max_eig = 1.0, float("inf")
     verify_tol = 10.0 * outcome.tolerance * scale
-    gain_norm = float(np.linalg.norm(K_new, 2))
-    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries
-    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
-    gain_ok = gain_eig >= -10.0 * outcome.tolerance * max(1.0, lmi.zeta)
     violation = constraints.violation(K_new) if constraints is not None else float("-inf")
     constraint_ok = violation <= 10.0 * outcome.tolerance * max(1.0, float(np.abs(K_new).max()))
     common.update(solver_decay_rate=float(alpha_solver), max_eigenvalue=max_eig,

@@ -456,3 +456,25 @@ def test_box_test_above_the_exact_limit_falls_back_to_the_quick_test():
     assert res.status == "box_not_positive_definite" and not res.success
     assert res.box_min_eigenvalue == pytest.approx(1.0 - 0.1 * n)
     assert "not shown positive definite" in res.message and f"n <= {n - 1}" in res.message
+
+
+@pytest.mark.parametrize("solver, mode", [("structured", "general"), ("structured", "frequent"),
+                                          ("clarabel", "general"), ("picos", "frequent"),
+                                          ("clarabel", "vertex")])
+def test_small_gain_bounds_are_enforced_exactly(solver, mode):
+    """``||K|| <= gain_bound`` holds to rounding whatever the size of the bound (a tolerance
+    absolute in ``zeta = gain_bound²`` let 1e-8 through at 125x the bound), and the certificate
+    of the returned gain holds on the true plant. An open-loop stable plant, so that a tiny gain
+    can be certified."""
+    A = np.array([[-1.0, 0.5], [0.0, -2.0]])
+    B = np.array([[0.0], [1.0]])
+    K = np.array([[0.3, 0.4]])
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    for bound in (1e-3, 1e-5, 1e-8):
+        res = robust_policy_update(B, K, P, 1e-3 * np.abs(P), Q, R, gain_bound=bound,
+                                   mode=mode, x=np.ones(2), solver=solver)
+        assert res.success, res.message
+        assert np.linalg.norm(res.K, 2) <= bound * (1 + 1e-12)
+        assert res.gain_norm <= bound * (1 + 1e-12)
+        assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-9
