@@ -38,6 +38,7 @@ from .intervals import sign_pattern
 from .lmi import MODES
 from .offpolicy import fit_value_function_offpolicy
 from .simulate import IRLData
+from .solvers import check_solver_options
 from .update import default_gain_bound, optimal_policy_update, robust_policy_update
 
 __all__ = [
@@ -421,6 +422,8 @@ def learn(
     R = as_symmetric("R", R, m, psd="pd")
     if int(n_iterations) < 1 or int(n_intervals) < 1:
         raise InvalidInputError("n_iterations and n_intervals must be >= 1")
+    if solver_options:  # a misspelt option fails here, not as a refusal at every update
+        check_solver_options(solver, n, solver_options)
     true_A = getattr(env, "true_A", None)
     if resume is not None:
         if not np.allclose(resume.K0, K):
@@ -480,8 +483,11 @@ def learn(
                 history.gain_bound = gain_bound
             if record.accepted and record.mode == "frequent":
                 orthant = record.sign_pattern
-                fallback = _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound,
-                                             solver_options)
+                fallback = _general_fallback(B, K, record, Q, R, gain_bound=gain_bound,
+                                             solver=solver, alpha_bound=alpha_bound,
+                                             saturation=saturation,
+                                             gain_constraints=gain_constraints,
+                                             solver_options=solver_options)
             elif record.accepted:
                 orthant, fallback = None, None
             K = record.K_next
@@ -500,13 +506,17 @@ def _collect_window(env, K, n_intervals, T, Q, R, restart, iteration, orthant, f
     return _collect(env, K, n_intervals, T, Q, R, orthant, fallback)
 
 
-def _general_fallback(B, K, record, Q, R, gain_bound, solver, alpha_bound,
-                      solver_options=None):
-    """General-mode gain from the same estimate, or the evaluated gain ``K`` if refused."""
+def _general_fallback(B, K, record, Q, R, **update_options):
+    """General-mode gain from the same estimate, or the evaluated gain ``K`` if refused.
+
+    ``update_options`` are the loop's options of :func:`robust_policy_update` (gain bound,
+    solver, alpha bound, saturation, gain constraints, solver options): the fallback gain must
+    obey the same constraints and certify the same (saturated) loop as the frequent-mode gain
+    it replaces.
+    """
     try:
         result = robust_policy_update(B, K, record.P_hat, record.D, Q, R, mode="general",
-                                      gain_bound=gain_bound, solver=solver,
-                                      alpha_bound=alpha_bound, solver_options=solver_options)
+                                      **update_options)
     except RobustLMIError:
         return K
     return result.K if result.success else K

@@ -168,3 +168,71 @@ def test_learning_demo_counts_the_same_on_one_or_two_workers(tmp_path):
     assert rich["accepted_updates"] == sum(h.n_accepted for h in runs)
     with pytest.raises(SystemExit):
         learning_demo.main(["--seeds", "0"])
+
+
+def _exit_restart(seed):
+    rng = np.random.default_rng(seed)
+
+    def restart(iteration):
+        angle = rng.uniform(0, 2 * np.pi, 12)
+        return 3.0 * np.c_[np.cos(angle), np.sin(angle)]
+
+    return restart
+
+
+def test_orthant_fallback_obeys_the_gain_constraints():
+    """After an orthant exit the loop applies a general-mode fallback gain. It must obey the
+    user's gain constraints like every other gain (the fallback was computed without them and
+    broke the bound in every seed: K = [4.08, 2.52] against upper = [3.2, 2.2])."""
+    from robustlmi.lmi import GainConstraints
+
+    upper = np.array([[3.2, 2.2]])
+    constraints = GainConstraints(lower=np.zeros((1, 2)), upper=upper)
+    for seed in range(3):
+        history = learn(_env(seed, measurement_noise=0.01), learning_demo.K0, learning_demo.Q,
+                        learning_demo.R, n_iterations=6, n_intervals=6, T=0.2,
+                        mode="frequent", restart=_exit_restart(seed),
+                        gain_constraints=constraints)
+        assert sum(r.orthant_exit for r in history.records) >= 2
+        applied = [r.K for r in history.records[1:] if not np.array_equal(r.K, learning_demo.K0)]
+        assert applied
+        for K in applied:
+            assert np.all(K <= upper + 1e-9) and np.all(K >= -1e-9), K
+
+
+def test_orthant_fallback_certifies_the_same_saturated_loop(monkeypatch):
+    """The fallback update gets the loop's saturation, constraints, bound and solver."""
+    import robustlmi.learning as learning_module
+    from robustlmi.lmi import GainConstraints
+
+    calls = []
+    real = learning_module.robust_policy_update
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(learning_module, "robust_policy_update", spy)
+    constraints = GainConstraints(upper=np.array([[10.0, 10.0]]))
+    # open-loop stable, so that the saturated loop (whose all-saturated vertex is the open
+    # loop) can be certified at all
+    A = np.array([[-1.0, 1.0], [0.0, -2.0]])
+    env = PlantEnvironment(control.ss(A, learning_demo.B, np.eye(2), 0), [3.0, 0.0], rng=0,
+                           measurement_noise=0.01)
+    history = learn(env, learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=4,
+                    n_intervals=6, T=0.2, mode="frequent", restart=_exit_restart(0),
+                    saturation=(-50.0, 50.0), gain_constraints=constraints, solver="clarabel")
+    assert any(r.accepted and r.mode == "frequent" for r in history.records)
+    fallbacks = [c for c in calls if c["mode"] == "general"]
+    assert fallbacks
+    for call in fallbacks:
+        assert call["saturation"] == (-50.0, 50.0)
+        assert call["gain_constraints"] is constraints and call["solver"] == "clarabel"
+
+
+def test_misspelt_solver_option_fails_before_the_first_update():
+    from robustlmi.exceptions import InputTypeError
+
+    with pytest.raises(InputTypeError, match="max_iters"):
+        learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
+              n_intervals=6, T=0.2, solver_options={"max_iters": 5})

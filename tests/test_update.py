@@ -478,3 +478,19 @@ def test_small_gain_bounds_are_enforced_exactly(solver, mode):
         assert np.linalg.norm(res.K, 2) <= bound * (1 + 1e-12)
         assert res.gain_norm <= bound * (1 + 1e-12)
         assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-9
+
+
+@pytest.mark.parametrize("solver", [None, "structured", "clarabel", "picos"])
+def test_unknown_solver_option_is_a_typed_error_naming_it(plant2, solver):
+    """A misspelt option is refused up front by every backend, the default one included (it
+    used to be ignored, or to surface as a bare TypeError from the backend)."""
+    from robustlmi.exceptions import InputTypeError
+
+    A, B, K = plant2
+    P = analysis.value_kernel(A, B, K, np.eye(2), np.eye(1))
+    with pytest.raises(InputTypeError, match="max_iters"):
+        robust_policy_update(B, K, P, 1e-3 * np.abs(P), np.eye(2), np.eye(1), solver=solver,
+                             solver_options={"max_iters": 50})
+    ok = robust_policy_update(B, K, P, 1e-3 * np.abs(P), np.eye(2), np.eye(1), solver=solver,
+                              solver_options={"max_iter": 50, "tol": 1e-8})
+    assert ok.success

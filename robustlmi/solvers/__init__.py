@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..exceptions import InvalidInputError
+from ..exceptions import InputTypeError, InvalidInputError
 
 __all__ = [
     "SolverOutcome",
@@ -30,6 +30,8 @@ __all__ = [
     "solve_lmi",
     "default_solver",
     "sdp_solver",
+    "backend_options",
+    "check_solver_options",
     "FEASIBILITY_TOL",
 ]
 
@@ -179,6 +181,8 @@ def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:
     ------
     InvalidInputError
         For an unknown solver name.
+    InputTypeError
+        For an option the backend does not accept (named in the message).
 
     Examples
     --------
@@ -194,4 +198,85 @@ def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:
     name = default_solver(lmi.n) if solver is None else solver
     if name not in SOLVERS:
         raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {name!r}")
+    check_solver_options(name, lmi.n, options)
     return SOLVERS[name](lmi, options)
+
+
+def check_solver_options(solver: str | None, n: int, options) -> None:
+    r"""Raise if ``options`` holds a key that the backend does not accept.
+
+    Parameters
+    ----------
+    solver : str or None
+        A key of :data:`SOLVERS`, or None for :func:`default_solver`\ ``(n)``.
+    n : int
+        Number of states.
+    options : mapping
+        The ``solver_options`` of :func:`robustlmi.robust_policy_update`.
+
+    Raises
+    ------
+    InputTypeError
+        Naming the unknown keys and the accepted ones.
+    InvalidInputError
+        For an unknown solver name.
+
+    Examples
+    --------
+    >>> check_solver_options("clarabel", 2, {"max_iter": 50})
+    >>> check_solver_options("clarabel", 2, {"max_iters": 50})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    robustlmi.exceptions.InputTypeError: solver_options: unknown option(s) ['max_iters'] ...
+    """
+    name = default_solver(n) if solver is None else solver
+    if name not in SOLVERS:
+        raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {name!r}")
+    accepted = backend_options(name, n)
+    unknown = sorted(set(options) - accepted)
+    if unknown:
+        raise InputTypeError(
+            f"solver_options: unknown option(s) {unknown} for solver {name!r}; it accepts "
+            f"{sorted(accepted)}")
+
+
+def _keyword_options(function) -> set[str]:
+    """Names of the keyword-only parameters of a backend's ``solve``."""
+    import inspect
+
+    return {p.name for p in inspect.signature(function).parameters.values()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def backend_options(solver: str, n: int) -> set[str]:
+    r"""The option names a backend accepts (``solver_options`` keys).
+
+    Parameters
+    ----------
+    solver : str
+        A key of :data:`SOLVERS`.
+    n : int
+        Number of states: the structured backend hands off to :func:`sdp_solver`\ ``(n)``,
+        so it accepts that backend's options as well as its own.
+
+    Returns
+    -------
+    set of str
+
+    Raises
+    ------
+    KeyError
+        For a name that is not a key of :data:`SOLVERS`.
+
+    Examples
+    --------
+    >>> sorted(backend_options("clarabel", 2))
+    ['max_iter', 'time_limit', 'tol', 'verbose']
+    """
+    from . import clarabel_backend, picos_backend, structured
+
+    modules = {"clarabel": clarabel_backend, "picos": picos_backend, "structured": structured}
+    names = _keyword_options(modules[solver].solve)
+    if solver == "structured":
+        names |= _keyword_options(modules[sdp_solver(n)].solve)
+    return names
