@@ -101,18 +101,30 @@ def as_positive_scalar(name: str, value, *, allow_zero: bool = False) -> float:
 def input_matrix(plant) -> np.ndarray:
     """The input matrix ``B`` of a ``control.StateSpace`` plant, or ``plant`` itself as a matrix.
 
-    Only ``B`` is read: the learner does not know ``A``.
+    Only ``B`` is read: the learner does not know ``A``. A 1-D array is one input, a column
+    ``(n, 1)``, as :func:`control.ss` reads it. Other python-control systems are refused with
+    the reason: a ``TransferFunction`` has no unique ``B`` (it depends on the realisation),
+    and a nonlinear system has none.
     """
-    try:
-        import control
-    except ImportError:  # pragma: no cover - control is a required dependency
-        control = None
-    if control is not None and isinstance(plant, control.StateSpace):
+    import control
+
+    if isinstance(plant, control.StateSpace):
         if not plant.isctime(strict=False) or (plant.dt not in (0, None)):
             raise InvalidInputError("plant must be a continuous-time StateSpace (dt = 0)")
         B = np.asarray(plant.B, dtype=float)
+    elif isinstance(plant, control.TransferFunction):
+        raise InputTypeError(
+            "plant: a TransferFunction has no unique input matrix B (B depends on the state "
+            "coordinates of a realisation); pass the StateSpace whose state you measure, or B")
+    elif isinstance(plant, control.InputOutputSystem):
+        raise InputTypeError(
+            f"plant: a {type(plant).__name__} has no input matrix B; pass a continuous-time "
+            "control.StateSpace, or the matrix B of the linear plant xdot = A x + B u")
     elif hasattr(plant, "B") and not isinstance(plant, np.ndarray):
         B = as_matrix("plant.B", plant.B)
     else:
-        B = as_matrix("plant", plant)
+        B = as_float_array("plant", plant)
+        if B.ndim == 1:  # one input: a column, as control.ss reads it
+            B = B.reshape(-1, 1)
+        B = as_matrix("plant", B)
     return as_matrix("plant.B", B)

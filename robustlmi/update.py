@@ -2,8 +2,12 @@
 
 :func:`robust_policy_update` solves the LMI of the chosen mode for a new gain ``K_{i+1}`` and the
 largest decay rate ``alpha`` such that ``V = x^T P x`` satisfies ``Vdot + alpha V <= 0`` along
-``xdot = (A - B K_{i+1}) x`` for *every* ``P`` in the box ``P_hat ± D``. The matrix ``A`` never
-enters: the Lyapunov identity of the current gain eliminates it (Lemma 1).
+``xdot = (A - B K_{i+1}) x``, where ``P`` is the true value kernel of the current gain ``K_i``,
+wherever it lies in the box ``P_hat ± D``. That is what is proved: the LMI holds for every
+member of the box, but only the true ``P`` is tied to the true ``A`` by the Lyapunov identity of
+the current gain (Lemma 1), which is how ``A`` is eliminated; for another member of the box,
+with the true ``A``, the decrease can fail. The certificate is therefore conditional on the box
+covering the true ``P``.
 
 Nothing the backend returns is trusted. After every solve the decay rate is recomputed exactly
 for the returned ``(K, gamma1, gamma2)`` from the Schur complement, and the assembled LMI is
@@ -400,8 +404,9 @@ def robust_policy_update(
     .. math::
         -Q - K_i^T R K_i + P_v B (K_i - Θ K) + (K_i - Θ K)^T B^T P_v + \alpha P_v \preceq 0 ,
 
-    which is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for every ``P`` in the box, by
-    Lemma 1 and convexity (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
+    which by Lemma 1 is ``P (A - B Θ K) + (A - B Θ K)^T P + alpha P ⪯ 0`` for the true ``P``
+    wherever it lies in the box, since the left side is affine in ``P``
+    (:class:`robustlmi.lmi.VertexLMI`); its reported rate is the smallest
     generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. When every input
     saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate
     caps ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve.
@@ -578,7 +583,8 @@ def robust_policy_update(
     return PolicyUpdateResult(
         K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),
         gamma2=float(gamma2), success=True, status="certified",
-        message=f"certified decay rate {alpha:.6g} for every P in the box{where}{note}",
+        message=f"certified decay rate {alpha:.6g} for the true P of K, wherever it lies in "
+                f"the box{where}{note}",
         solver=backend, mode=mode, K_previous=K.copy(), **common,
     )
 

@@ -494,3 +494,55 @@ def test_unknown_solver_option_is_a_typed_error_naming_it(plant2, solver):
     ok = robust_policy_update(B, K, P, 1e-3 * np.abs(P), np.eye(2), np.eye(1), solver=solver,
                               solver_options={"max_iter": 50, "tol": 1e-8})
     assert ok.success
+
+
+def test_one_dimensional_B_is_a_column_like_control_ss(plant2):
+    """``B = [0, 1]`` is one input, as :func:`control.ss` reads it (it was read as a row, and
+    the error then blamed ``K``): the update equals the one with the 2-D column."""
+    A, B, K = plant2
+    P = analysis.value_kernel(A, B, K, np.eye(2), np.eye(1))
+    D = 1e-3 * np.abs(P)
+    column = robust_policy_update(B, K, P, D, np.eye(2), np.eye(1))
+    flat = robust_policy_update(B.ravel(), K, P, D, np.eye(2), np.eye(1))
+    plant = robust_policy_update(control.ss(A, B.ravel(), np.eye(2), 0), K, P, D, np.eye(2),
+                                 np.eye(1))
+    assert column.success and flat.success and plant.success
+    assert np.array_equal(flat.K, column.K) and np.array_equal(plant.K, column.K)
+    assert optimal_policy_update(B.ravel(), P, np.eye(1)).K.shape == (1, 2)
+
+
+def test_systems_without_a_unique_B_are_refused_naming_the_plant(plant2):
+    from robustlmi.exceptions import InputTypeError
+
+    A, B, K = plant2
+    P = analysis.value_kernel(A, B, K, np.eye(2), np.eye(1))
+    args = (K, P, 1e-3 * np.abs(P), np.eye(2), np.eye(1))
+    with pytest.raises(InputTypeError, match="plant: a TransferFunction has no unique"):
+        robust_policy_update(control.tf([1.0], [1.0, 2.0, 1.0]), *args)
+    nonlinear = control.nlsys(lambda t, x, u, params: A @ x + B @ u, None, states=2, inputs=1,
+                              outputs=2)
+    with pytest.raises(InputTypeError, match="plant: a NonlinearIOSystem has no input matrix"):
+        robust_policy_update(nonlinear, *args)
+    with pytest.raises(InputTypeError, match="plant"):
+        optimal_policy_update(control.tf([1.0], [1.0, 1.0]), P, np.eye(1))
+
+
+def test_the_message_says_what_is_proved(rng):
+    """The decrease is proved for the true value kernel of ``K_i`` wherever it lies in the box,
+    not for every member of the box: with the true ``A``, some vertex ``P_v`` of the box fails
+    ``P_v (A - B K) + (A - B K)^T P_v + alpha P_v ⪯ 0`` while the true ``P`` satisfies it
+    (measured: 9 of 12 vertex-mode and 2 of 11 general-mode updates on these instances)."""
+    from robustlmi.intervals import box_vertices
+
+    other_member_fails = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 12, sizes=((2, 1), (3, 1))):
+        res = robust_policy_update(B, K, P_hat, D, Q, R, mode="vertex")
+        if not res.success:
+            continue
+        assert "for the true P of K, wherever it lies in the box" in res.message
+        assert "every P in the box" not in res.message
+        assert analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-9
+        worst = max(analysis.certificate_residual(A, B, res.K, V, res.decay_rate)
+                    for V in box_vertices(P_hat, D))
+        other_member_fails += worst > 1e-6
+    assert other_member_fails >= 3
