@@ -2,8 +2,8 @@
 
 An implementation of Ngo & Godtliebsen, *Data-Driven Robust Control Using Reinforcement
 Learning*, for python-control plants ``xdot = A x + B u`` whose ``B`` is known and whose ``A``
-is not. See DESIGN.md and the docs' errata page for where this library departs from the
-printed formulas.
+is not. See the errata page of the docs (``docs/errata.md``, entries E1, E2, ...) for where
+this library departs from the printed formulas, and why.
 """
 
 from . import analysis, bounds, exceptions, intervals, lmi

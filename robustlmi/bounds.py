@@ -4,7 +4,7 @@
   printed lemma; ``γ > 0`` is the scaled form the theorems use).
 * :func:`lemma3_bound`: Lemma 3, ``x^T M x <= x^T maximize(M, x) x`` on an interval matrix.
 * :func:`orthant_product_bound`: ``x^T dP dP^T x <= x^T C C^T x`` with
-  ``C = maximize(dP, x)``, valid on the whole closed orthant of ``x`` (DESIGN erratum 10).
+  ``C = maximize(dP, x)``, valid on the whole closed orthant of ``x`` (errata E10).
 
 Each returns the bounding matrix; the tests check the bounds on random instances and on
 adversarial vertices of the box.
@@ -182,7 +182,7 @@ def orthant_product_bound(D, x) -> tuple[np.ndarray, np.ndarray]:
     With :math:`s = \mathrm{sign}(x)` and :math:`z` in its orthant,
     :math:`(C^T z)_j = s_j \sum_i D_{ij} |z_i|`, so
     :math:`|(dP z)_j| \le \sum_i D_{ij} |z_i| = |(C^T z)_j|` and
-    :math:`\|dP z\|^2 \le \|C^T z\|^2` (DESIGN erratum 10).
+    :math:`\|dP z\|^2 \le \|C^T z\|^2` (errata E10).
 
     The bound holds only along the orthant: ``C C^T - dP dP^T`` is in general not positive
     semidefinite.

@@ -9,7 +9,7 @@ which is linear in the ``n (n + 1) / 2`` independent entries of the symmetric ``
 interval gives one row of a regression; ordinary least squares gives ``P_hat`` and the usual
 standard errors give an elementwise interval ``P_hat ± D``.
 
-Conventions (DESIGN errata 1-3):
+Conventions (errata E1-E3):
 
 * The basis is the half-vectorised quadratic basis with the off-diagonal products weighted by
   two, ``phi(x) = [x_1^2, 2 x_1 x_2, ..., x_n^2]``, so each coefficient *is* ``P_ij``.
@@ -190,7 +190,7 @@ class ValueFunctionEstimate:
     D : ndarray, shape (n, n)
         Symmetric, non-negative half-width of the interval ``P_hat ± D``.
     beta : float
-        Exact worst-case norm ``||D||_2`` of ``dP`` over the box (DESIGN erratum 7).
+        Exact worst-case norm ``||D||_2`` of ``dP`` over the box (errata E7).
     w : ndarray
         Coefficients in the order of :func:`basis_pairs` (equal to the entries of ``P_hat``).
     w_radius : ndarray
@@ -256,7 +256,7 @@ class ValueFunctionEstimate:
     @property
     def margin(self) -> float:
         """``λ_min(P_hat) - beta``; positive iff every ``P`` in the box is positive definite
-        by the test of DESIGN erratum 8."""
+        by the quick test of errata E8."""
         return float(np.linalg.eigvalsh(self.P_hat)[0] - self.beta)
 
     def covers(self, P, *, atol: float = 0.0) -> bool:
@@ -297,7 +297,7 @@ def fit_value_function(
     x_start, x_end : array_like, shape (N, n)
         States at the start and the end of each interval of length ``T``.
     cost : array_like, shape (N,)
-        Integral of ``x^T Q x + u^T R u`` over each interval (DESIGN erratum 3).
+        Integral of ``x^T Q x + u^T R u`` over each interval (errata E3).
     confidence : float, optional
         Confidence level ``1 - theta`` in (0, 1); default 0.95.
     joint : bool, optional
@@ -350,10 +350,10 @@ def fit_value_function(
         d_k = \int_t^{t+T} x^T Q x + u^T R u \, d\tau ,
 
     with the OLS estimate :math:`\hat w = (X^T X)^{-1} X^T Y` (the printed
-    :math:`(X X^T) X Y` is a typo, DESIGN erratum 1), computed by QR. The interval of
+    :math:`(X X^T) X Y` is a typo, errata E1), computed by QR. The interval of
     coefficient :math:`j` is :math:`\hat w_j \pm q_{1-\theta/2}\sqrt{\tau_j \hat\sigma^2}` with
-    :math:`\tau_j = [(X^T X)^{-1}]_{jj}`, :math:`\hat\sigma^2 = e^T e / (N - p)` (DESIGN
-    erratum 2; the printed ``[-q s, -q s]`` is a sign typo).
+    :math:`\tau_j = [(X^T X)^{-1}]_{jj}`, :math:`\hat\sigma^2 = e^T e / (N - p)` (errata
+    E2; the printed ``[-q s, -q s]`` is a sign typo).
 
     References
     ----------
@@ -492,7 +492,7 @@ def regress_value_kernel(
             "insufficient excitation: the triangular factor of the regressor is singular",
             rank=rank, required_rank=p, weak_directions=weak_directions,
         )
-    tau = np.sum(r_inverse**2, axis=1) / safe_norm**2  # diag((X^T X)^{-1}), DESIGN erratum 2
+    tau = np.sum(r_inverse**2, axis=1) / safe_norm**2  # diag((X^T X)^{-1}), errata E2
     theta = 1.0 - float(confidence)
     if joint:
         theta /= p  # Bonferroni: the whole box covers with probability >= confidence

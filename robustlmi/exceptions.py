@@ -6,7 +6,7 @@ meaning it carries (``ValueError`` for a bad value, ``TypeError`` for a bad type
 only knows the built-ins keeps working.
 
 A failed *policy update* is not an exception: :func:`robustlmi.robust_policy_update` returns a
-result with ``success=False`` and the reason, and leaves the gain unchanged (DESIGN erratum 9).
+result with ``success=False`` and the reason, and leaves the gain unchanged (errata E9).
 """
 
 from __future__ import annotations

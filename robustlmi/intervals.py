@@ -9,9 +9,9 @@ the arithmetic the actor needs on such intervals:
   bounds of a linear image of a symmetric interval matrix, used for
   ``H_i = maximize(dP B K_i + K_i^T B^T dP, x)`` (Theorem 2);
 * :func:`worst_case_norm`, the exact ``beta = max ||dP||_2`` over ``|dP_ij| <= D_ij``
-  (DESIGN erratum 7);
+  (errata E7);
 * :func:`box_min_eigenvalue`, the exact smallest eigenvalue over the box ``P_hat ± D``
-  (Rohn's vertex theorem), the necessary and sufficient form of DESIGN erratum 8's check.
+  (Rohn's vertex theorem), the necessary and sufficient form of the check of errata E8.
 """
 
 from __future__ import annotations
@@ -372,7 +372,7 @@ def worst_case_norm(D) -> float:
 
     Notes
     -----
-    DESIGN erratum 7. For unit ``z``,
+    Errata E7. For unit ``z``,
 
     .. math:: |z^T dP z| \le |z|^T D |z| \le \|D\|_2,
 
@@ -449,8 +449,8 @@ def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> f
 
     so the minimum is ``min_s λ_min(P_hat - T_s D T_s)`` over the ``2^(n-1)`` sign vectors with
     ``s_1 = 1`` (``s`` and ``-s`` give the same matrix). This is Rohn's theorem on the positive
-    definiteness of symmetric interval matrices. DESIGN erratum 8 checks the sufficient
-    condition ``λ_min(P_hat) > ||D||_2`` instead, which can fail when the entries of ``P_hat``
+    definiteness of symmetric interval matrices. The quick test of errata E8 is the sufficient
+    condition ``λ_min(P_hat) > ||D||_2``, which can fail when the entries of ``P_hat``
     have very different scales (``||D||_2`` is then set by the largest entry of ``D``).
 
     References

@@ -13,7 +13,7 @@ eigenvalues, whether the box covered the true ``P`` and the certificate residual
 plant. A ``KeyboardInterrupt`` ends the loop and returns the history gathered so far, marked
 ``interrupted``; a failure inside one iteration is recorded and the loop goes on.
 
-Frequent mode (DESIGN erratum 10): a frequent-mode gain is certified only on the orthant of
+Frequent mode (errata E10): a frequent-mode gain is certified only on the orthant of
 the state at which it was computed. The loop collects data one interval at a time while such a
 gain is applied; if the state leaves that orthant it replaces the gain at once by the
 general-mode update from the same estimate (or, if that is refused, by the previous gain,
@@ -523,7 +523,7 @@ def _collect(env, K, n_intervals, T, Q, R, orthant, fallback):
             np.any(sign_pattern(part.x_end[0]) != orthant)
         )
         if not left and outside:
-            # DESIGN erratum 10: the certificate no longer applies; fall back and restart.
+            # Errata E10: the certificate no longer applies; fall back and restart.
             gain, left, parts = fallback, True, []
             continue
         parts.append(part)

@@ -6,11 +6,11 @@ by row; frequent mode has no ``gamma1``) for the largest decay rate ``alpha`` su
 .. math:: F(z) = F_0 + \sum_k z_k F_k \preceq 0, \qquad G(z) = G_0 + \sum_k z_k G_k \succeq 0 ,
 
 where ``F`` is the stability LMI of the mode and ``G`` the gain bound
-``[[zeta I, K^T], [K, I]] ⪰ 0`` (DESIGN erratum 6). :class:`PolicyLMI` builds ``F`` and ``G``
+``[[zeta I, K^T], [K, I]] ⪰ 0`` (errata E6). :class:`PolicyLMI` builds ``F`` and ``G``
 from one assembly routine, so the matrices a backend solves with are the same matrices the
 verification re-assembles at the solution.
 
-General mode, Theorem 1 with the corrected third block (DESIGN erratum 5):
+General mode, Theorem 1 with the corrected third block (errata E5):
 
 .. math::
     \begin{bmatrix} U & K^T B^T & \beta I \\ B K & -\gamma_2 I & 0 \\
@@ -31,7 +31,7 @@ Frequent mode, Theorem 2, on the orthant of ``x``:
 
 with ``C = maximize(dP, x)`` and ``H_i = maximize(dP B K_i + K_i^T B^T dP, x)``.
 
-The ``alpha_bound`` option picks the bound on ``alpha dP`` (DESIGN "better by option"):
+The ``alpha_bound`` option picks the bound on ``alpha dP`` (errata E13):
 
 * ``"paper"`` (default): ``alpha (½ dP dP^T + I)``, as printed;
 * ``"young"``: ``alpha (½ dP dP^T + ½ I)``, the tight form of Lemma 2;
@@ -504,7 +504,7 @@ class PolicyLMI(_GainBoundLMI):
         F[n : 2 * n, :n] = BK
         F[:n, n : 2 * n] = BK.T
         F[n : 2 * n, n : 2 * n] = -gamma2 * identity
-        if self.uses_gamma1:  # corrected third block [β I; 0; -γ1 I], DESIGN erratum 5
+        if self.uses_gamma1:  # corrected third block [β I; 0; -γ1 I], errata E5
             F[2 * n :, :n] = self.beta * identity
             F[:n, 2 * n :] = self.beta * identity
             F[2 * n :, 2 * n :] = -gamma1 * identity

@@ -153,7 +153,7 @@ def fit_value_function_offpolicy(
 
     with ``wvech`` the weighted half-vectorisation that matches :func:`quadratic_basis`. It
     holds for saturated inputs and for probing signals, which makes the critic valid where the
-    on-policy one is not (DESIGN, pitfalls: saturated data break the certificate silently).
+    on-policy one is not (errata E15: saturated data break the certificate silently).
 
     References
     ----------

@@ -2,7 +2,7 @@
 
 An *environment* applies ``u = -K x`` in continuous time and records, for each interval of
 length ``T``, the states at its two ends and the exact integral of the cost
-``x^T Q x + u^T R u`` (DESIGN erratum 3). Two ways of integrating are used:
+``x^T Q x + u^T R u`` (errata E3). Two ways of integrating are used:
 
 * a linear ``control.StateSpace`` plant with no noise and no input limits is propagated
   *exactly*: the state by ``expm((A - BK) T)`` and the cost by Van Loan's block exponential;

@@ -7,7 +7,7 @@ enters: the Lyapunov identity of the current gain eliminates it (Lemma 1).
 
 Nothing the backend returns is trusted. After every solve the decay rate is recomputed exactly
 for the returned ``(K, gamma1, gamma2)`` from the Schur complement, and the assembled LMI is
-checked by its eigenvalues. A gain is returned only with its certificate (DESIGN erratum 9).
+checked by its eigenvalues. A gain is returned only with its certificate (errata E9).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ class PolicyUpdateResult:
         Smallest eigenvalue over the box ``P_hat ± D``: exact (Rohn's vertices,
         :func:`robustlmi.intervals.box_min_eigenvalue`) when the quick test
         ``margin > 0`` fails and ``n <= 12``, else the lower bound ``margin``. The update
-        needs it positive (DESIGN erratum 8).
+        needs it positive (errata E8).
     alpha_bound : str
         The ``alpha dP`` bound used (vertex mode has none to bound: ``alpha P_v`` is exact).
     saturating : ndarray of bool or None
@@ -126,7 +126,7 @@ def default_gain_bound(K, P_hat, B, R) -> float:
 
     Twice the larger of ``||K_i||_2`` and the norm of the nominal optimal-RL gain
     ``R^{-1} B^T P_hat``: the update may at most double the size of the gain it starts from or
-    of the gain the nominal estimate suggests. The bound is essential (DESIGN erratum 6): without
+    of the gain the nominal estimate suggests. The bound is essential (errata E6): without
     it the achievable ``alpha`` grows without bound with the gain as ``D -> 0``.
 
     Parameters
@@ -379,7 +379,7 @@ def robust_policy_update(
 
     Notes
     -----
-    General mode maximises ``alpha`` subject to (DESIGN errata 4-6)
+    General mode maximises ``alpha`` subject to (errata E4-E6)
 
     .. math::
         \begin{bmatrix} U & K^T B^T & \beta I \\ B K & -\gamma_2 I & 0 \\
@@ -405,7 +405,7 @@ def robust_policy_update(
     generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. When every input
     saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate
     caps ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve.
-    Before solving, every ``P`` in the box must be positive definite (DESIGN erratum 8):
+    Before solving, every ``P`` in the box must be positive definite (errata E8):
     ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact vertex test of
     :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the decay rate
     reported is the exact largest ``alpha`` for the returned ``(K, gamma1, gamma2)`` — the
@@ -474,7 +474,7 @@ def robust_policy_update(
         backend = default_solver(n) if solver is None else solver
         lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
                         alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
-    # DESIGN erratum 8: V = x^T P x must be a Lyapunov function for every P in the box. The
+    # Errata E8: V = x^T P x must be a Lyapunov function for every P in the box. The
     # quick test lambda_min(P_hat) > beta is sufficient; when it fails, Rohn's vertex test
     # decides exactly (n <= MAX_EXACT_BOX_STATES).
     margin = eig_min - lmi.beta

@@ -10,8 +10,8 @@ The model is Eqs. 25–28 of Ngo & Godtliebsen (Section 2.4):
     \\dot \\chi = -p_2 \\chi + p_3 V\\,(i(t) - i_b),
 
 with the measured glucose :math:`\\hat g = g + v` and the saturation :math:`u = i - i_b \\ge 0`.
-``g`` is the **deviation** of plasma glucose from the 90 mg/dL target, in mg/dL (DESIGN
-erratum 12). The factor :math:`c / V_G` (mg per mmol over the glucose distribution volume, in
+``g`` is the **deviation** of plasma glucose from the 90 mg/dL target, in mg/dL (errata
+E12). The factor :math:`c / V_G` (mg per mmol over the glucose distribution volume, in
 dL) is the unit conversion the paper omits. Every unit and interpretation choice is argued in
 ``docs/glucose.md``; every constant lives in :class:`GlucoseParameters`.
 
@@ -20,7 +20,7 @@ knows ``B = [[0], [p3 V]]``; it does not know the dynamics (``true_A`` is ``None
 nonlinear). The feedback ``u = max(0, -K x_meas + p(t))`` (with an optional, bounded probing
 signal ``p``) is integrated *inside* the ODE (continuous time, LSODA), because the χ loop under
 the initial gain has a pole near -72.6/min and a 1-minute sample-and-hold of it is unstable
-(DESIGN, pitfalls). Each interval records, as exact extra ODE states, the cost and the
+(errata E18). Each interval records, as exact extra ODE states, the cost and the
 integrals the off-policy critic needs (``∫ x x^T``, ``∫ x u^T`` with the applied input,
 ``∫ u u^T``, ``∫ x``), on the measured state the controller feeds back.
 """
@@ -60,7 +60,7 @@ __all__ = [
 ]
 
 #: The initial policy of Section 3.1, in the ``u = -K x`` convention, read so that the loop is
-#: stable: ``u = 0.27 g - 266 chi`` (DESIGN erratum 11).
+#: stable: ``u = 0.27 g - 266 chi`` (errata E11).
 K0_STABILISING = np.array([[-0.27, 266.0]])
 
 #: The initial policy read literally from the printed ``u = -K0 x = -0.27 g + 266 chi``:
@@ -102,7 +102,7 @@ class GlucoseParameters:
     carb_mmol_per_g : float
         Millimoles of glucose per gram of carbohydrate (1000 / 180.16).
     insulin_action : {"deviation", "absolute"}
-        ``"deviation"`` (default, DESIGN erratum 12) integrates the printed ``-chi g`` with
+        ``"deviation"`` (default, errata E12) integrates the printed ``-chi g`` with
         ``g`` the deviation from target, so insulin cannot push glucose below target.
         ``"absolute"`` uses ``-chi (g + G_target)`` (Bergman's minimal model with the basal
         term ``p1 (G - G_b)``, ``G_b`` = target), an option for sensitivity studies.

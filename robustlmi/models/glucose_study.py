@@ -6,7 +6,7 @@ controller:
 * ``"robust"`` — robust RL, general mode (Theorem 1), :func:`robustlmi.learning.learn`;
 * ``"robust-frequent"`` — robust RL, frequent mode (Theorem 2); the core loop watches the
   orthant interval by interval and falls back to the general-mode gain when the state leaves
-  it (DESIGN erratum 10);
+  it (errata E10);
 * ``"robust-vertex"`` — robust RL, vertex mode: the exact Lyapunov decrease at every vertex of
   the critic's box (:class:`robustlmi.lmi.VertexLMI`, this library's extension);
 * ``"optimal"`` — the optimal-RL baseline of Vrabie et al., ``K = R^{-1} B^T P_hat``;
@@ -16,7 +16,7 @@ Defaults (the paper gives none of them): interval ``T = 1`` min, ``N = 10`` inte
 update (one update every 10 min), confidence 0.95 per coefficient, ``Q = I``, ``R = 1``, the
 core's default gain bound, the paper's on-policy critic. ``drop_saturated`` defaults to True for
 the robust controllers (so a certificate is never computed from intervals in which the input
-saturated, DESIGN pitfalls) and to False for the optimal-RL baseline, which as published has no
+saturated, errata E15) and to False for the optimal-RL baseline, which as published has no
 notion of saturation. The robust controllers also certify the saturated loop
 (``saturation=(0, inf)``, since ``u = i - i_b >= 0``) and impose the physiological signs
 ``K1 <= 0``, ``K2 >= 0`` (:data:`SIGN_CONSTRAINTS`) by default.

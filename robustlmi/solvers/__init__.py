@@ -105,7 +105,7 @@ SOLVERS = {"clarabel": _clarabel, "picos": _picos, "structured": _structured}
 def sdp_solver(n: int) -> str:
     """The SDP backend for ``n`` states: Clarabel up to ``n = 12``, PICOS + CVXOPT above.
 
-    Clarabel's direct assembly is the faster of the two up to about ``n = 12`` (DESIGN.md:
+    Clarabel's direct assembly is the faster of the two up to about ``n = 12`` (errata E19:
     40 ms against 110 ms at ``n = 8``, 0.9 s against 0.67 s at ``n = 16``).
 
     Parameters

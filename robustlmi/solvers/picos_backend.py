@@ -1,4 +1,4 @@
-"""PICOS backend: the paper's LMIs written as printed (with DESIGN's corrections), on CVXOPT.
+"""PICOS backend: the paper's LMIs as printed, with the corrections of errata E4-E6, on CVXOPT.
 
 This backend is the readable model of Theorems 1 and 2. It builds the LMIs from PICOS
 expressions directly, not from :meth:`PolicyLMI.affine_form`, so it is also an independent

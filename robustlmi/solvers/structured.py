@@ -1,7 +1,7 @@
 r"""Structured backend: the exact reduction of the policy-update SDP to a few scalars.
 
 Without the gain bound, the ``K``-dependent part of the Schur complement is minimised in the
-PSD order by completing the square (DESIGN.md, "Structure to exploit"):
+PSD order by completing the square (errata E14):
 
 .. math::
     -\hat P B K - K^T B^T \hat P + \frac{1}{\gamma_2} K^T B^T B K
