@@ -2,7 +2,7 @@ r"""Symbolic verification of every derivation in Ngo & Godtliebsen (a sympy regi
 
 This module is a self-contained registry of *checks*. Each check restates one step of the
 paper (an ``=`` line, an ``⪯`` line, a Schur-complement equivalence, or one of the errata of
-DESIGN.md) as a sympy statement and verifies it:
+the docs' errata page, ``docs/errata.md``) as a sympy statement and verifies it:
 
 * **Equalities** are proved by expanding ``lhs - rhs`` to zero, with generic symbolic
   matrices (every entry a free symbol) at ``n = 2`` and ``n = 3`` and, where plain
@@ -30,16 +30,16 @@ Notes
 -----
 Equation numbers are those of the numbered displays of ``paper/robust-rl-lmi.tex`` counted
 in order (``equation`` environments; ``equation*`` displays are unnumbered), followed by the
-LaTeX label in brackets, e.g. Eq. (32) [Eq:Lyapunov]. "Erratum k" means item k of the
-errata list in DESIGN.md. In the proofs the paper writes both :math:`\bar P_i` and
-:math:`\hat P_i` for the estimated kernel; both are :math:`\hat P` here. Matrix names follow
-the paper: ``A, B, K_i, K_{i+1}, P, P_hat, dP (ΔP), Q, R``.
+LaTeX label in brackets, e.g. Eq. (32) [Eq:Lyapunov]. "Erratum Ek" means entry Ek of the
+errata page of the docs, ``docs/errata.md``. In the proofs the paper writes both
+:math:`\bar P_i` and :math:`\hat P_i` for the estimated kernel; both are :math:`\hat P` here.
+Matrix names follow the paper: ``A, B, K_i, K_{i+1}, P, P_hat, dP (ΔP), Q, R``.
 
 References
 ----------
 .. [1] P. D. Ngo and F. Godtliebsen, "Data-Driven Robust Control Using Reinforcement
    Learning", ``paper/robust-rl-lmi.tex``.
-.. [2] DESIGN.md of this repository (corrections to [1]).
+.. [2] The errata page of the documentation, ``docs/errata.md`` (corrections to [1]).
 """
 
 from __future__ import annotations
@@ -877,7 +877,7 @@ def verify_schur_complement(
 
     References
     ----------
-    Ngo & Godtliebsen, Eqs. (20), (21), (27), (28) as corrected in DESIGN.md.
+    Ngo & Godtliebsen, Eqs. (20), (21), (27), (28) as corrected by errata E5 and E6.
 
     Raises
     ------
@@ -1113,7 +1113,7 @@ def theorem1_lines(pb: SymbolicProblem) -> dict[str, Any]:
         - K1.T * B.T * Ph
         + a * dP
     )
-    # Eq. (32) with the cost of DESIGN erratum 3: zero for the true kernel P of K_i
+    # Eq. (32) with the cost of erratum E3: zero for the true kernel P of K_i
     L["lyapunov_residual"] = P * Acl0 + Acl0.T * P + Q + K0.T * R * K0
     # Eq. (40)
     L["prev_K"] = dP * B * K0 + K0.T * B.T * dP
@@ -1271,7 +1271,7 @@ def _st_lemma1() -> tuple[Statement, ...]:
             g.P * Acl + Acl.T * g.P,
             "=",
             -(g.Q + g.K_i.T * g.R * g.K_i),
-            "Eq. (32) as corrected (erratum 3)",
+            "Eq. (32) as corrected (erratum E3)",
         ),
         Statement(
             r"\frac{d}{dt}\left(x^T P x\right)",
@@ -1285,7 +1285,7 @@ def _st_lemma1() -> tuple[Statement, ...]:
 @_register(
     "lemma1_lyapunov_derivative",
     "Lemma 1, proof display Eq. (33) [Eq:Lemma_prove], lines 1-4, with Eq. (32) "
-    "[Eq:Lyapunov] corrected by erratum 3 to P(A-BK) + (A-BK)^T P = -(Q + K^T R K)",
+    "[Eq:Lyapunov] corrected by erratum E3 to P(A-BK) + (A-BK)^T P = -(Q + K^T R K)",
     KIND_IDENTITY,
     "d/dt(x^T P x) = xdot^T P x + x^T P xdot = x^T[(A-BK)^T P + P(A-BK)]x = -x^T(Q+K^TRK)x "
     "whenever the Lyapunov equation holds; and u^T R u = x^T K^T R K x for u = -Kx.",
@@ -1382,7 +1382,7 @@ def _st_bellman() -> tuple[Statement, ...]:
             r"x^T(t)Px(t)",
             "=",
             r"\int_t^{t+T} \left(x^TQx + u^TRu\right)d\tau + x^T(t+T)Px(t+T)",
-            "Eq. (8) with the cost of erratum 3",
+            "Eq. (8) with the cost of erratum E3",
         ),
     )
 
@@ -1390,7 +1390,7 @@ def _st_bellman() -> tuple[Statement, ...]:
 @_register(
     "lemma1_bellman_exact",
     "Lemma 1, Eqs. (34)-(35), and the IRL Bellman equation Eq. (8) [Eq:Bellman] with "
-    "r = x^T Q x + u^T R u (erratum 3)",
+    "r = x^T Q x + u^T R u (erratum E3)",
     KIND_IDENTITY,
     "On an exactly solvable closed loop (A-BK with eigenvalues -1, -3, Q = diag(1,2), R = 3),"
     " the Lyapunov kernel satisfies the IRL Bellman equation for every x(t) and T.",
@@ -1430,7 +1430,7 @@ def _st_erratum3() -> tuple[Statement, ...]:
 
 @_register(
     "erratum3_cost_includes_control",
-    "Erratum 3; Eq. (3) [Eq:cost_function], Eq. (8) [Eq:Bellman] and Eq. (32) "
+    "Erratum E3; Eq. (3) [Eq:cost_function], Eq. (8) [Eq:Bellman] and Eq. (32) "
     "[Eq:Lyapunov] versus Theorem 1 proof line 5 (which uses Q + K_i^T R K_i)",
     KIND_ERRATUM,
     "The printed critic (cost x^T Q x, Lyapunov right side -Q) is self-consistent but estimates"
@@ -1575,7 +1575,7 @@ def _st_beta() -> tuple[Statement, ...]:
 
 @_register(
     "beta_quadratic_form_bound",
-    "Erratum 7 (beta = ||D||_2, exact); paper: beta 'estimated using mu analysis' (text after "
+    "Erratum E7 (beta = ||D||_2, exact); paper: beta 'estimated using mu analysis' (text after "
     "Eq. (21)); used as ΔPΔP^T ⪯ β²I in Eqs. (40)-(42)",
     KIND_TERMWISE,
     "|x^T dP x| <= |x|^T D |x| for every symmetric dP with |dP_ij| <= D_ij, proved termwise "
@@ -1613,7 +1613,7 @@ def _v_beta_quadratic_form_bound() -> Verdict:
 
 @_register(
     "beta_norm_exact",
-    "Erratum 7; ΔP_i ΔP_i^T ⪯ β² I used in Theorem 1, Eqs. (40)-(42)",
+    "Erratum E7; ΔP_i ΔP_i^T ⪯ β² I used in Theorem 1, Eqs. (40)-(42)",
     KIND_NUMERIC,
     "Randomized (seeded) check of ||dP||_2 <= || |dP| ||_2 <= ||D||_2 = λ_max(D) "
     "(Perron–Frobenius) and β²I - dP dP^T ⪰ 0, attained by dP = D.",
@@ -1674,7 +1674,7 @@ def _st_box_vertices() -> tuple[Statement, ...]:
 
 @_register(
     "box_positive_definite_vertices",
-    "Erratum 8 (every P in the box positive definite), exact form used by "
+    "Erratum E8 (every P in the box positive definite), exact form used by "
     "robust_policy_update when λ_min(P_hat) > β fails; Rohn (1994)",
     KIND_TERMWISE,
     "On each closed orthant x = s∘t, t >= 0: x^T T_s D T_s x = t^T D t; the form "
@@ -1826,7 +1826,7 @@ def _st_t1_step4() -> tuple[Statement, ...]:
 @_register(
     "theorem1_step4_lyapunov",
     "Theorem 1 proof, eq:the1:Vdot1, line 5 (missing '+' restored; P_i = P̄_i + ΔP_i with P̄ ≡ "
-    "P̂); Lyapunov identity Eq. (32) for K_i with cost Q + K_i^T R K_i (erratum 3)",
+    "P̂); Lyapunov identity Eq. (32) for K_i with cost Q + K_i^T R K_i (erratum E3)",
     KIND_IDENTITY,
     "line 4 - line 5 equals the Lyapunov residual P(A-BK_i) + (A-BK_i)^TP + Q + K_i^TRK_i at "
     "P = P̂ + ΔP, so line 4 = line 5 when it vanishes; line 5 is free of A.",
@@ -2079,14 +2079,14 @@ def _st_t1_lmi() -> tuple[Statement, ...]:
                 + g.beta**2 / g.gamma1 * I
             )
             + r" \preceq 0",
-            "Eq. (20) corrected (erratum 5); the right side is the proof's final bracket",
+            "Eq. (20) corrected (erratum E5); the right side is the proof's final bracket",
         ),
     )
 
 
 @_register(
     "theorem1_lmi_schur",
-    "Eq. (20) [Eq:general_stable_cond] as corrected by erratum 5, with U, M, H of Eqs. "
+    "Eq. (20) [Eq:general_stable_cond] as corrected by erratum E5, with U, M, H of Eqs. "
     "(22)-(24); Theorem 1 final condition",
     KIND_SCHUR,
     "[[U, K^TB^T, βI], [BK, -γ2 I, 0], [βI, 0, -γ1 I]] ⪯ 0 ⇔ U + (1/γ2)K^TB^TBK + (β²/γ1)I ⪯ 0,"
@@ -2124,14 +2124,14 @@ def _st_gain() -> tuple[Statement, ...]:
             sp.latex(blk) + r" \succeq 0",
             "⇔",
             sp.latex(g.zeta * g.I - K.T * K) + r" \succeq 0",
-            "Eqs. (21), (28) corrected (erratum 6)",
+            "Eqs. (21), (28) corrected (erratum E6)",
         ),
     )
 
 
 @_register(
     "gain_bound_schur",
-    "Eqs. (21) and (28) [Eq:general_bound_cond, Eq:frequent_bound_cond] as corrected by erratum 6",
+    "Eqs. (21) and (28) [Eq:general_bound_cond, Eq:frequent_bound_cond] as corrected by erratum E6",
     KIND_SCHUR,
     "[[ζI, K^T], [K, I]] ⪰ 0 ⇔ ζI - K^TK ⪰ 0, i.e. ||K_{i+1}||_2 <= √ζ.",
     _st_gain,
@@ -2228,7 +2228,7 @@ def _st_erratum5() -> tuple[Statement, ...]:
 
 @_register(
     "erratum5_general_lmi_third_block",
-    "Erratum 5; Eq. (20) [Eq:general_stable_cond], third block row/column",
+    "Erratum E5; Eq. (20) [Eq:general_stable_cond], third block row/column",
     KIND_ERRATUM,
     "The printed block [β; 0; -(γ1/β²)I] has Schur complement with β⁴/γ1, not the β²/γ1 "
     "that Theorem 1 needs; [βI; 0; -γ1 I] gives exactly the theorem's condition.",
@@ -2306,7 +2306,7 @@ def _st_erratum6() -> tuple[Statement, ...]:
 
 @_register(
     "erratum6_gain_bound_block",
-    "Erratum 6; Eqs. (21) and (28) [Eq:general_bound_cond, Eq:frequent_bound_cond]",
+    "Erratum E6; Eqs. (21) and (28) [Eq:general_bound_cond, Eq:frequent_bound_cond]",
     KIND_ERRATUM,
     "The printed [[ζ, K^T], [K^T, -I]] ⪯ 0 cannot be assembled for n ≥ 2 (any m), and in the "
     "scalar case it means ζ + k² ≤ 0 (infeasible for ζ > 0, so it bounds nothing); the "
@@ -2513,7 +2513,7 @@ def _st_orthant() -> tuple[Statement, ...]:
 
 @_register(
     "orthant_dPdPT_bound",
-    "Theorem 2 proof, Eqs. (46)-(47): ΔPΔP^T ≤ ΔP_max ΔP_max^T along x; DESIGN item 10",
+    "Theorem 2 proof, Eqs. (46)-(47): ΔPΔP^T ≤ ΔP_max ΔP_max^T along x; erratum E10",
     KIND_TERMWISE,
     "On each closed orthant (n = 2, 3), with C = maximize(ΔP, x) for ΔP ∈ [-D, D]: "
     "|(C^T x)_j| = Σ_i D_ij|x_i| >= |(ΔP^T x)_j|, hence x^TΔPΔP^Tx <= x^TCC^Tx.",
@@ -2543,7 +2543,7 @@ def _st_local() -> tuple[Statement, ...]:
 
 @_register(
     "orthant_bound_is_local",
-    "DESIGN item 10 (frequent mode is local to an orthant); Theorem 2, Eqs. (46)-(47)",
+    "Erratum E10 (frequent mode is local to an orthant); Theorem 2, Eqs. (46)-(47)",
     KIND_ERRATUM,
     "ΔPΔP^T ⪯ ΔP_max ΔP_max^T is not a matrix inequality: on an exact example CC^T - ΔPΔP^T "
     "is indefinite, although x^T(CC^T - ΔPΔP^T)x >= 0 on the orthant of x.",
@@ -2588,7 +2588,7 @@ def _st_tie() -> tuple[Statement, ...]:
 @_register(
     "orthant_bound_tie_rule",
     "Definition 1, Eq. (26) tie rule (x_i x_j >= 0 -> max) used in Theorem 2, Eqs. (46)-(47); "
-    "DESIGN item 10 formula |(C^T x)_j| = Σ_i D_ij |x_i|",
+    "erratum E10 formula |(C^T x)_j| = Σ_i D_ij |x_i|",
     KIND_ERRATUM,
     "At a state with a zero entry, Definition 1 applied literally at x can break the "
     "ΔPΔP^T bound (8 < 12 at x = (1,-1,0)); applying it at the orthant's sign vector "
@@ -2964,8 +2964,8 @@ def _st_alpha_gen() -> tuple[Statement, ...]:
 
 @_register(
     "alpha_bound_general_tight",
-    "DESIGN 'Faithful by default, better by option' (alpha_bound option); alternative to "
-    "Eq. (42) and H of Eq. (24)",
+    "Erratum E13 (faithful by default, better by option: the alpha_bound option); "
+    "alternative to Eq. (42) and H of Eq. (24)",
     KIND_CERTIFICATE,
     "αΔP ⪯ α(½ΔPΔP^T + ½I) ⪯ α(β²+1)/2 I, and α(½ΔPΔP^T + ½I) ⪯ α(½ΔPΔP^T + I), so the "
     "tighter H = P̂ + (β²/2 + ½)I never yields a smaller α.",
@@ -3020,7 +3020,7 @@ def _st_alpha_freq() -> tuple[Statement, ...]:
 
 @_register(
     "alpha_bound_frequent_tight",
-    "DESIGN 'Faithful by default, better by option'; alternative to Eq. (47) via Lemma 3",
+    "Erratum E13 (faithful by default, better by option); alternative to Eq. (47) via Lemma 3",
     KIND_CERTIFICATE,
     "On the orthant x^TΔPx <= x^TCx (Lemma 3, termwise, n = 2, 3) and ½(CC^T + I) - C = "
     "½(C - I)(C - I)^T ⪰ 0 for symmetric C, so αΔP ≤ α·½(CC^T + I) ⪯ α(½CC^T + I) along x.",
@@ -3060,7 +3060,7 @@ def _v_alpha_freq() -> Verdict:
     return _combine(parts)
 
 
-# ---- Completing the square (DESIGN, structure to exploit) -------------------------------
+# ---- Completing the square (erratum E14, the structured solver) --------------------------
 
 
 def _cs_general() -> dict[str, Any]:
@@ -3141,8 +3141,8 @@ def _cs_polynomial(n: int, m: int) -> tuple[bool, bool, bool]:
 
 @_register(
     "completing_square",
-    "DESIGN 'Structure to exploit' (completing the square in K); the K-dependent part of U in "
-    "Eq. (22)",
+    "Erratum E14 (the structured solver: completing the square in K); the K-dependent part "
+    "of U in Eq. (22)",
     KIND_CERTIFICATE,
     "-P̂BK - K^TB^TP̂ + (1/γ2)K^TB^TBK = (1/γ2)(BK - γ2ΠP̂)^T(BK - γ2ΠP̂) - γ2P̂ΠP̂, "
     "minimised in the PSD order at K* = γ2(B^TB)^{-1}B^TP̂ (general n; n=2,m=1 and n=3,m=2).",
@@ -3218,13 +3218,13 @@ def _st_ls() -> tuple[Statement, ...]:
     X, Y = sp.MatrixSymbol("X", 5, 3), sp.MatrixSymbol("Y", 5, 1)
     return (
         Statement(r"\hat w = (XX^T)XY", "≠", "w", "printed Eq. (10)"),
-        Statement(r"\hat w", "=", (X.T * X).I * X.T * Y, "ordinary least squares (erratum 1)"),
+        Statement(r"\hat w", "=", (X.T * X).I * X.T * Y, "ordinary least squares (erratum E1)"),
     )
 
 
 @_register(
     "erratum1_least_squares",
-    "Erratum 1; Eq. (10) [Eq:LS] with X, Y of Eqs. (11)-(14); τ_j of Eq. (15)",
+    "Erratum E1; Eq. (10) [Eq:LS] with X, Y of Eqs. (11)-(14); τ_j of Eq. (15)",
     KIND_ERRATUM,
     "On exact Bellman data (n = 2, N = 5, vech basis) OLS (X^TX)^{-1}X^TY recovers w, while "
     "the printed (XX^T)XY does not conform (X is N x p) and, read with X transposed, returns a "
@@ -3283,7 +3283,7 @@ def _kron_basis(x: Any) -> np.ndarray:
 
 
 def _vech_basis(x: Any) -> np.ndarray:
-    """Half-vectorised quadratic basis x_i x_j, i <= j (erratum 1, unweighted)."""
+    """Half-vectorised quadratic basis x_i x_j, i <= j (erratum E1, unweighted)."""
     x = np.asarray(x, dtype=np.int64)
     return np.array([x[i] * x[j] for i in range(len(x)) for j in range(i, len(x))])
 
@@ -3302,7 +3302,7 @@ def _st_kron() -> tuple[Statement, ...]:
 
 @_register(
     "erratum1_kronecker_basis",
-    "Erratum 1; Eq. (5) [Eq:V_approx] and Eq. (6) (basis φ(x) = x ⊗ x, w = vec(P))",
+    "Erratum E1; Eq. (5) [Eq:V_approx] and Eq. (6) (basis φ(x) = x ⊗ x, w = vec(P))",
     KIND_ERRATUM,
     "With φ = x ⊗ x the columns for x_ix_j and x_jx_i coincide, so X^TX is singular for "
     "every data set (n = 2, 3); the half-vectorised basis gives an invertible X^TX.",
@@ -3360,7 +3360,7 @@ def _st_ci() -> tuple[Statement, ...]:
 
 @_register(
     "erratum2_interval_sign",
-    "Erratum 2; Eqs. (15)-(16)",
+    "Erratum E2; Eqs. (15)-(16)",
     KIND_ERRATUM,
     "From w ∈ [ŵ - r, ŵ + r] (Eq. 15) the deviation is Δw ∈ [-r, r]; the printed Eq. (16) "
     "[-r, -r] has zero width and excludes Δw = 0.",
@@ -3416,7 +3416,7 @@ def _st_glucose() -> tuple[Statement, ...]:
 
 @_register(
     "erratum11_glucose_policy_sign",
-    "Erratum 11; Eq. (55) (initial policy u = -K_0x = -0.27g + 266χ); glucose model Eqs. "
+    "Erratum E11; Eq. (55) (initial policy u = -K_0x = -0.27g + 266χ); glucose model Eqs. "
     "(51)-(52) and Table 1",
     KIND_ERRATUM,
     "Routh–Hurwitz on the 2x2 closed loop of the linearised glucose model: the printed reading "
@@ -3473,7 +3473,7 @@ def _v_glucose() -> Verdict:
     )
 
 
-# ---- Saturation (sector condition), DESIGN / issue "certificates under saturation" ------
+# ---- Saturation (sector condition), erratum E15 (saturated data break the certificate) ---
 
 
 def _saturation_closed_loop(g: SymbolicProblem, Theta: Any) -> Any:
@@ -3691,7 +3691,7 @@ def run_all(names: Iterable[str] | None = None) -> list[CheckResult]:
 
     References
     ----------
-    Ngo & Godtliebsen (all derivations); DESIGN.md (errata).
+    Ngo & Godtliebsen (all derivations); the errata page, ``docs/errata.md``.
 
     Raises
     ------
@@ -3712,8 +3712,8 @@ _DOC_HEADER = """\
 
 `robustlmi.derivations` is a registry of checks that restate every derivation of
 Ngo & Godtliebsen, *Data-Driven Robust Control Using Reinforcement Learning*, in sympy and
-prove it, together with the corrections recorded in DESIGN.md. It imports only sympy, NumPy
-and the standard library, so it can be audited without the rest of the library.
+prove it, together with the corrections of the {doc}`errata page </errata>`. It imports only
+sympy, NumPy and the standard library, so it can be audited without the rest of the library.
 
 ```text
 python -m robustlmi.derivations            # run all checks; last line "N passed, 0 failed"
@@ -3746,9 +3746,12 @@ From Python: `CHECKS` (ordered registry), `get_check(name)`, `run_all()` (a list
   right.
 
 Equation numbers count the numbered displays of `paper/robust-rl-lmi.tex` in order; the
-LaTeX label follows in brackets. "Erratum k" is item k of the errata in DESIGN.md.
+LaTeX label follows in brackets. "Erratum Ek" is entry Ek of the {doc}`errata page </errata>`.
 
-## Findings beyond DESIGN.md
+## Findings of the verification
+
+The errata page records them too: in E10 and under *Corrections found while verifying the
+proofs*.
 
 * Lemma 3's printed middle step `Σ|a_ij x_i x_j| = Σ c_ij x_i x_j` is false; the lemma
   holds by the termwise argument (`erratum_lemma3_middle_step`).
@@ -3825,7 +3828,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     References
     ----------
-    Ngo & Godtliebsen (all derivations); DESIGN.md (errata).
+    Ngo & Godtliebsen (all derivations); the errata page, ``docs/errata.md``.
 
     Raises
     ------
