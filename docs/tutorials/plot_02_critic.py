@@ -36,7 +36,7 @@ P_true = analysis.value_kernel(A, B, K0, Q, R)  # for checking only
 # -------------------
 # :func:`~robustlmi.simulate.collect_irl_data` applies :math:`u = -K x` and records, for each
 # interval, the state at both ends and the cost integral. The cost includes :math:`u^T R u`,
-# because the actor's Lyapunov identity uses :math:`Q + K^T R K` (DESIGN erratum 3). For a
+# because the actor's Lyapunov identity uses :math:`Q + K^T R K` (:ref:`errata E3 <E3>`). For a
 # linear plant without process noise or input limits it is computed exactly, with Van Loan's
 # block exponential; otherwise as an extra ODE state. Without noise, the Bellman equation holds
 # to rounding error with the true :math:`P`:
@@ -54,7 +54,7 @@ for k in range(3):
 # -------------------
 # The regressor row of an interval is :math:`\phi(x(t)) - \phi(x(t+T))`, with the
 # half-vectorised basis :math:`\phi(x) = (x_1^2, 2x_1x_2, x_2^2)` (off-diagonal products
-# weighted by two, so each coefficient *is* :math:`P_{ij}`; DESIGN erratum 1). The rows must
+# weighted by two, so each coefficient *is* :math:`P_{ij}`; :ref:`errata E1 <E1>`). The rows must
 # span all :math:`p` directions. A trajectory that starts on an eigenvector of
 # :math:`A - BK_0` stays on that line, and every row is then a multiple of one vector. The
 # critic refuses such data and names the state pairs it cannot see:
@@ -89,11 +89,11 @@ for label, batch in [("one trajectory from (2, 0)", single), ("12 trajectories",
 # With noise, the least-squares estimate :math:`\hat w = (X^T X)^{-1} X^T Y` (computed by QR)
 # comes with a standard error per coefficient. The interval radius of coefficient :math:`j` is
 # :math:`q_{1-\theta/2} \sqrt{\tau_j \hat\sigma^2}`, with :math:`\tau_j` the :math:`j`-th
-# diagonal entry of :math:`(X^T X)^{-1}` and :math:`\hat\sigma^2 = e^T e/(N - p)` (DESIGN
-# erratum 2). The radii, placed in a symmetric matrix, form :math:`D`; :math:`\beta = \|D\|_2`
-# is the exact worst-case norm of :math:`\Delta P` over the box (erratum 7), and the margin
-# :math:`\lambda_{\min}(\hat P) - \beta` must be positive before the actor will use the box
-# (erratum 8).
+# diagonal entry of :math:`(X^T X)^{-1}` and :math:`\hat\sigma^2 = e^T e/(N - p)`
+# (:ref:`errata E2 <E2>`). The radii, placed in a symmetric matrix, form :math:`D`;
+# :math:`\beta = \|D\|_2` is the exact worst-case norm of :math:`\Delta P` over the box
+# (:ref:`errata E7 <E7>`), and the margin :math:`\lambda_{\min}(\hat P) - \beta` must be
+# positive before the actor will use the box (:ref:`errata E8 <E8>`).
 
 rng = np.random.default_rng(0)
 noisy = collect_irl_data(plant, K0, Q, R, T=0.2, n_intervals=5,

@@ -7,7 +7,7 @@ General versus frequent updates
 ``mode="general"`` (Theorem 1)
     The signs of the states may change between two updates. The uncertainty
     :math:`\\Delta P = P - \\hat P` enters only through its exact worst-case norm
-    :math:`\\beta = \\|D\\|_2` (DESIGN erratum 7), a bound that holds for every state. Use it
+    :math:`\\beta = \\|D\\|_2` (:ref:`errata E7 <E7>`), a bound that holds for every state. Use it
     when updates are rare compared with how fast the state moves between orthants, and
     whenever in doubt.
 
@@ -17,7 +17,7 @@ General versus frequent updates
     Definition 1 on the interval matrices, :math:`C = \\mathrm{maximize}(\\Delta P, x)` and
     :math:`H_i = \\mathrm{maximize}(\\Delta P B K_i + K_i^T B^T \\Delta P, x)`. Lemma 3 makes
     them valid only for states in the closed orthant of ``x``: **the certificate is local to
-    that orthant** (DESIGN erratum 10). The result carries the orthant in
+    that orthant** (:ref:`errata E10 <E10>`). The result carries the orthant in
     ``result.sign_pattern``, and the learning loop watches it.
 
 This page compares the two on one plant, shows what the orthant caveat means, and how the
@@ -44,7 +44,7 @@ P = analysis.value_kernel(A, B, K0, Q, R)  # centre the box on the true kernel
 # The box is :math:`P \pm s |P|` for a range of relative sizes :math:`s`. The frequent mode is
 # solved at two states, one in the orthant :math:`(+, +)` and one in :math:`(+, -)`. Beyond
 # :math:`s \approx 0.045` the box contains matrices that are not positive definite
-# (:math:`\lambda_{\min}(\hat P) \le \beta`) and both modes refuse (DESIGN erratum 8).
+# (:math:`\lambda_{\min}(\hat P) \le \beta`) and both modes refuse (:ref:`errata E8 <E8>`).
 
 sizes = np.linspace(0.0005, 0.04, 16)
 states = {"frequent at x = (1, 1)": np.array([1.0, 1.0]),

@@ -66,7 +66,7 @@ for (name, method), history in histories.items():
 # -----------------------
 # Every record says why an update was refused. ``box_not_positive_definite`` means
 # :math:`\lambda_{\min}(\hat P) \le \beta`: the box contains matrices that are not positive
-# definite, so no Lyapunov certificate is possible (DESIGN erratum 8). ``actor_refused`` means
+# definite, so no Lyapunov certificate is possible (:ref:`errata E8 <E8>`). ``actor_refused`` means
 # :math:`\hat P` itself is indefinite. The optimal-RL step uses :math:`\hat P` whatever it is.
 
 for name in REGIMES:

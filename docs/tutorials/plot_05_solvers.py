@@ -56,7 +56,8 @@ def random_problem(n, seed=0):
 # %%
 # Scaling
 # -------
-# DESIGN.md records, for one general-mode update with :math:`m = n/4` on a 2-core machine:
+# :ref:`Errata E19 <E19>` records, for one general-mode update with :math:`m = n/4` on a
+# 2-core machine:
 #
 # =====  =================  ================
 #   n    clarabel, direct   picos + cvxopt
@@ -105,8 +106,8 @@ print(f"largest relative disagreement in alpha between backends: {spread:.1e}")
 fig, ax = plt.subplots(figsize=(6, 3.6), layout="constrained")
 for name, values in timings.items():
     ax.loglog(sizes, 1e3 * np.array(values), "-o", label=f"{name} (this build)")
-ax.loglog([2, 8, 16], [2, 40, 900], "k:", label="clarabel (DESIGN.md)")
-ax.loglog([2, 8, 16], [33, 110, 670], "k--", label="picos + cvxopt (DESIGN.md)")
+ax.loglog([2, 8, 16], [2, 40, 900], "k:", label="clarabel (errata E19)")
+ax.loglog([2, 8, 16], [33, 110, 670], "k--", label="picos + cvxopt (errata E19)")
 ax.set(xlabel="states n", ylabel="time per update (ms)", title="one general-mode update",
        xticks=[2, 4, 8, 16], xticklabels=["2", "4", "8", "16"])
 ax.xaxis.set_minor_formatter(NullFormatter())

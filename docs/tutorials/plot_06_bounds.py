@@ -37,7 +37,7 @@ def random_member(D):
 # The worst-case norm is exact
 # ----------------------------
 # The paper estimates :math:`\beta = \max \|\Delta P\|_2` "by mu analysis". For a symmetric box
-# it is exact and cheap (DESIGN erratum 7): :math:`|z^T \Delta P z| \le |z|^T D |z| \le
+# it is exact and cheap (:ref:`errata E7 <E7>`): :math:`|z^T \Delta P z| \le |z|^T D |z| \le
 # \|D\|_2` for unit :math:`z`, and :math:`\Delta P = D` attains it (Perron-Frobenius).
 # :func:`~robustlmi.intervals.worst_case_norm` returns :math:`\|D\|_2`.
 
@@ -77,7 +77,7 @@ print(f"smallest eigenvalue of the Young gap, 200 gammas: {smallest:+.1e} (>= 0 
 # :math:`z^T \Delta P \Delta P^T z \le z^T C C^T z` with :math:`C = \mathrm{maximize}(\Delta P,
 # s)` (:func:`~robustlmi.bounds.orthant_product_bound`). Both hold *along the orthant only*:
 # :math:`C C^T - \Delta P \Delta P^T` is in general not positive semidefinite, and the bound
-# fails for states of other orthants (DESIGN erratum 10).
+# fails for states of other orthants (:ref:`errata E10 <E10>`).
 
 s = np.array([1.0, 1.0])
 inside, outside, indefinite = [], [], 0
