@@ -174,7 +174,7 @@ GLUCOSE_STATE_SCALE = 200.0 / 18.016
 #: Interval length of the paper's glucose study, minutes.
 GLUCOSE_INTERVAL = 1.0
 
-#: Keys every report of :func:`safety_study` carries (the issue's contract).
+#: Keys every report of :func:`safety_study` carries (its documented contract).
 REQUIRED_KEYS = (
     "runs",
     "robust_accepted_updates",
@@ -374,7 +374,7 @@ class ExactLinearEnvironment(_StateProtocol):
       Gramian with one Van Loan block exponential over the whole interval, which loses all
       accuracy once ``|lambda(A - B K)| T`` exceeds about 10 (costs even come out negative);
       this class uses the scaled-and-doubled form of :meth:`_propagators` for every size.
-      See ``docs/safety.md``, Known issues.
+      See ``docs/safety.md``, *Issues found by these tests*, item 1.
 
     Parameters
     ----------
@@ -722,7 +722,7 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
                  "reason": None if record.accepted else _reason(record),
                  "accepted": bool(record.accepted), "mode": record.mode,
                  "orthant_exit": bool(record.orthant_exit), "gain_stabilizing": evaluated_stable,
-                 # the window mixed data of several gains (see docs/safety.md, known issues)
+                 # the window mixed data of several gains (docs/safety.md, issues found, item 2)
                  "mixed_window": len({K.tobytes() for K in window}) > 1,
                  "estimate": record.P_hat is not None, "covered": None,
                  "covered_numerically": None,
