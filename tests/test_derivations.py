@@ -42,7 +42,7 @@ def test_registry_size_and_unique_names():
     assert len(set(NAMES)) == len(NAMES)
 
 
-def test_registry_covers_the_issue():
+def test_registry_covers_the_required_checks():
     required = {
         "lemma1_lyapunov_derivative",
         "lemma1_bellman_exact",

@@ -1,4 +1,4 @@
-"""Tests of the glucose study (issue 4): model, simulator, metrics, controllers, claims.
+"""Tests of the glucose study: model, simulator, metrics, controllers, claims.
 
 Each claim of the paper's Section 3 is a test that asserts what the simulation shows with a
 fixed seed. Reference values come from the paper's tables or from closed forms; no simulated
@@ -60,7 +60,7 @@ P = GlucoseParameters()
 def run(scenario: str, case: int, controller: str, drop: bool | None = None, zero_k0=False):
     """One cached run. ``drop=False`` is the paper's algorithm as printed: saturated intervals
     reach the critic, and neither the saturation certificate nor the sign constraints (the
-    robust controllers' defaults since the saturation issue) are imposed."""
+    robust controllers' defaults for saturated data, errata E15) are imposed."""
     K0 = np.zeros((1, 2)) if zero_k0 else K0_STABILISING
     printed = drop is False
     settings = ControllerSettings(
@@ -100,7 +100,7 @@ def test_uncertainty_cases_are_table_3():
 
 
 def test_k0_sign_reading_stabilising_vs_printed():
-    """DESIGN erratum 11: K0 = [-0.27, 266] is stable, the literal reading is not."""
+    """Errata E11: K0 = [-0.27, 266] is stable, the literal reading is not."""
     b = P.insulin_gain
     for g in (0.0, 200.0):  # at the target and at 290 mg/dL
         A = linearized_A(P, g=g)
@@ -123,7 +123,7 @@ def test_k0_sign_reading_stabilising_vs_printed():
 
 
 def test_sample_and_hold_of_k0_is_unstable_closed_form():
-    """Why the feedback is integrated in continuous time (DESIGN pitfalls)."""
+    """Why the feedback is integrated in continuous time (errata E18)."""
     b, h = P.insulin_gain, 1.0
     pole = math.exp(-P.p2 * h) - (1 - math.exp(-P.p2 * h)) / P.p2 * b * K0_STABILISING[0, 1]
     assert abs(pole) > 1
@@ -172,7 +172,7 @@ def test_noise_is_seeded_and_common_to_controllers():
 
 
 def test_saturation_and_sign_flags():
-    """Under K0 from 290 mg/dL almost every 1-min interval saturates (DESIGN pitfalls)."""
+    """Under K0 from 290 mg/dL almost every 1-min interval saturates (errata E15)."""
     env = GlucoseEnvironment(P, 1)
     d = env.run(K0_STABILISING, 20, 1.0, Q, R)
     assert d.saturated.mean() > 0.9
@@ -242,7 +242,7 @@ def test_fasting_nominal_robust_reaches_band_and_never_below_70():
 
 
 def test_fasting_nominal_optimal_rl_diverges_with_negative_k2():
-    """The paper's claim: optimal RL becomes unstable (reproduced, DESIGN pitfalls)."""
+    """The paper's claim: optimal RL becomes unstable (reproduced; see docs/glucose.md)."""
     r = run("fasting", 1, "optimal")
     first = r.records[0]
     assert first.P_hat[1, 1] < 0  # P_hat22 < 0 ...

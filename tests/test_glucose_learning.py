@@ -1,4 +1,4 @@
-"""Tests of learning with certified updates on the glucose model (issue 8, glucose part).
+"""Tests of learning with certified updates on the glucose model (glucose part of errata E15, E16).
 
 The environment's off-policy integrals, the probing signal, the operating point and the clone
 used for the outcome checks are tested against closed forms and exact identities; the learning

@@ -82,7 +82,7 @@ def test_orthant_product_bound_on_every_vertex(rng, n):
         C, CCt = bounds.orthant_product_bound(D, x)
         s = intervals.sign_pattern(x)
         z = s * np.abs(rng.standard_normal(n))
-        # |(C^T z)_j| = sum_i D_ij |z_i|  (DESIGN erratum 10)
+        # |(C^T z)_j| = sum_i D_ij |z_i|  (errata E10)
         assert np.allclose(np.abs(C.T @ z), D @ np.abs(z))
         for dP in symmetric_vertices(D):
             assert z @ dP @ dP.T @ z <= z @ CCt @ z + 1e-12

@@ -122,9 +122,9 @@ def _line_plant():
 
 
 def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies():
-    """Issue 8's synthetic case: one trajectory, no restarts, no excitation. The paper's critic
-    refuses every update; probing with the off-policy critic fires certified updates, each of
-    which holds on the true plant."""
+    """The synthetic case of errata E16: one trajectory, no restarts, no excitation. The
+    paper's critic refuses every update; probing with the off-policy critic fires certified
+    updates, each of which holds on the true plant."""
     A, B, K0 = _line_plant()
     Q, R = np.eye(2), np.eye(1)
     plant = control.ss(A, B, np.eye(2), 0)

@@ -136,7 +136,7 @@ def test_symmetric_product_radius_is_the_exact_image_bound(box, data):
 
 @given(box_and_orthant())
 def test_orthant_product_bound(case):
-    """DESIGN erratum 10: z^T dP dP^T z <= z^T C C^T z on the orthant, C = maximize(dP, x)."""
+    """Errata E10: z^T dP dP^T z <= z^T C C^T z on the orthant, C = maximize(dP, x)."""
     lower, upper, t, x, z = case
     D = 0.5 * (upper - lower)
     C, CCt = orthant_product_bound(D, x)

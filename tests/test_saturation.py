@@ -183,7 +183,7 @@ def _saturating_case():
 
 
 def test_saturated_onpolicy_data_break_the_old_certificate_and_the_new_path_holds():
-    """Issue 9's synthetic case. The paper's path (on-policy critic fed the saturated
+    """The synthetic case of errata E15. The paper's path (on-policy critic fed the saturated
     intervals, nominal LMI) certifies decay rates that are false on the true plant; the
     saturation-aware path (off-policy critic, sector LMI) certifies only what holds, at both
     sector vertices."""
@@ -221,7 +221,7 @@ def _saturated_final_norm(A, B, K, x0, horizon=30.0):
 
 
 def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
-    """Issue 9's synthetic case, strong form: on a stable plant under one-sided saturation
+    """The synthetic case of errata E15, strong form: on a stable plant under one-sided saturation
     ``u >= 0``, the paper's path (on-policy critic fed saturated intervals, nominal LMI)
     certifies a gain that is unstable on the true plant, linear and saturated alike. The
     saturation-aware path (off-policy critic, sector LMI) from the same data certifies only
