@@ -33,7 +33,8 @@ data = collect_irl_data(plant, K0, Q, R, T=0.2, n_intervals=5,
                         x0=3 * rng.standard_normal((12, 2)), measurement_noise=0.01, rng=rng)
 estimate = robustlmi.fit_value_function(data.x_start, data.x_end, data.cost)
 
-# Actor: a gain certified for every P in the box P_hat ± D (only B is read from the plant)
+# Actor: a gain certified for the true P of K0, wherever it lies in the box P_hat ± D
+# (only B is read from the plant)
 result = robustlmi.robust_policy_update(plant, K0, estimate.P_hat, estimate.D, Q, R)
 print(result.status, "K_new =", result.K.round(3).tolist(), "alpha =", round(result.decay_rate, 3))
 
