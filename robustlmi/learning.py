@@ -33,6 +33,7 @@ from . import analysis
 from ._optional import import_optional
 from ._validation import as_matrix, as_symmetric
 from .critic import fit_value_function
+from .enums import Critic, Method, Mode, Status
 from .exceptions import InvalidInputError, RobustLMIError
 from .intervals import sign_pattern
 from .lmi import MODES
@@ -51,8 +52,8 @@ __all__ = [
     "plot_diagnostics",
 ]
 
-METHODS = ("robust", "optimal", "fixed")
-CRITICS = ("on-policy", "off-policy")
+METHODS = tuple(method.value for method in Method)
+CRITICS = tuple(critic.value for critic in Critic)
 
 
 @runtime_checkable
@@ -415,6 +416,7 @@ def learn(
         raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
     if critic not in CRITICS:
         raise InvalidInputError(f"critic must be one of {CRITICS}, got {critic!r}")
+    method, mode, critic = Method(method), Mode(mode), Critic(critic)
     B = as_matrix("env.B", env.B)
     n, m = B.shape
     K = as_matrix("K0", K0, (m, n))
@@ -560,6 +562,11 @@ def _collect_episodes(env, K, n_intervals, T, Q, R, starts, orthant, fallback):
     return gain, IRLData.concatenate(parts), left
 
 
+def _record_mode(method: str, mode: str) -> str:
+    """The ``mode`` an iteration records: the update mode for robust RL, else the method."""
+    return Mode(mode) if method == Method.ROBUST else Method(method)
+
+
 def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confidence, joint,
              quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit, critic,
              saturation, gain_constraints, holdout, noise_variance, min_fit_pvalue,
@@ -582,7 +589,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
             usable = data.select(~off)
         if saturated_share > max_saturated_share:
             return IterationRecord(
-                **base, **refused, status="saturation_share", mode=method,
+                **base, **refused, status=Status.SATURATION_SHARE, mode=_record_mode(method, mode),
                 n_samples=len(usable), n_dropped_saturated=dropped,
                 message=f"{saturated_share:.0%} of the intervals saturated (limit "
                         f"{max_saturated_share:.0%}): the on-policy Bellman data describe "
@@ -602,10 +609,10 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
                 usable.x_start, usable.x_end, usable.xx_integral, usable.xu_integral, K, Q, R,
                 B, **statistics)
     except RobustLMIError as exc:
-        return IterationRecord(**base, **refused, status="critic_refused", message=str(exc),
+        return IterationRecord(**base, **refused, status=Status.CRITIC_REFUSED, message=str(exc),
                                error_type=type(exc).__name__,
                                n_samples=len(usable), n_dropped_saturated=dropped,
-                               mode=method, rank=getattr(exc, "rank", -1),
+                               mode=_record_mode(method, mode), rank=getattr(exc, "rank", -1),
                                weak_directions=list(getattr(exc, "weak_directions", [])))
     fit = dict(P_hat=estimate.P_hat, D=estimate.D, beta=estimate.beta, margin=estimate.margin,
                rank=estimate.rank, condition_number=estimate.condition_number,
@@ -616,12 +623,12 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
     covered = None if true_P is None else estimate.covers(true_P)
     kept = _true_fields(true_A, B, K, true_P, covered, float("nan"), K)
     if method == "fixed":
-        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="fixed",
-                               message="fixed policy: no update", mode="fixed", **fit, **kept)
+        return IterationRecord(**base, K_next=K.copy(), accepted=False, status=Status.FIXED,
+                               message="fixed policy: no update", mode=Method.FIXED, **fit, **kept)
     if method == "optimal":
         result = optimal_policy_update(B, estimate.P_hat, R)
         return IterationRecord(**base, K_next=result.K, accepted=True, status=result.status,
-                               message=result.message, mode="optimal", **fit,
+                               message=result.message, mode=Method.OPTIMAL, **fit,
                                **_true_fields(true_A, B, K, true_P, covered, float("nan"),
                                               result.K))
     pvalues = {"held-out": estimate.lack_of_fit_pvalue,
@@ -630,7 +637,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
     if failed:
         detail = ", ".join(f"{name} p = {p:.3g}" for name, p in failed.items())
         return IterationRecord(
-            **base, K_next=K.copy(), accepted=False, status="lack_of_fit", mode=mode, **fit,
+            **base, K_next=K.copy(), accepted=False, status=Status.LACK_OF_FIT, mode=mode, **fit,
             **kept,
             message=f"the data do not fit the Bellman equation ({detail} < {min_fit_pvalue:g}):"
                     " they break the model's assumptions (saturation, nonlinearity, offset), "
@@ -642,7 +649,8 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
                                       gain_constraints=gain_constraints,
                                       solver_options=solver_options)
     except RobustLMIError as exc:  # e.g. P_hat not positive definite
-        return IterationRecord(**base, K_next=K.copy(), accepted=False, status="actor_refused",
+        return IterationRecord(**base, K_next=K.copy(), accepted=False,
+                               status=Status.ACTOR_REFUSED,
                                message=str(exc), mode=mode, error_type=type(exc).__name__,
                                **fit, **kept)
     return IterationRecord(

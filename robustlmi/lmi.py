@@ -73,6 +73,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._linalg import solve_triangular
+from .enums import Mode
 from .exceptions import InvalidInputError
 from .intervals import (
     box_vertices,
@@ -93,7 +94,7 @@ __all__ = [
     "svec_indices",
 ]
 
-MODES = ("general", "frequent", "vertex")
+MODES = tuple(mode.value for mode in Mode)
 ALPHA_BOUNDS = ("paper", "young", "tight")
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
+from .enums import Status
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
 from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI, VertexLMI
@@ -55,8 +56,9 @@ class PolicyUpdateResult:
     success : bool
         Whether a new, certified gain is returned.
     status : str
-        ``"certified"``, ``"optimal_rl"``, ``"box_not_positive_definite"``, ``"infeasible"``,
-        ``"decay_rate_too_small"``, ``"verification_failed"`` or ``"solver_failed"``.
+        A :class:`~robustlmi.enums.Status` (a ``str`` enum): ``"certified"``, ``"optimal_rl"``,
+        ``"box_not_positive_definite"``, ``"infeasible"``, ``"decay_rate_too_small"``,
+        ``"verification_failed"`` or ``"solver_failed"``.
     message : str
         Human-readable explanation, with the numbers behind a refusal.
     solver : str
@@ -122,7 +124,7 @@ class PolicyUpdateResult:
     @property
     def certified(self) -> bool:
         """True for a successful robust update (a gain with its LMI certificate)."""
-        return self.success and self.status == "certified"
+        return self.success and self.status == Status.CERTIFIED
 
 
 def default_gain_bound(K, P_hat, B, R) -> float:
@@ -497,7 +499,7 @@ def robust_policy_update(
                        f"beta = {lmi.beta:.4g}; the exact vertex test needs n <= "
                        f"{MAX_EXACT_BOX_STATES})")
         return _refuse(
-            K, "box_not_positive_definite",
+            K, Status.BOX_NOT_POSITIVE_DEFINITE,
             f"the box P_hat ± D {finding}, so no certificate is possible. Collect more or "
             "better-excited data to shrink D.",
             mode, solver=backend, **common,
@@ -509,7 +511,7 @@ def robust_policy_update(
         cap = lmi.open_loop_rate()
         if cap <= alpha_tol:
             return _refuse(
-                K, "decay_rate_too_small",
+                K, Status.DECAY_RATE_TOO_SMALL,
                 f"with every input saturated the loop is open, and over the box its decrease "
                 f"caps the decay rate at {cap:.4g} <= alpha_tol = {alpha_tol:.3g} for every "
                 "gain (exact, no solve needed), so K is unchanged. Shrink D in the directions "
@@ -522,7 +524,8 @@ def robust_policy_update(
     handoff_note = f"; structured reduction handed off: {handoff}" if handoff else ""
     common.update(solver_status=outcome.status, solve_time=outcome.solve_time)
     if outcome.z is None:
-        status = "infeasible" if outcome.status == "infeasible" else "solver_failed"
+        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
+                  Status.SOLVER_FAILED)
         return _refuse(
             K, status,
             f"{backend} returned no usable point (status {outcome.raw_status}); K unchanged.",
@@ -556,7 +559,7 @@ def robust_policy_update(
                   verify_tol=verify_tol, gain_norm=gain_norm, constraint_violation=violation)
     if not (np.isfinite(alpha) and max_eig <= verify_tol and gain_ok and constraint_ok):
         return _refuse(
-            K, "verification_failed",
+            K, Status.VERIFICATION_FAILED,
             f"{backend} (status {outcome.raw_status}) returned a point that does not verify: "
             f"exact alpha {alpha_exact:.4g}, largest LMI eigenvalue {max_eig:.3g} (tol "
             f"{verify_tol:.2g}), ||K|| = {gain_norm:.4g} vs bound {gain_bound:.4g}, gain "
@@ -564,7 +567,8 @@ def robust_policy_update(
             mode, solver=backend, **common,
         )
     if alpha <= alpha_tol:
-        status = "infeasible" if outcome.status == "infeasible" else "decay_rate_too_small"
+        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
+                  Status.DECAY_RATE_TOO_SMALL)
         return _refuse(
             K, status,
             f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
@@ -582,7 +586,7 @@ def robust_policy_update(
         where += f" and every saturation of inputs {np.flatnonzero(saturating).tolist()}"
     return PolicyUpdateResult(
         K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),
-        gamma2=float(gamma2), success=True, status="certified",
+        gamma2=float(gamma2), success=True, status=Status.CERTIFIED,
         message=f"certified decay rate {alpha:.6g} for the true P of K, wherever it lies in "
                 f"the box{where}{note}",
         solver=backend, mode=mode, K_previous=K.copy(), **common,
@@ -639,7 +643,7 @@ def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
     K = np.linalg.solve(R, B.T @ P_hat)
     return PolicyUpdateResult(
         K=K, decay_rate=float("nan"), gamma1=float("nan"), gamma2=float("nan"), success=True,
-        status="optimal_rl", message="K = R^-1 B^T P_hat (no certificate)",
+        status=Status.OPTIMAL_RL, message="K = R^-1 B^T P_hat (no certificate)",
         solver="closed-form", mode="optimal", K_previous=np.full((m, n), np.nan),
         gain_norm=float(np.linalg.norm(K, 2)),
     )

@@ -15,6 +15,8 @@ from scipy import linalg
 
 import robustlmi.learning as learning
 from robustlmi import analysis, fit_value_function, robust_policy_update
+from robustlmi.enums import REFUSALS as ACTOR_REFUSALS
+from robustlmi.enums import Status
 from robustlmi.exceptions import (
     InsufficientDataError,
     InsufficientExcitationError,
@@ -28,8 +30,8 @@ A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.61
 B = np.array([[0.0], [1.0]])
 K0 = np.array([[3.0, 2.0]])  # closed-loop eigenvalues -1 and -2
 Q, R = np.eye(2), np.eye(1)
-REFUSALS = {"box_not_positive_definite", "infeasible", "decay_rate_too_small",
-            "verification_failed", "solver_failed", "actor_refused", "critic_refused"}
+# what the actor refuses with, and the learning loop's own refusals of the actor and critic
+REFUSALS = ACTOR_REFUSALS | {Status.ACTOR_REFUSED, Status.CRITIC_REFUSED}
 
 
 def plant_env(seed=0, x0=(1.0, 0.0), **kwargs):

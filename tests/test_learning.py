@@ -236,3 +236,19 @@ def test_misspelt_solver_option_fails_before_the_first_update():
     with pytest.raises(InputTypeError, match="max_iters"):
         learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
               n_intervals=6, T=0.2, solver_options={"max_iters": 5})
+
+
+def test_refusals_before_the_actor_record_a_documented_mode():
+    """A critic refusal records the update mode (it recorded the method, ``"robust"``, which is
+    not a mode), and statuses and modes are the named enums that compare equal to strings."""
+    from robustlmi.enums import Method, Mode, Status
+
+    history = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
+                    n_intervals=1, T=0.2, mode="frequent")  # 1 interval < 3 unknowns + 1
+    record = history.records[0]
+    assert record.status is Status.CRITIC_REFUSED and record.status == "critic_refused"
+    assert record.mode is Mode.FREQUENT
+    fixed = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
+                  n_intervals=1, T=0.2, method="fixed").records[0]
+    assert fixed.mode is Method.FIXED
+    assert json.loads(json.dumps({"status": record.status})) == {"status": "critic_refused"}

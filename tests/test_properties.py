@@ -18,6 +18,7 @@ from hypothesis.extra import numpy as hnp
 from robustlmi import analysis, fit_value_function, maximize, robust_policy_update
 from robustlmi.bounds import lemma3_bound, orthant_product_bound, young_bound, young_gap
 from robustlmi.critic import quadratic_basis, symmetric_to_vech
+from robustlmi.enums import REFUSALS as ACTOR_REFUSALS
 from robustlmi.intervals import (
     IntervalMatrix,
     linear_image_bounds,
@@ -41,8 +42,7 @@ settings.register_profile(
 )
 settings.load_profile("ci")
 
-REFUSALS = {"box_not_positive_definite", "infeasible", "decay_rate_too_small",
-            "verification_failed", "solver_failed"}
+REFUSALS = ACTOR_REFUSALS
 
 finite = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False, width=64)
 unit = st.floats(0.0, 1.0, allow_nan=False, width=64)
