@@ -29,6 +29,37 @@ class Status(_StrEnum):
     :func:`robustlmi.optimal_policy_update` return; the second is what an iteration of
     :func:`robustlmi.learning.learn` can record before or instead of an update.
 
+    Attributes
+    ----------
+    CERTIFIED
+        ``"certified"``: A new gain with its certificate.
+    OPTIMAL_RL
+        ``"optimal_rl"``: The optimal-RL step ``K = R^{-1} B^T P_hat`` (no certificate).
+    BOX_NOT_POSITIVE_DEFINITE
+        ``"box_not_positive_definite"``: A matrix of the box ``P_hat ± D`` is not shown
+        positive definite (errata E8).
+    INFEASIBLE
+        ``"infeasible"``: The LMI has no feasible point.
+    DECAY_RATE_TOO_SMALL
+        ``"decay_rate_too_small"``: The best certified decay rate is not above ``alpha_tol``
+        (errata E9).
+    SOLVER_FAILED
+        ``"solver_failed"``: The backend returned no usable point.
+    VERIFICATION_FAILED
+        ``"verification_failed"``: The backend's point does not pass the eigenvalue check
+        after the solve.
+    CRITIC_REFUSED
+        ``"critic_refused"``: The critic could not fit the data (too few samples, no
+        excitation, ...).
+    ACTOR_REFUSED
+        ``"actor_refused"``: The actor raised (for example ``P_hat`` not positive definite).
+    LACK_OF_FIT
+        ``"lack_of_fit"``: The held-out or residual-variance test rejected the Bellman model.
+    SATURATION_SHARE
+        ``"saturation_share"``: Too many intervals saturated for the on-policy critic.
+    FIXED
+        ``"fixed"``: The fixed policy: no update by design.
+
     Examples
     --------
     >>> Status.CERTIFIED == "certified", f"{Status.INFEASIBLE}"
@@ -37,29 +68,17 @@ class Status(_StrEnum):
     True
     """
 
-    #: A new gain with its certificate.
     CERTIFIED = "certified"
-    #: The optimal-RL step ``K = R^{-1} B^T P_hat`` (no certificate).
     OPTIMAL_RL = "optimal_rl"
-    #: A matrix of the box ``P_hat ± D`` is not shown positive definite (errata E8).
     BOX_NOT_POSITIVE_DEFINITE = "box_not_positive_definite"
-    #: The LMI has no feasible point.
     INFEASIBLE = "infeasible"
-    #: The best certified decay rate is not above ``alpha_tol`` (errata E9).
     DECAY_RATE_TOO_SMALL = "decay_rate_too_small"
-    #: The backend returned no usable point.
     SOLVER_FAILED = "solver_failed"
-    #: The backend's point does not pass the eigenvalue check after the solve.
     VERIFICATION_FAILED = "verification_failed"
-    #: The critic could not fit the data (too few samples, no excitation, ...).
     CRITIC_REFUSED = "critic_refused"
-    #: The actor raised (for example ``P_hat`` not positive definite).
     ACTOR_REFUSED = "actor_refused"
-    #: The held-out or residual-variance test rejected the Bellman model.
     LACK_OF_FIT = "lack_of_fit"
-    #: Too many intervals saturated for the on-policy critic.
     SATURATION_SHARE = "saturation_share"
-    #: The fixed policy: no update by design.
     FIXED = "fixed"
 
 
@@ -72,22 +91,37 @@ REFUSALS = frozenset({Status.BOX_NOT_POSITIVE_DEFINITE, Status.INFEASIBLE,
 class Mode(_StrEnum):
     """Update mode of :func:`robustlmi.robust_policy_update`.
 
+    Attributes
+    ----------
+    GENERAL
+        ``"general"``: Theorem 1: the signs of the state may change between updates.
+    FREQUENT
+        ``"frequent"``: Theorem 2: the orthant of the state is fixed over the interval (errata E10).
+    VERTEX
+        ``"vertex"``: The decrease imposed at every vertex of the box (this library's extension).
+
     Examples
     --------
     >>> [str(mode) for mode in Mode]
     ['general', 'frequent', 'vertex']
     """
 
-    #: Theorem 1: the signs of the state may change between updates.
     GENERAL = "general"
-    #: Theorem 2: the orthant of the state is fixed over the interval (errata E10).
     FREQUENT = "frequent"
-    #: The decrease imposed at every vertex of the box (this library's extension).
     VERTEX = "vertex"
 
 
 class Method(_StrEnum):
     """Learning method of :func:`robustlmi.learning.learn`.
+
+    Attributes
+    ----------
+    ROBUST
+        ``"robust"``: Certified robust updates (the paper).
+    OPTIMAL
+        ``"optimal"``: The optimal-RL baseline (Vrabie et al.).
+    FIXED
+        ``"fixed"``: The initial gain throughout.
 
     Examples
     --------
@@ -95,16 +129,21 @@ class Method(_StrEnum):
     True
     """
 
-    #: Certified robust updates (the paper).
     ROBUST = "robust"
-    #: The optimal-RL baseline (Vrabie et al.).
     OPTIMAL = "optimal"
-    #: The initial gain throughout.
     FIXED = "fixed"
 
 
 class Critic(_StrEnum):
     """Critic of the learning loop.
+
+    Attributes
+    ----------
+    ON_POLICY
+        ``"on-policy"``: The paper's integral RL on the closed loop's own data.
+    OFF_POLICY
+        ``"off-policy"``: Off-policy integral RL with the known ``B`` (any input, saturation
+        and probing).
 
     Examples
     --------
@@ -112,7 +151,5 @@ class Critic(_StrEnum):
     'off-policy'
     """
 
-    #: The paper's integral RL on the closed loop's own data.
     ON_POLICY = "on-policy"
-    #: Off-policy integral RL with the known ``B`` (any input, saturation and probing).
     OFF_POLICY = "off-policy"

@@ -214,6 +214,11 @@ def check_solver_options(solver: str | None, n: int, options) -> None:
     options : mapping
         The ``solver_options`` of :func:`robustlmi.robust_policy_update`.
 
+    Returns
+    -------
+    None
+        The options are valid.
+
     Raises
     ------
     InputTypeError
