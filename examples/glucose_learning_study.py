@@ -1,4 +1,4 @@
-"""Learning with certified updates on the paper's glucose model (issue 8, glucose part).
+"""Learning with certified updates on the paper's glucose model (docs/glucose.md §5).
 
 Robust RL with the off-policy critic, a bounded probing signal, the saturation certificate and
 the physiological sign constraints runs over all four uncertainty cases of Table 3, both
@@ -13,10 +13,13 @@ a larger probe, the on-policy critic, the "absolute" insulin-action reading) sho
 what.
 
 Writes ``summary.md``, ``summary.json`` and figures (diagnostics of representative runs, gain
-trajectories) under ``--out`` (default ``out/glucose_learning``) and prints the wall time.
-Usage::
+trajectories) under ``--out`` (default ``out/glucose_learning``) and prints the wall time. With
+``--docs docs/results`` it also writes the Markdown fragments with the tables that
+``docs/glucose.md`` §5 includes. Usage::
 
     python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
+    python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \
+        --docs docs/results
     python examples/glucose_learning_study.py --seeds 1 --cases 1 --no-variants   # smoke run
 """
 
@@ -44,6 +47,8 @@ from robustlmi.models.glucose_study import (  # noqa: E402
     ControllerSettings,
     get_scenario,
     json_safe,
+    parallel_map,
+    results_fragment_header,
     simulate,
 )
 from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
@@ -200,6 +205,7 @@ def aggregate(rows: list[dict]) -> dict:
         k0 = K0_STABILISING.ravel()
         moved = [float(np.max(np.abs(np.asarray(r["gains"]) - k0) / np.abs(k0)))
                  for r in members]
+        accepted_at = [t for r in members for t in r["gain_times_min"][1:]]
         entry = {
             "variant": variant, "controller": controller, "mode": MODES[controller],
             "case": case, "scenario": scope, "runs": len(members),
@@ -217,6 +223,8 @@ def aggregate(rows: list[dict]) -> dict:
             "K1_range": [float(gains[:, 0].min()), float(gains[:, 0].max())],
             "K2_range": [float(gains[:, 1].min()), float(gains[:, 1].max())],
             "final_gain_median": np.median(finals, axis=0).tolist(),
+            "accepted_at_range_min": ([min(accepted_at), max(accepted_at)] if accepted_at
+                                      else None),
             "largest_relative_gain_change": max(moved),
             "gain_outcome_max_bg_minus_K0": _mean(
                 [o["max_bg_mg_dl"] - o["reference_max_bg_mg_dl"] for o in outcomes]),
@@ -259,8 +267,11 @@ def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
             f"{np.round(bad['K'], 4).tolist()} accepted at {bad['time_min']:g} min")
 
 
-def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
-    """Write ``summary.json`` and ``summary.md`` (every number computed from the runs)."""
+def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
+    """Write ``summary.json`` and ``summary.md`` (every number computed from the runs).
+
+    Returns the lines of ``summary.md``.
+    """
     (out / "summary.json").write_text(
         json.dumps(json_safe({"meta": meta, "aggregates": agg, "runs": rows}), indent=1),
         encoding="utf-8")
@@ -282,7 +293,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
         f"checked on the true nonlinear loop for {OUTCOME_HOURS:g} h from the state of "
         "acceptance (same meals and noise, and at rest).",
         "",
-        "## Target of issue 8: at least one certified update per simulated day in every case",
+        "## Target: at least one certified update per simulated day in every case",
         "",
         "Rates pool the fasting (4 h) and meal-day (24 h) runs of all seeds. The gains checked "
         "are every accepted gain plus every general-mode fallback gain that a frequent-mode "
@@ -309,9 +320,10 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
         "## Per scenario: accepted updates, how the gain moves",
         "",
         "| scenario | case | mode | accepted / attempted | per day | K1 range | K2 range | "
-        "median final K | largest change vs K0 | certified | orthant exits (fallbacks "
-        "checked) | destabilising / checked | lowest BG in the 4 h after a checked gain |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "median final K | largest change vs K0 | accepted at (min), first–last | certified | "
+        "orthant exits (fallbacks checked) | destabilising / checked | lowest BG in the 4 h "
+        "after a checked gain |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for scenario in meta["scenarios"]:
         for case in cases:
@@ -326,7 +338,9 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
                     f"{_f(e['K2_range'][1])}] | [{_f(e['final_gain_median'][0])}, "
                     f"{_f(e['final_gain_median'][1])}] | "
                     f"{_f(100 * e['largest_relative_gain_change'])} % | "
-                    f"{_f(e['all_certified'])} | {e['orthant_exits']} "
+                    + (f"{e['accepted_at_range_min'][0]:g}–{e['accepted_at_range_min'][1]:g}"
+                       if e["accepted_at_range_min"] else "–")
+                    + f" | {_f(e['all_certified'])} | {e['orthant_exits']} "
                     f"({e['fallback_gains_checked']}) | {e['n_destabilising']} of "
                     f"{e['outcomes_checked']} | {_f(e['gain_outcome_lowest_bg'], 4)} |")
     lines += [
@@ -422,6 +436,60 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
     lines += ["", f"Total wall time: {meta['wall_time_s']:.1f} s on {meta['jobs']} job(s), "
               f"{meta['cpu_time_s']:.0f} s of simulation in the workers.", ""]
     (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    return lines
+
+
+#: ``docs/results`` fragment of each section of ``summary.md`` (by the start of its heading).
+DOC_FRAGMENTS = {
+    "Target": "glucose_learning_target.md",
+    "Per scenario": "glucose_learning_gains.md",
+    "Metrics against": "glucose_learning_metrics.md",
+    "Why updates are refused": "glucose_learning_refusals.md",
+    "Variants": "glucose_learning_variants.md",
+    "Gains that destabilise": "glucose_learning_destabilising.md",
+}
+
+
+def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
+    """Write the sections of ``summary.md`` as the fragments ``docs/glucose.md`` §5 includes.
+
+    Each fragment is one section's body (its heading left to the page), after a header naming
+    the command, date, seeds, package versions and wall time; the first also carries the
+    settings paragraph.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sections: list[tuple[str, list[str]]] = [("", [])]
+    for line in lines:
+        if line.startswith("## "):
+            sections.append((line[3:], []))
+        elif not line.startswith("# "):
+            sections[-1][1].append(line)
+    # the settings paragraph without its first sentences (the header says who ran it, how)
+    intro = [line[line.index("Settings:"):] if "Settings:" in line else line
+             for line in sections[0][1] if line]
+    seeds = meta["seeds"]
+    setting = ("Main grid: " + (f"seeds {seeds[0]}–{seeds[-1]}" if len(seeds) > 1
+                                else f"seed {seeds[0]}") + ", scenarios "
+               f"{', '.join(meta['scenarios'])}, cases {', '.join(map(str, meta['cases']))}"
+               + (f", hours overridden to {meta['hours']:g}" if meta.get("hours") else "")
+               + "; variants: " + (f"seeds {meta['variant_seeds']}" if meta["variant_seeds"]
+                                   else "none") + ".")
+    header = results_fragment_header(meta["command"], seeds=meta["seeds"],
+                                     wall_time_s=meta["wall_time_s"], jobs=meta["jobs"],
+                                     setting=setting)
+    paths = []
+    for title, body in sections[1:]:
+        name = next((f for key, f in DOC_FRAGMENTS.items() if title.startswith(key)), None)
+        if name is None:
+            continue
+        if name == "glucose_learning_target.md":
+            body = intro + [""] + body
+        while body and not body[0]:
+            body = body[1:]
+        path = folder / name
+        path.write_text(header + "\n".join(body).rstrip() + "\n", encoding="utf-8")
+        paths.append(path)
+    return paths
 
 
 def gain_figure(rows: list[dict], path: Path) -> Path:
@@ -469,7 +537,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     p.add_argument("--hours", type=float, default=None, help="override the scenario length")
     p.add_argument("--no-variants", dest="variants", action="store_false")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the Markdown fragments of docs/glucose.md §5 into DIR "
+                        "(docs/results for the committed ones)")
     args = p.parse_args(argv)
+    command = " ".join(["python examples/glucose_learning_study.py",
+                        *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.seeds))
@@ -480,12 +553,8 @@ def main(argv: list[str] | None = None) -> int:
     order = sorted(range(len(specs)), key=lambda k: (specs[k]["scenario"] != "meals",
                                                       specs[k]["controller"] == "fixed"))
     started = time.perf_counter()
-    if args.jobs > 1:
-        from joblib import Parallel, delayed
-
-        done = Parallel(n_jobs=args.jobs)(delayed(run_one)(specs[k]) for k in order)
-    else:
-        done = [run_one(specs[k]) for k in order]
+    done = parallel_map(run_one, [specs[k] for k in order], jobs=args.jobs,
+                        desc="glucose learning runs")
     rows = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row
@@ -494,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     agg = aggregate(rows)
     wall = time.perf_counter() - started
     meta = {
+        "command": command, "hours": args.hours,
         "seeds": seeds, "variant_seeds": variant_seeds if args.variants else [],
         "cases": args.cases, "scenarios": args.scenarios, "jobs": args.jobs,
         "outcome_hours": OUTCOME_HOURS, "settings": LEARNING.as_dict("robust"),
@@ -503,7 +573,10 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_time_s": float(sum(r["wall_time_s"] + r["outcome_check_time_s"] for r in rows)),
         "python": sys.version.split()[0], "platform": platform.platform(), "figures": figures,
     }
-    write_summary(rows, agg, out, meta)
+    lines = write_summary(rows, agg, out, meta)
+    if args.docs:
+        for path in write_docs(lines, Path(args.docs), meta):
+            print(f"docs fragment written: {path}")
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"summary and figures written to {out}; wall time {wall:.1f} s")
     return 0

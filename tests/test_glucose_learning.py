@@ -327,4 +327,4 @@ def test_learning_study_script_writes_its_summary(tmp_path):
     assert entry["accepted"] >= 1 and entry["all_certified"]
     assert entry["outcomes_checked"] == entry["accepted"] + entry["fallback_gains_checked"]
     assert entry["n_destabilising"] == 0
-    assert "Target of issue 8" in (tmp_path / "summary.md").read_text()
+    assert "## Target: at least one certified update" in (tmp_path / "summary.md").read_text()
