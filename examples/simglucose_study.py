@@ -1,4 +1,4 @@
-"""Robust RL with certified updates on simglucose's adult virtual patients (issue 8).
+"""Robust RL with certified updates on simglucose's adult virtual patients (docs/simglucose.md).
 
 The glucose study's learning configuration (off-policy critic, sum-of-sinusoids probing
 ``|p| <= 2`` µIU/mL, saturation certificate ``saturation=(0, inf)``, sign constraints
@@ -15,10 +15,12 @@ origin at the patient's own basal glucose (the only origin that is an equilibriu
 ``u >= 0``); both; both with the data buffer (``accumulate=True``).
 
 Writes ``summary.md``, ``summary.json`` and ``simglucose_study.png`` under ``--out`` (default
-``out/simglucose``) and prints the wall time. Needs simglucose
+``out/simglucose``) and prints the wall time; with ``--docs docs/results`` also the Markdown
+fragments that ``docs/simglucose.md`` includes. Needs simglucose
 (``pip install "robustlmi[simglucose]"``). Usage::
 
     python examples/simglucose_study.py --jobs 2 --out out/simglucose
+    python examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
     python examples/simglucose_study.py --quick          # smoke run, about 20 s
 """
 
@@ -42,7 +44,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING  # noqa: E402
-from robustlmi.models.glucose_study import ROBUST_MODES, json_safe  # noqa: E402
+from robustlmi.models.glucose_study import (  # noqa: E402
+    ROBUST_MODES,
+    json_safe,
+    parallel_map,
+    results_fragment_header,
+)
 from robustlmi.models.glucose_study import format_cell as _f  # noqa: E402
 from robustlmi.models.simglucose_bridge import (  # noqa: E402
     ADULT_PATIENTS,
@@ -218,8 +225,11 @@ def _range(pair, digits: int = 3) -> str:
     return "–" if pair is None else f"[{_f(pair[0], digits)}, {_f(pair[1], digits)}]"
 
 
-def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
-    """Write ``summary.json`` and ``summary.md`` (every number computed from the runs)."""
+def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
+    """Write ``summary.json`` and ``summary.md`` (every number computed from the runs).
+
+    Returns the lines of ``summary.md``.
+    """
     (out / "summary.json").write_text(
         json.dumps(json_safe({"meta": meta, "aggregates": agg,
                            "runs": [{k: v for k, v in r.items() if k != "trace"}
@@ -332,10 +342,80 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> None:
         "Gb: the patient's basal glucose (its steady state under the basal rate, the origin of "
         "the *basal target* configurations). The main configuration's origin is 90 mg/dL.",
         "",
+        "## Insulin calibration and the initial policy's dose",
+        "",
+        "| patient | basal (U/h) | `c` (µIU/mL per U/min) | `Ib` (µIU/mL) | `Gb` (mg/dL) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for patient in meta["patients"]:
+        r = next(r for r in rows if r["patient"] == patient)
+        cal = r["calibration"]
+        lines.append(
+            f"| {patient} | {60 * cal['basal_rate_U_per_min']:.4g} | "
+            f"{cal['gain_uIU_per_mL_per_U_per_min']:.1f} | {cal['basal_insulin_uIU_per_mL']:.2f} | "
+            f"{r['basal_glucose_mg_dl']:.1f} |")
+    fixed = [r for r in rows if r["config"] == "main" and r["controller"] == "fixed"]
+    if fixed:
+        above = [(r["metrics"]["insulin_U"] - r["metrics"]["basal_insulin_U"]) / r["days"]
+                 for r in fixed]
+        basal = _mean([r["metrics"]["basal_insulin_U"] / r["days"] for r in fixed])
+        lines += [
+            "",
+            f"In the main configuration `K0` gave on average **{_f(_mean(above), 2)} U/day above "
+            f"basal** (at most {_f(max(above), 2)} U/day over the {len(fixed)} runs), against "
+            f"{_f(basal, 3)} U/day of basal insulin.",
+        ]
+    lines += [
+        "",
         f"Total wall time: {meta['wall_time_s']:.1f} s on {meta['jobs']} job(s).",
         "",
     ]
     (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    return lines
+
+
+#: ``docs/results`` fragment of each section of ``summary.md`` (by the start of its heading).
+DOC_FRAGMENTS = {
+    "Accepted certified updates": "simglucose_updates.md",
+    "Accepted gains on the patient": "simglucose_outcomes.md",
+    "Glucose metrics": "simglucose_metrics.md",
+    "Per patient": "simglucose_patients.md",
+    "Insulin calibration": "simglucose_calibration.md",
+}
+
+
+def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
+    """Write the sections of ``summary.md`` as the fragments ``docs/simglucose.md`` includes.
+
+    Each fragment is one section's body (its heading left to the page) after a header naming
+    the command, date, seeds, package versions (simglucose's too) and wall time.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sections: list[tuple[str, list[str]]] = [("", [])]
+    for line in lines:
+        if line.startswith("## "):
+            sections.append((line[3:], []))
+        elif not line.startswith("# "):
+            sections[-1][1].append(line)
+    setting = (f"{len(meta['patients'])} patients, {meta['hours']:g} h per run, CGM noise "
+               f"σ = {meta['sensor_noise']:g} mg/dL where not noise-free, configurations: "
+               + ", ".join(meta["configurations"]) + ".")
+    header = results_fragment_header(
+        meta["command"], seeds=meta["seeds"], wall_time_s=meta["wall_time_s"],
+        jobs=meta["jobs"], setting=setting,
+        packages=("numpy", "scipy", "clarabel", "control", "simglucose"))
+    paths = []
+    for title, body in sections[1:]:
+        name = next((f for key, f in DOC_FRAGMENTS.items() if title.startswith(key)), None)
+        if name is None:
+            continue
+        body = [line for line in body if not line.startswith("Total wall time")]
+        while body and not body[0]:
+            body = body[1:]
+        path = folder / name
+        path.write_text(header + "\n".join(body).rstrip() + "\n", encoding="utf-8")
+        paths.append(path)
+    return paths
 
 
 def figure(rows: list[dict], path: Path) -> Path:
@@ -405,6 +485,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="only the main configuration")
     p.add_argument("--quick", action="store_true",
                    help="smoke run: 3 patients, 1 seed, 6 h, main configuration only")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the Markdown fragments of docs/simglucose.md into DIR "
+                        "(docs/results for the committed ones)")
     args = p.parse_args(argv)
     if args.quick:
         args.patients, args.seeds, args.hours, args.variants = (
@@ -416,20 +499,9 @@ def main(argv: list[str] | None = None) -> int:
                         args.outcome_hours, args.variants)
     # learners first (they take longest), so that the workers finish together
     order = sorted(range(len(specs)), key=lambda k: specs[k]["controller"] not in LEARNERS)
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover - tqdm is in the study extra
-        def tqdm(iterable, **_):
-            return iterable
     started = time.perf_counter()
-    if args.jobs > 1:
-        from joblib import Parallel, delayed
-
-        stream = Parallel(n_jobs=args.jobs, return_as="generator")(
-            delayed(run_one)(specs[k]) for k in order)
-    else:
-        stream = (run_one(specs[k]) for k in order)
-    done = list(tqdm(stream, total=len(specs), desc="simglucose runs", unit="run"))
+    done = parallel_map(run_one, [specs[k] for k in order], jobs=args.jobs,
+                        desc="simglucose runs")
     rows = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row
@@ -457,7 +529,10 @@ def main(argv: list[str] | None = None) -> int:
         meta["simglucose"] = version("simglucose")
     except Exception:  # noqa: BLE001 - metadata is informative only
         meta["simglucose"] = None
-    write_summary(rows, agg, out, meta)
+    lines = write_summary(rows, agg, out, meta)
+    if args.docs:
+        for path in write_docs(lines, Path(args.docs), meta):
+            print(f"docs fragment written: {path}")
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"summary and figure written to {out}; wall time {wall:.1f} s")
     return 0
