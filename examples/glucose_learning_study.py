@@ -426,8 +426,9 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         total = sum(e["outcomes_checked"] for e in agg.values() if e["scenario"] != "both")
         fallbacks = sum(e["fallback_gains_checked"] for e in agg.values()
                         if e["scenario"] != "both")
+        scope = "every run, variants included" if variants else "every run of the main grid"
         lines.append(f"None: all {total} gains checked ({total - fallbacks} accepted, "
-                     f"{fallbacks} frequent-mode fallbacks; every run, variants included) "
+                     f"{fallbacks} frequent-mode fallbacks; {scope}) "
                      f"return the true loop to rest and never diverge within "
                      f"{OUTCOME_HOURS:g} h.")
     figures = sorted({r["figure"] for r in rows if r.get("figure")})
@@ -489,6 +490,12 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
         path = folder / name
         path.write_text(header + "\n".join(body).rstrip() + "\n", encoding="utf-8")
         paths.append(path)
+    for name in DOC_FRAGMENTS.values():  # a smaller run (e.g. --no-variants) lacks a section
+        path = folder / name
+        if path not in paths:
+            path.write_text(header + "*Not part of this run: the command above did not run "
+                            "this section (the script's defaults do).*\n", encoding="utf-8")
+            paths.append(path)
     return paths
 
 
