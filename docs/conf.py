@@ -65,6 +65,7 @@ exclude_patterns = [
     "**.ipynb_checkpoints",
     "_generated/glucose/summary.md",  # included by _generated/glucose_study.md
     "_generated/toc_guides.md",  # included by index.md
+    "results",  # fragments written by the study scripts, included by glucose.md, simglucose.md
     "README.md",
 ]
 # Module docstrings may list references they never cite (numpydoc keeps them as citations).
