@@ -10,7 +10,7 @@ PIP := -m pip install --quiet --disable-pip-version-check
 # bash, so that the demo can time its steps
 SHELL := /bin/bash
 
-.PHONY: test test-latest demo study docs bench lint lock clean
+.PHONY: test test-latest demo study docs docs-results bench lint lock clean
 
 # the demo's environment: the library with its figure and study extras
 $(VENV)/.demo: pyproject.toml $(LOCK)
@@ -73,6 +73,14 @@ study: $(VENV)/.demo
 docs: $(VENV)/.full
 	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
 	$(PY) -m sphinx -W --keep-going -b doctest docs docs/_build/doctest
+
+## make docs-results: rerun the studies and rewrite the measured tables that the docs include
+## (docs/results/*.md; each fragment names the command that wrote it). Slow: about 10-40 min
+docs-results: $(VENV)/.full
+	$(PY) examples/glucose_reproduction.py --out out/glucose --jobs 2 --docs docs/results
+	$(PY) examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \
+		--docs docs/results
+	$(PY) examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
 
 ## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json
 bench: $(VENV)/.demo
