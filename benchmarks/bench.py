@@ -148,7 +148,7 @@ def bench_critic(counts, repeats):
 
 def bench_glucose(repeats):
     try:
-        from robustlmi.models.glucose_study import simulate
+        from robustlmi.apps.glucose_study import simulate
     except ImportError:  # pragma: no cover
         return None
     seconds, _ = median_time(lambda: simulate("meals", case=3, controller="robust", seed=0),

@@ -15,6 +15,8 @@ exists at build time, all of them under git-ignored folders:
   with the statement of each check (or a placeholder while the registry is missing);
 * ``_generated/glucose_study.md``: the figures of ``make demo`` (``out/glucose/*.png``), or a
   placeholder saying they were not generated;
+* ``_generated/layout.md``: the table of modules and what each imports (``_layout.py``), for
+  the *Layout* page;
 * ``_generated/toc_guides.md``: the guides toctree, which picks up the pages other engineers
   own (``glucose.md``, ``safety.md``, ``derivations.md``, any other top-level page) when they
   exist.
@@ -410,6 +412,14 @@ def generate_glucose() -> None:
     _write(GENERATED / "glucose_study.md", "\n".join(lines))
 
 
+def generate_layout() -> None:
+    """The layout page's table: every module of the package and what it imports."""
+    spec = importlib.util.spec_from_file_location("_layout", HERE / "_layout.py")
+    layout = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layout)
+    _write(GENERATED / "layout.md", layout.markdown())
+
+
 def generate_toc() -> None:
     """The guides toctree: my guides, then every other top-level page that exists."""
     entries = ["errata", "_generated/glucose_study"]
@@ -430,4 +440,5 @@ generate_api()
 autosummary_generate = sorted(f"api/{page.name}" for page in API.glob("*.rst"))
 generate_derivations()
 generate_glucose()
+generate_layout()
 generate_toc()

@@ -34,7 +34,7 @@ from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symme
 from .exceptions import InputTypeError, InvalidInputError, ShapeError, SimulationError
 from .intervals import sign_pattern
 
-__all__ = ["IRLData", "PlantEnvironment", "collect_irl_data"]
+__all__ = ["IRLData", "SimulatedEnvironment", "PlantEnvironment", "collect_irl_data"]
 
 
 @dataclass(frozen=True)
@@ -196,13 +196,19 @@ def _noise_vector(name: str, value, n: int) -> np.ndarray:
     return array
 
 
-class _StateProtocol:
-    """``state``, ``true_state``, ``time``, ``reset`` and the checks of ``run``'s arguments of
-    a simulated linear-plant environment.
+class SimulatedEnvironment:
+    """Base of a simulated linear-plant environment: ``state``, ``true_state``, ``time``,
+    ``reset`` and the checks of ``run``'s arguments.
 
     Subclasses keep the input matrix in ``B``, the true state in ``_x``, the time in ``_t``,
-    the last measurement in ``_measured`` and define ``_measure(x)`` (which draws the
-    measurement noise).
+    the last measurement in ``_measured``, define ``_measure(x)`` (which draws the
+    measurement noise) and ``run(K, n_intervals, T, Q, R)`` (which returns :class:`IRLData`);
+    :func:`robustlmi.learning.learn` drives any such object.
+
+    Attributes
+    ----------
+    B : ndarray, shape (n, m)
+        The known input matrix.
     """
 
     B: np.ndarray
@@ -246,7 +252,7 @@ class _StateProtocol:
         return K, int(n_intervals), T, Q, R
 
 
-class PlantEnvironment(_StateProtocol):
+class PlantEnvironment(SimulatedEnvironment):
     """A simulated plant under ``u = -K x`` that yields :class:`IRLData`.
 
     Parameters

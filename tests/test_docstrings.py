@@ -46,9 +46,9 @@ FUNCTION_SECTIONS = ("Parameters", "Returns", "Raises", "Examples")
 # exact set of sections missing when the list was made: missing, reported to the lead. Remove
 # a section, or the entry, when the docstring is completed.
 ALLOWED_MISSING: dict[str, set[str]] = {
-    # robustlmi.glucose_cli
-    "robustlmi.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.glucose_cli.main": {"Examples", "Raises"},
+    # robustlmi.apps.glucose_cli
+    "robustlmi.apps.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.apps.glucose_cli.main": {"Examples", "Raises"},
     # robustlmi.models.glucose
     "robustlmi.models.glucose.GlucoseDivergenceError": {"Parameters or Attributes"},
     "robustlmi.models.glucose.Meal": {"Parameters or Attributes"},
@@ -58,18 +58,18 @@ ALLOWED_MISSING: dict[str, set[str]] = {
     "robustlmi.models.glucose.meal_schedule": {"Examples", "Parameters", "Returns"},
     "robustlmi.models.glucose.settling_time": {"Examples", "Parameters", "Raises", "Returns"},
     "robustlmi.models.glucose.uncertainty_case": {"Examples", "Parameters", "Returns"},
-    # robustlmi.models.glucose_plots
-    "robustlmi.models.glucose_plots.plot_bg": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.models.glucose_plots.plot_carbs": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.models.glucose_plots.plot_gains": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.models.glucose_plots.plot_insulin": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.models.glucose_plots.plot_run": {"Examples", "Parameters", "Raises", "Returns"},
-    # robustlmi.models.glucose_study
-    "robustlmi.models.glucose_study.get_scenario": {"Examples", "Parameters", "Returns"},
-    "robustlmi.models.glucose_study.postprandial_peaks": {
+    # robustlmi.apps.glucose_plots
+    "robustlmi.apps.glucose_plots.plot_bg": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.apps.glucose_plots.plot_carbs": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.apps.glucose_plots.plot_gains": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.apps.glucose_plots.plot_insulin": {"Examples", "Parameters", "Raises", "Returns"},
+    "robustlmi.apps.glucose_plots.plot_run": {"Examples", "Parameters", "Raises", "Returns"},
+    # robustlmi.apps.glucose_study
+    "robustlmi.apps.glucose_study.get_scenario": {"Examples", "Parameters", "Returns"},
+    "robustlmi.apps.glucose_study.postprandial_peaks": {
         "Examples", "Parameters", "Raises", "Returns",
     },
-    "robustlmi.models.glucose_study.simulate": {"Examples"},
+    "robustlmi.apps.glucose_study.simulate": {"Examples"},
 }
 
 

@@ -15,6 +15,7 @@ from scipy import linalg
 
 import robustlmi.learning as learning
 from robustlmi import analysis, fit_value_function, robust_policy_update
+from robustlmi.apps.safety_study import ExactLinearEnvironment, certificate_violation
 from robustlmi.enums import REFUSALS as ACTOR_REFUSALS
 from robustlmi.enums import Status
 from robustlmi.exceptions import (
@@ -24,7 +25,6 @@ from robustlmi.exceptions import (
 )
 from robustlmi.learning import learn
 from robustlmi.simulate import IRLData, PlantEnvironment
-from robustlmi.study import ExactLinearEnvironment, certificate_violation
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
 B = np.array([[0.0], [1.0]])

@@ -15,6 +15,12 @@ from functools import cache
 import numpy as np
 import pytest
 
+from robustlmi.apps.glucose_study import (
+    CONTROLLERS,
+    ControllerSettings,
+    get_scenario,
+    simulate,
+)
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
     K0_AS_PRINTED,
@@ -27,12 +33,6 @@ from robustlmi.models.glucose import (
     kovatchev_risk,
     linearized_A,
     settling_time,
-)
-from robustlmi.models.glucose_study import (
-    CONTROLLERS,
-    ControllerSettings,
-    get_scenario,
-    simulate,
 )
 
 SEED = 0
@@ -365,7 +365,7 @@ def test_24h_meal_day_runs_every_update():
 
 
 def test_cli_writes_json_and_plot(tmp_path, capsys):
-    from robustlmi.glucose_cli import main
+    from robustlmi.apps.glucose_cli import main
 
     js, png = tmp_path / "m.json", tmp_path / "m.png"
     assert (
@@ -399,13 +399,8 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
 
 
 def test_reproduction_script_writes_figures_and_summary(tmp_path):
-    import importlib.util
-    from pathlib import Path
+    from robustlmi.apps import glucose_reproduction as mod
 
-    path = Path(__file__).resolve().parents[1] / "examples" / "glucose_reproduction.py"
-    spec = importlib.util.spec_from_file_location("glucose_reproduction", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     assert mod.main(["--out", str(tmp_path), "--jobs", "2"]) == 0
     for name in mod.gp.FIGURE_NAMES.values():
         assert (tmp_path / name).stat().st_size > 1000

@@ -8,14 +8,19 @@ with certified updates", and ``examples/glucose_learning_study.py`` for the full
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from robustlmi import analysis, fit_value_function
+from robustlmi.apps.glucose_study import (
+    SIGN_CONSTRAINTS,
+    ControllerSettings,
+    gain_outcome,
+    get_scenario,
+    simulate,
+)
 from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -25,13 +30,6 @@ from robustlmi.models.glucose import (
     GlucoseParameters,
     UncertaintyCase,
     linearized_A,
-)
-from robustlmi.models.glucose_study import (
-    SIGN_CONSTRAINTS,
-    ControllerSettings,
-    gain_outcome,
-    get_scenario,
-    simulate,
 )
 from robustlmi.offpolicy import fit_value_function_offpolicy
 from robustlmi.probing import PRBS, SumOfSinusoids
@@ -295,7 +293,7 @@ def test_process_noise_biases_the_bellman_estimate_beyond_its_box():
 
 # ---------------------------------------------------------------------------- CLI and script
 def test_cli_learning_flags(tmp_path, capsys):
-    from robustlmi.glucose_cli import main
+    from robustlmi.apps.glucose_cli import main
 
     path = tmp_path / "m.json"
     argv = ["--hours", "0.5", "--critic", "off-policy", "--probing", "prbs",
@@ -315,10 +313,8 @@ def test_cli_learning_flags(tmp_path, capsys):
 
 
 def test_learning_study_script_writes_its_summary(tmp_path):
-    path = Path(__file__).resolve().parents[1] / "examples" / "glucose_learning_study.py"
-    spec = importlib.util.spec_from_file_location("glucose_learning_study", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from robustlmi.apps import glucose_learning_study as module
+
     argv = ["--out", str(tmp_path), "--seeds", "1", "--cases", "1", "--scenarios", "fasting",
             "--hours", "1", "--no-variants", "--jobs", "1"]
     assert module.main(argv) == 0

@@ -4,19 +4,15 @@ optimal RL can destabilise it, and the loop survives faults with its history."""
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
+from robustlmi.apps import learning_demo
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.learning import learn
 from robustlmi.simulate import PlantEnvironment
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-import learning_demo  # noqa: E402
 
 
 def test_robust_rl_accepts_only_stabilising_certified_gains():

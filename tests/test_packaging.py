@@ -48,7 +48,7 @@ def test_missing_extra_names_the_command_that_installs_it(monkeypatch):
 
 
 def test_safety_study_cli_without_joblib_says_what_to_install(monkeypatch, capsys, tmp_path):
-    from robustlmi import study
+    from robustlmi.apps import safety_study as study
 
     monkeypatch.setitem(sys.modules, "joblib", None)
     with pytest.raises(SystemExit) as stop:
@@ -59,10 +59,10 @@ def test_safety_study_cli_without_joblib_says_what_to_install(monkeypatch, capsy
 
 
 def test_glucose_cli_plot_without_matplotlib_stops_before_the_run(monkeypatch, capsys, tmp_path):
-    from robustlmi.glucose_cli import main
+    from robustlmi.apps.glucose_cli import main
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)
-    monkeypatch.delitem(sys.modules, "robustlmi.models.glucose_plots", raising=False)
+    monkeypatch.delitem(sys.modules, "robustlmi.apps.glucose_plots", raising=False)
     with pytest.raises(SystemExit) as stop:
         main(["--hours", "1", "--plot", str(tmp_path / "day.png"), "--no-progress"])
     assert stop.value.code == 2
@@ -71,7 +71,7 @@ def test_glucose_cli_plot_without_matplotlib_stops_before_the_run(monkeypatch, c
 
 
 def test_glucose_cli_version(capsys):
-    from robustlmi.glucose_cli import main
+    from robustlmi.apps.glucose_cli import main
 
     with pytest.raises(SystemExit) as stop:
         main(["--version"])
@@ -80,13 +80,13 @@ def test_glucose_cli_version(capsys):
 
 
 def test_help_texts_point_to_no_repository_path():
-    from robustlmi.glucose_cli import build_parser
+    from robustlmi.apps.glucose_cli import build_parser
 
     assert "docs/" not in build_parser().format_help()
 
 
 def test_parallel_map_keeps_order_and_checks_jobs():
-    from robustlmi.models.glucose_study import parallel_map
+    from robustlmi.apps.reporting import parallel_map
 
     assert parallel_map(abs, [-3, 1, -2], jobs=2, progress=False) == [3, 1, 2]
     assert parallel_map(abs, [-3, 1, -2], jobs=1, progress=False) == [3, 1, 2]

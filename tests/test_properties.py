@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from robustlmi import analysis, fit_value_function, maximize, robust_policy_update
+from robustlmi.apps.safety_study import certificate_violation
 from robustlmi.bounds import lemma3_bound, orthant_product_bound, young_bound, young_gap
 from robustlmi.critic import quadratic_basis, symmetric_to_vech
 from robustlmi.enums import REFUSALS as ACTOR_REFUSALS
@@ -27,7 +28,6 @@ from robustlmi.intervals import (
     worst_case_norm,
 )
 from robustlmi.lmi import PolicyLMI
-from robustlmi.study import certificate_violation
 
 from .conftest import random_plant
 

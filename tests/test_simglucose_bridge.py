@@ -1,4 +1,4 @@
-"""Tests of the optional simglucose bridge (:mod:`robustlmi.models.simglucose_bridge`).
+"""Tests of the optional simglucose bridge (:mod:`robustlmi.apps.simglucose_bridge`).
 
 Skipped when simglucose is not installed (``pip install "robustlmi[simglucose]"``), except in
 CI (``CI`` set in the environment), which installs every extra and must run them. The
@@ -24,11 +24,11 @@ simglucose = (importlib.import_module("simglucose") if os.environ.get("CI")
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
+from robustlmi.apps import simglucose_bridge as sb  # noqa: E402
+from robustlmi.apps.glucose_study import SIGN_CONSTRAINTS  # noqa: E402
 from robustlmi.exceptions import InvalidInputError  # noqa: E402
 from robustlmi.learning import learn  # noqa: E402
-from robustlmi.models import simglucose_bridge as sb  # noqa: E402
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters  # noqa: E402
-from robustlmi.models.glucose_study import SIGN_CONSTRAINTS  # noqa: E402
 from robustlmi.probing import SumOfSinusoids  # noqa: E402
 from robustlmi.update import robust_policy_update  # noqa: E402
 

@@ -12,9 +12,7 @@ import pytest
 from scipy import linalg
 
 from robustlmi import analysis
-from robustlmi.exceptions import InvalidInputError
-from robustlmi.simulate import PlantEnvironment
-from robustlmi.study import (
+from robustlmi.apps.safety_study import (
     GLUCOSE_NOISE_CASES,
     REQUIRED_KEYS,
     ExactLinearEnvironment,
@@ -25,6 +23,8 @@ from robustlmi.study import (
     run_one,
     safety_study,
 )
+from robustlmi.exceptions import InvalidInputError
+from robustlmi.simulate import PlantEnvironment
 
 TINY = dict(states=(2, 3), n_iterations=2, progress=False)
 
@@ -104,7 +104,7 @@ def test_parallel_study_matches_serial():
 
 
 def test_cli_writes_report(tmp_path):
-    from robustlmi.study import main
+    from robustlmi.apps.safety_study import main
 
     status = main(["--runs", "2", "--jobs", "1", "--out", str(tmp_path), "--iterations", "1",
                    "--no-progress", "--seed", "3"])
@@ -116,7 +116,7 @@ def test_cli_writes_report(tmp_path):
 def test_vertex_mode_study_keeps_every_covered_certificate(tmp_path):
     """Vertex mode crossed with general mode (n <= 3): accepted vertex-mode certificates hold
     on the true plant whenever the box covers the true P, and the CLI reports the mode."""
-    from robustlmi.study import main
+    from robustlmi.apps.safety_study import main
 
     report = safety_study(12, seed=4, n_jobs=1, modes=("general", "vertex"), **TINY)
     vertex = report["by_mode"]["vertex"]

@@ -36,12 +36,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .._optional import import_optional
-from ..exceptions import InvalidInputError
-from ..learning import CRITICS
-from ..lmi import GainConstraints
-from ..probing import PRBS, SumOfSinusoids
-from .glucose import (
+from robustlmi.exceptions import InvalidInputError
+from robustlmi.learning import CRITICS
+from robustlmi.lmi import GainConstraints
+from robustlmi.models.glucose import (
     DEFAULT_MEALS,
     K0_STABILISING,
     GlucoseDivergenceError,
@@ -52,6 +50,7 @@ from .glucose import (
     meal_schedule,
     uncertainty_case,
 )
+from robustlmi.probing import PRBS, SumOfSinusoids
 
 __all__ = [
     "Scenario",
@@ -68,10 +67,6 @@ __all__ = [
     "GlucoseRun",
     "simulate",
     "postprandial_peaks",
-    "json_safe",
-    "format_cell",
-    "parallel_map",
-    "results_fragment_header",
 ]
 
 CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "optimal", "fixed")
@@ -813,207 +808,3 @@ def simulate(
         outcomes=outcomes,
         params=params,
     )
-
-
-def json_safe(value):
-    """A copy of ``value`` that :func:`json.dumps` accepts, for the study scripts' reports.
-
-    Parameters
-    ----------
-    value : object
-        Nested dicts, lists, tuples, numpy arrays and scalars, Python scalars.
-
-    Returns
-    -------
-    object
-        The same structure with numpy scalars and arrays turned into Python numbers and
-        lists, dict keys into strings, and non-finite floats (``nan``, ``inf``) into ``None``
-        (JSON has no representation for them).
-
-    Raises
-    ------
-    None
-        Objects of other types are returned unchanged (``json.dumps`` then decides).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> json_safe({"a": np.float64(1.5), 2: [np.nan, np.int64(3)], "b": np.eye(1)})
-    {'a': 1.5, '2': [None, 3], 'b': [[1.0]]}
-    """
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def format_cell(value, digits: int = 3) -> str:
-    """A value as a cell of the study scripts' Markdown tables.
-
-    Parameters
-    ----------
-    value : object
-        ``None`` and non-finite floats print as ``–``; booleans as ``yes`` / ``**no**``;
-        floats with ``digits`` significant digits; anything else with :func:`str`.
-    digits : int, optional
-        Significant digits of a float (default 3).
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    None
-
-    Examples
-    --------
-    >>> [format_cell(v) for v in (None, True, False, 0.123456, float("nan"), 7)]
-    ['–', 'yes', '**no**', '0.123', '–', '7']
-    """
-    if value is None:
-        return "–"
-    if isinstance(value, bool):
-        return "yes" if value else "**no**"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}" if math.isfinite(value) else "–"
-    return str(value)
-
-
-def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs",
-                 progress: bool = True) -> list:
-    """``[function(item) for item in items]`` on ``jobs`` workers, with a progress bar.
-
-    The study scripts' one way of running independent jobs: joblib when ``jobs != 1``, a plain
-    loop otherwise, and in both cases a tqdm bar that advances as each job finishes, so that a
-    long run is never silent.
-
-    Parameters
-    ----------
-    function : callable
-        Called once per item; must be picklable when ``jobs != 1``.
-    items : sequence
-        Arguments, one per job.
-    jobs : int, optional
-        Workers (joblib's ``n_jobs``: ``-1`` for all cores); default 1.
-    desc : str, optional
-        Label of the progress bar.
-    progress : bool, optional
-        Show the bar (default True).
-
-    Returns
-    -------
-    list
-        The results, in the order of ``items``.
-
-    Raises
-    ------
-    ImportError
-        If ``jobs != 1`` and joblib is missing, or ``progress`` and tqdm is missing; the message
-        names the command that installs the ``study`` extra.
-    InvalidInputError
-        If ``jobs`` is 0 or not an integer.
-
-    Examples
-    --------
-    >>> parallel_map(abs, [-3, 1, -2], jobs=2, progress=False)
-    [3, 1, 2]
-    """
-    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs == 0:
-        raise InvalidInputError(f"jobs must be a non-zero integer (-1 for all cores), got {jobs!r}")
-    items = list(items)
-    if jobs == 1:
-        stream = (function(item) for item in items)
-    else:
-        joblib = import_optional("joblib", "running jobs in parallel")
-        stream = joblib.Parallel(n_jobs=int(jobs), return_as="generator")(
-            joblib.delayed(function)(item) for item in items)
-    if progress:
-        tqdm = import_optional("tqdm.auto", "a progress bar").tqdm
-        stream = tqdm(stream, total=len(items), desc=desc, unit="run")
-    return list(stream)
-
-
-#: Packages whose versions a results fragment records.
-FRAGMENT_PACKAGES = ("numpy", "scipy", "clarabel", "control")
-
-
-def results_fragment_header(command: str, *, seeds, wall_time_s: float, jobs: int | None = None,
-                            date: str | None = None, packages: Sequence[str] = FRAGMENT_PACKAGES,
-                            setting: str | None = None) -> str:
-    """The first lines of a Markdown results fragment for ``docs/results/``.
-
-    The study scripts write their measured tables into ``docs/results/*.md``, which the doc pages
-    include, so that no measured number is copied by hand. Each fragment starts with an HTML
-    comment naming the command that wrote it, then a line recording the date, seeds, package
-    versions and wall time of the run.
-
-    Parameters
-    ----------
-    command : str
-        The command line that wrote the fragment (shown in the comment).
-    seeds : int or sequence of int
-        The seed or seeds of the run.
-    wall_time_s : float
-        Wall time of the whole run, in seconds.
-    jobs : int, optional
-        Parallel jobs of the run.
-    date : str, optional
-        ISO date; default today.
-    packages : sequence of str, optional
-        Distributions whose installed versions are recorded (default numpy, scipy, clarabel,
-        control); a missing one is recorded as ``not installed``.
-    setting : str, optional
-        A sentence on the run's size, e.g. a smaller setting than the script's defaults.
-
-    Returns
-    -------
-    str
-        Markdown ending with a blank line.
-
-    Raises
-    ------
-    None
-
-    Examples
-    --------
-    >>> text = results_fragment_header("python x.py --docs docs/results", seeds=0,
-    ...                                wall_time_s=12.3, date="2025-01-01", packages=())
-    >>> print(text.splitlines()[0])
-    <!-- written by: python x.py --docs docs/results; do not edit -->
-    >>> "wall time 12.3 s" in text
-    True
-    """
-    from importlib.metadata import PackageNotFoundError, version
-
-    if date is None:
-        import datetime
-
-        date = datetime.date.today().isoformat()
-    versions = []
-    for name in packages:
-        try:
-            versions.append(f"{name} {version(name)}")
-        except PackageNotFoundError:
-            versions.append(f"{name} not installed")
-    if isinstance(seeds, (int, np.integer)):
-        seed_text = f"seed {int(seeds)}"
-    else:
-        seeds = [int(s) for s in seeds]
-        seed_text = (f"seeds {seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}")
-    run = f"wall time {wall_time_s:.1f} s" + (f" on {jobs} job(s)" if jobs is not None else "")
-    parts = [f"measured {date}", seed_text, run]
-    if versions:
-        parts.append(", ".join(versions))
-    lines = [f"<!-- written by: {command}; do not edit -->", "",
-             f"*Generated by `{command}`: " + "; ".join(parts) + ".*"]
-    if setting:
-        lines[-1] += f" {setting}"
-    return "\n".join(lines) + "\n\n"

@@ -93,16 +93,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import InvalidInputError, SimulationError
-from ..probing import probing_bound
-from .glucose import (
+from robustlmi.apps.glucose_study import ROBUST_MODES, ControllerSettings, postprandial_peaks
+from robustlmi.exceptions import InvalidInputError, SimulationError
+from robustlmi.models.glucose import (
     DEFAULT_MEALS,
     K0_STABILISING,
     GlucoseParameters,
     glucose_metrics,
     meal_schedule,
 )
-from .glucose_study import ROBUST_MODES, ControllerSettings, postprandial_peaks
+from robustlmi.probing import probing_bound
 
 __all__ = [
     "INSTALL_HINT",
@@ -861,7 +861,7 @@ class SimglucoseEnvironment:
         SimglucoseDivergenceError
             If BG leaves ``bg_limits`` or ``|chi_hat|`` exceeds ``chi_limit``.
         """
-        from ..simulate import IRLData
+        from robustlmi.simulate import IRLData
 
         K = np.asarray(K, dtype=float)
         if K.size != 2 or not np.all(np.isfinite(K)):
@@ -1158,7 +1158,7 @@ def simulate(
     >>> run.metrics["bounded"]  # doctest: +SKIP
     True
     """
-    from ..learning import learn
+    from robustlmi.learning import learn
 
     if controller not in CONTROLLERS:
         raise InvalidInputError(f"controller must be one of {CONTROLLERS}, got {controller!r}")

@@ -88,7 +88,7 @@ larger than one machine runs on a Dask or Ray cluster through joblib's backends:
 
     import joblib
     from dask.distributed import Client
-    from robustlmi.study import safety_study
+    from robustlmi.apps.safety_study import safety_study
 
     client = Client("tcp://scheduler:8786")         # workers need robustlmi installed
     with joblib.parallel_backend("dask"):
@@ -107,7 +107,7 @@ floating-point differences between machines' BLAS libraries).
 
 Command line::
 
-    python -m robustlmi.study --runs 1000 --jobs 2 --out out/study
+    python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
 
 References
 ----------
@@ -130,15 +130,15 @@ from pathlib import Path
 import numpy as np
 from scipy import linalg
 
-from . import analysis
-from ._linalg import integral_gramian
-from ._optional import import_optional
-from ._validation import as_float_array, as_matrix
-from .exceptions import InvalidInputError, ShapeError
-from .intervals import sign_pattern
-from .learning import learn
-from .simulate import IRLData, _StateProtocol
-from .update import optimal_policy_update, robust_policy_update
+from robustlmi import analysis
+from robustlmi._linalg import integral_gramian
+from robustlmi._optional import import_optional
+from robustlmi._validation import as_float_array, as_matrix
+from robustlmi.exceptions import InvalidInputError, ShapeError
+from robustlmi.intervals import sign_pattern
+from robustlmi.learning import learn
+from robustlmi.simulate import IRLData, SimulatedEnvironment
+from robustlmi.update import optimal_policy_update, robust_policy_update
 
 __all__ = [
     "GLUCOSE_NOISE_CASES",
@@ -359,7 +359,7 @@ def certificate_violation(A, B, K, K_next, Q, R, alpha: float, sign_pattern=None
 
 
 # ---------------------------------------------------------------------- environment
-class ExactLinearEnvironment(_StateProtocol):
+class ExactLinearEnvironment(SimulatedEnvironment):
     """A linear plant under ``u = -K x`` with zero-order-hold process noise, propagated exactly.
 
     The study's environment. Its noise model is that of
@@ -1233,7 +1233,7 @@ def _version() -> dict:
     """The library version and, when run from a git checkout, its commit (for the report)."""
     import subprocess
 
-    from . import __version__
+    from robustlmi import __version__
 
     info = {"robustlmi": __version__, "git_commit": None, "git_dirty": None}
     root = Path(__file__).resolve().parents[1]
@@ -1250,7 +1250,7 @@ def _version() -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m robustlmi.study --runs N --jobs J --out DIR``.
+    """Command line: ``python -m robustlmi.apps.safety_study --runs N --jobs J --out DIR``.
 
     Parameters
     ----------
@@ -1271,13 +1271,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     --------
     From a shell (the report and plot go to ``DIR``)::
 
-        python -m robustlmi.study --runs 1000 --jobs 2 --out out/study
+        python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
 
     >>> main(["--runs", "1", "--no-progress", "--out", "out/doctest"])  # doctest: +SKIP
     0
     """
     parser = argparse.ArgumentParser(
-        prog="python -m robustlmi.study",
+        prog="python -m robustlmi.apps.safety_study",
         description="Monte Carlo safety study of robust RL against optimal RL.")
     parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel workers (1; -1 = all)")

@@ -24,7 +24,7 @@ __all__ = ["main", "build_parser"]
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``robustlmi-glucose``."""
-    from robustlmi.models.glucose_study import (
+    from robustlmi.apps.glucose_study import (
         CONTROLLERS,
         PROBING_KINDS,
         SCENARIOS,
@@ -240,11 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.plot:  # before the run: a missing extra must not cost a whole simulation
         try:
-            from robustlmi.models.glucose_plots import plot_run
+            from robustlmi.apps.glucose_plots import plot_run
         except ImportError as exc:
             parser.error(f"--plot: {exc}")
+    from robustlmi.apps.glucose_study import ControllerSettings, get_scenario, simulate
     from robustlmi.models.glucose import GlucoseParameters
-    from robustlmi.models.glucose_study import ControllerSettings, get_scenario, simulate
 
     try:
         scenario = get_scenario(

@@ -1,7 +1,8 @@
-"""Figures of the glucose study (the paper's Figs. 1–8) with matplotlib's Agg backend.
+"""Figures of the glucose study (the paper's Figs. 1–8), written as PNG files.
 
-Every function takes :class:`~robustlmi.models.glucose_study.GlucoseRun` objects, writes one
-PNG and returns its path. Importing this module selects the non-interactive ``Agg`` backend.
+Every function takes :class:`~robustlmi.apps.glucose_study.GlucoseRun` objects, writes one
+PNG and returns its path. The figures are :class:`matplotlib.figure.Figure` objects drawn
+without pyplot, so importing this module changes no backend and leaves no window open.
 """
 
 from __future__ import annotations
@@ -9,12 +10,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from .._optional import import_optional
+import numpy as np
 
-matplotlib = import_optional("matplotlib", "the glucose figures")
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from robustlmi._optional import import_optional
+
+Figure = import_optional("matplotlib.figure", "the glucose figures").Figure
 
 __all__ = [
     "plot_bg",
@@ -68,13 +68,18 @@ def _finish(fig, ax, path, title: str, xlabel: str = "time since start (h)") -> 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, **kwargs):
+    """``(figure, axes)`` like ``pyplot.subplots``, without pyplot's global state."""
+    figure = Figure(figsize=kwargs.pop("figsize", None))
+    return figure, figure.subplots(nrows, ncols, **kwargs)
 
 
 def plot_bg(runs: Sequence, path, *, title: str, by: str = "case", minutes: bool = False) -> Path:
     """True plasma glucose (mg/dL) of several runs, with the 70/90/180 mg/dL lines."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     for k, run in enumerate(runs):
         x = _hours(run) * (60.0 if minutes else 1.0)
         ax.plot(x, run.trajectory["bg_mg_dl"], _STYLES[k % 4], label=_label(run, by), lw=1.4)
@@ -98,7 +103,7 @@ def plot_insulin(
     symlog: bool = True,
 ) -> Path:
     """Plasma insulin ``i = i_b + u`` (µIU/mL) of several runs (symmetric-log axis)."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     for k, run in enumerate(runs):
         x = _hours(run) * (60.0 if minutes else 1.0)
         i_b = 7.326
@@ -117,7 +122,7 @@ def plot_gains(
     runs: Sequence, path, *, title: str, by: str = "case", labels: Sequence[str] | None = None
 ) -> Path:
     """Gains ``K1`` and ``K2`` in force over time (step plots), one line per run."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(8, 5), sharex=True)
     for k, run in enumerate(runs):
         t = np.asarray(run.trajectory["t"]) / 60.0
         for j, ax in enumerate(axes):
@@ -144,7 +149,7 @@ def plot_carbs(
     title: str = "Carbohydrate intake per meal",
 ) -> Path:
     """Bar chart of carbohydrate (g) per meal at its clock time."""
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = _subplots(figsize=(8, 3.5))
     hours = [clock_start_h + t / 60.0 for t, _ in meals]
     grams = [g for _, g in meals]
     ax.bar(hours, grams, width=0.5, color="tab:orange", label="carbohydrate per meal")
@@ -162,7 +167,7 @@ def plot_carbs(
 def plot_run(run, path) -> Path:
     """One run: BG, insulin and gains in three panels."""
     t = np.asarray(run.trajectory["t"]) / 60.0
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig, axes = _subplots(3, 1, figsize=(8, 8), sharex=True)
     axes[0].plot(t, run.trajectory["bg_mg_dl"], label="true BG")
     axes[0].plot(
         t, 90.0 + np.asarray(run.trajectory["g_measured"]), lw=0.6, alpha=0.6, label="measured BG"

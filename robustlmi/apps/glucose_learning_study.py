@@ -1,0 +1,585 @@
+"""Learning with certified updates on the paper's glucose model (docs/glucose.md §5).
+
+Robust RL with the off-policy critic, a bounded probing signal, the saturation certificate and
+the physiological sign constraints runs over all four uncertainty cases of Table 3, both
+scenarios (fasting 4 h, a 24-h day with meals), several seeds and three update modes
+(general, frequent, and the exact vertex mode). For
+*every* accepted gain the true nonlinear closed loop is simulated from the state of acceptance
+with that gain held fixed for the next hours (same meals and noise; and at rest), and the
+outcome is recorded next to the initial policy's from the same state
+(:func:`robustlmi.apps.glucose_study.gain_outcome`). The fixed initial policy is run on the
+same noise for comparison, and a few variants (no sign constraints, model checks, no probing,
+a larger probe, the on-policy critic, the "absolute" insulin-action reading) show what changes
+what.
+
+Writes ``summary.md``, ``summary.json`` and figures (diagnostics of representative runs, gain
+trajectories) under ``--out`` (default ``out/glucose_learning``) and prints the wall time. With
+``--docs docs/results`` it also writes the Markdown fragments with the tables that
+``docs/glucose.md`` §5 includes. Usage::
+
+    python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
+    python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \
+        --docs docs/results
+    python examples/glucose_learning_study.py --seeds 1 --cases 1 --no-variants   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from robustlmi.apps.glucose_study import (
+    ROBUST_MODES,
+    ControllerSettings,
+    get_scenario,
+    simulate,
+)
+from robustlmi.apps.reporting import format_cell as _f
+from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
+from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters
+
+#: The learning configuration of the study: off-policy critic (valid under the saturation and
+#: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
+#: (saturation certificate and sign constraints on).
+LEARNING = ControllerSettings(critic="off-policy", probing="sines", probing_amplitude=2.0)
+MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex
+CASES = (1, 2, 3, 4)
+SCENARIOS = ("fasting", "meals")
+OUTCOME_HOURS = 4.0
+
+#: Variants: label -> (controllers, settings overrides, insulin-action reading).
+VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
+    "no sign constraints": (("robust", "robust-frequent", "robust-vertex"),
+                            {"sign_constraints": False}, "deviation"),
+    "model checks": (("robust",), {"holdout": 0.3, "min_fit_pvalue": 0.01}, "deviation"),
+    "no probing": (("robust",), {"probing": "none"}, "deviation"),
+    "probing 10": (("robust",), {"probing_amplitude": 10.0}, "deviation"),
+    "on-policy critic": (("robust",), {"critic": "on-policy", "probing": "none"}, "deviation"),
+    "absolute reading": (("robust",), {}, "absolute"),
+}
+
+
+def run_one(spec: dict) -> dict:
+    """One run of the study, as a compact JSON-safe row.
+
+    Parameters
+    ----------
+    spec : dict
+        ``variant, scenario, case, seed, controller, overrides, insulin_action, hours`` and
+        optionally ``figure`` (path of a diagnostics PNG to write) and ``outcome_hours``.
+
+    Returns
+    -------
+    dict
+        The run's identity, counts, gain trajectory, per-gain outcomes, metrics and timing.
+    """
+    settings = replace(LEARNING, **spec["overrides"])
+    params = GlucoseParameters(insulin_action=spec["insulin_action"])
+    scenario = get_scenario(spec["scenario"], hours=spec.get("hours"))
+    controller = spec["controller"]
+    outcome_hours = spec.get("outcome_hours", OUTCOME_HOURS) if controller != "fixed" else None
+    run = simulate(scenario, spec["case"], controller, seed=spec["seed"], settings=settings,
+                   params=params, outcome_hours=outcome_hours)
+    m = run.metrics
+    times, gains = run.gain_history()
+    estimates = [r for r in run.records if r.P_hat is not None]
+    lam = [float(np.linalg.eigvalsh(r.P_hat)[0]) for r in estimates]
+    beta = [float(r.beta) for r in estimates]
+    row = {
+        **{k: spec[k] for k in ("variant", "scenario", "case", "seed", "controller",
+                                "insulin_action")},
+        "mode": MODES.get(controller, controller),
+        "hours": scenario.hours,
+        "days": scenario.hours / 24.0,
+        "n_attempted": m["n_updates_attempted"],
+        "n_accepted": m["n_updates_accepted"],
+        "n_orthant_exits": m["n_orthant_exits"],
+        "status_counts": m["update_status_counts"],
+        "gain_times_min": times.tolist(),
+        "gains": gains.tolist(),
+        "decay_rates": [float(r.decay_rate) for r in run.accepted],
+        "all_certified": all(r.status == "certified" and r.decay_rate > 0 for r in run.accepted),
+        "outcomes": [
+            {k: o[k] for k in ("time_min", "K", "source", "stable", "diverged", "min_bg_mg_dl",
+                               "max_bg_mg_dl", "minutes_below_70", "rest_final_g_mg_dl",
+                               "rest_final_chi", "chi_at_acceptance", "decay_rate", "mode",
+                               "reference_min_bg_mg_dl", "reference_max_bg_mg_dl",
+                               "reference_minutes_below_70", "linearised_eigenvalues")}
+            for o in run.outcomes
+        ],
+        "median_lambda_min": float(np.median(lam)) if lam else None,
+        "median_beta": float(np.median(beta)) if beta else None,
+        "metrics": {k: m[k] for k in ("min_bg_mg_dl", "max_bg_mg_dl", "minutes_below_70",
+                                      "tir_70_180_pct", "tar_180_pct", "lbgi", "hbgi",
+                                      "mean_insulin", "peak_insulin", "stable", "diverged",
+                                      "settling_time_min", "postprandial_peaks_mg_dl")},
+        "wall_time_s": run.wall_time,
+        "outcome_check_time_s": m["outcome_check_time_s"],
+    }
+    if spec.get("figure") and run.history is not None and run.history.records:
+        from robustlmi.learning import plot_diagnostics
+
+        figure = plot_diagnostics(
+            run.history, spec["figure"],
+            title=f"{spec['scenario']}, case {spec['case']}, {controller}, seed {spec['seed']}: "
+                  f"{row['n_accepted']} of {row['n_attempted']} accepted")
+        import matplotlib.pyplot as plt
+
+        plt.close(figure)
+        row["figure"] = Path(spec["figure"]).name
+    return json_safe(row)
+
+
+def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Path,
+                hours: float | None = None) -> list[dict]:
+    """The study's runs: the main grid, the fixed policy on the same noise, the variants."""
+    specs = []
+    base = dict(overrides={}, insulin_action="deviation", hours=hours)
+    for scenario in scenarios:
+        for case in cases:
+            for seed in seeds:
+                for controller in (*MODES, "fixed"):
+                    spec = dict(base, variant="main", scenario=scenario, case=case, seed=seed,
+                                controller=controller)
+                    if seed == seeds[0] and scenario == "meals" and controller != "fixed":
+                        spec["figure"] = str(
+                            out / f"diagnostics_meals_case{case}_{MODES[controller]}.png")
+                    specs.append(spec)
+    if not variants:
+        return specs
+    for label, (controllers, overrides, action) in VARIANTS.items():
+        for scenario in scenarios:
+            for case in cases:
+                for seed in variant_seeds:
+                    for controller in controllers:
+                        specs.append(dict(base, variant=label, scenario=scenario, case=case,
+                                          seed=seed, controller=controller, overrides=overrides,
+                                          insulin_action=action))
+                    if action != "deviation":
+                        specs.append(dict(base, variant=label, scenario=scenario, case=case,
+                                          seed=seed, controller="fixed", overrides=overrides,
+                                          insulin_action=action))
+    return specs
+
+
+def _mean(values):
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
+
+
+def aggregate(rows: list[dict]) -> dict:
+    """Per (variant, controller, case): rates, destabilising counts, gains, metrics vs fixed."""
+    fixed = {(r["scenario"], r["case"], r["seed"], r["insulin_action"]): r
+             for r in rows if r["controller"] == "fixed"}
+    groups: dict = {}
+    for r in rows:
+        if r["controller"] == "fixed":
+            continue
+        for scope in (r["scenario"], "both"):
+            key = (r["variant"], r["controller"], r["case"], scope)
+            groups.setdefault(key, []).append(r)
+    out = {}
+    for (variant, controller, case, scope), members in sorted(groups.items()):
+        accepted = sum(r["n_accepted"] for r in members)
+        days = sum(r["days"] for r in members)
+        outcomes = [o for r in members for o in r["outcomes"]]
+        bad = [dict(o, scenario=r["scenario"], seed=r["seed"]) for r in members
+               for o in r["outcomes"] if not o["stable"]]
+        gains = np.vstack([np.asarray(r["gains"]) for r in members])
+        finals = np.vstack([np.asarray(r["gains"][-1]) for r in members])
+        k0 = K0_STABILISING.ravel()
+        moved = [float(np.max(np.abs(np.asarray(r["gains"]) - k0) / np.abs(k0)))
+                 for r in members]
+        accepted_at = [t for r in members for t in r["gain_times_min"][1:]]
+        entry = {
+            "variant": variant, "controller": controller, "mode": MODES[controller],
+            "case": case, "scenario": scope, "runs": len(members),
+            "seeds": sorted({r["seed"] for r in members}),
+            "simulated_days": days, "accepted": accepted,
+            "attempted": sum(r["n_attempted"] for r in members),
+            "accepted_per_day": accepted / days if days else None,
+            "runs_with_an_acceptance": sum(r["n_accepted"] > 0 for r in members),
+            "all_certified": all(r["all_certified"] for r in members),
+            "outcomes_checked": len(outcomes),
+            "fallback_gains_checked": sum(o["source"] == "orthant fallback" for o in outcomes),
+            "orthant_exits": sum(r["n_orthant_exits"] for r in members),
+            "n_destabilising": len(bad),
+            "destabilising": bad,
+            "K1_range": [float(gains[:, 0].min()), float(gains[:, 0].max())],
+            "K2_range": [float(gains[:, 1].min()), float(gains[:, 1].max())],
+            "final_gain_median": np.median(finals, axis=0).tolist(),
+            "accepted_at_range_min": ([min(accepted_at), max(accepted_at)] if accepted_at
+                                      else None),
+            "largest_relative_gain_change": max(moved),
+            "gain_outcome_max_bg_minus_K0": _mean(
+                [o["max_bg_mg_dl"] - o["reference_max_bg_mg_dl"] for o in outcomes]),
+            "gain_outcome_min_bg_minus_K0": _mean(
+                [o["min_bg_mg_dl"] - o["reference_min_bg_mg_dl"] for o in outcomes]),
+            "gain_outcome_lowest_bg": min((o["min_bg_mg_dl"] for o in outcomes), default=None),
+            "gain_outcome_minutes_below_70": sum(o["minutes_below_70"] for o in outcomes),
+            "status_counts": {},
+        }
+        for r in members:
+            for status, count in r["status_counts"].items():
+                entry["status_counts"][status] = entry["status_counts"].get(status, 0) + count
+        if scope != "both":
+            paired = [(r, fixed.get((r["scenario"], r["case"], r["seed"], r["insulin_action"])))
+                      for r in members]
+            paired = [(r, f) for r, f in paired if f is not None]
+            metrics = {}
+            for key in ("min_bg_mg_dl", "max_bg_mg_dl", "minutes_below_70", "tir_70_180_pct",
+                        "lbgi", "hbgi", "mean_insulin", "peak_insulin"):
+                metrics[key] = {"learned": _mean([r["metrics"][key] for r, _ in paired]),
+                                "fixed": _mean([f["metrics"][key] for _, f in paired])}
+            metrics["stable_runs"] = {"learned": sum(r["metrics"]["stable"] for r, _ in paired),
+                                      "fixed": sum(f["metrics"]["stable"] for _, f in paired)}
+            if scope == "meals":
+                peaks = [np.mean(r["metrics"]["postprandial_peaks_mg_dl"]) for r, _ in paired]
+                peaks_f = [np.mean(f["metrics"]["postprandial_peaks_mg_dl"]) for _, f in paired]
+                metrics["mean_meal_peak_mg_dl"] = {"learned": _mean(peaks),
+                                                   "fixed": _mean(peaks_f)}
+            entry["metrics_vs_fixed"] = metrics
+        out["|".join(map(str, (variant, controller, case, scope)))] = entry
+    return out
+
+
+def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
+    overrides = VARIANTS[variant][1] if variant in VARIANTS else {}
+    action = VARIANTS[variant][2] if variant in VARIANTS else "deviation"
+    return (f"`simulate('{bad['scenario']}', {case}, '{controller}', seed={bad['seed']}, "
+            f"settings=replace(LEARNING, **{overrides!r}), "
+            f"params=GlucoseParameters(insulin_action='{action}'), outcome_hours=4)` → gain "
+            f"{np.round(bad['K'], 4).tolist()} accepted at {bad['time_min']:g} min")
+
+
+def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
+    """Write ``summary.json`` and ``summary.md`` (every number computed from the runs).
+
+    Returns the lines of ``summary.md``.
+    """
+    (out / "summary.json").write_text(
+        json.dumps(json_safe({"meta": meta, "aggregates": agg, "runs": rows}), indent=1),
+        encoding="utf-8")
+
+    def get(variant, controller, case, scope):
+        return agg.get(f"{variant}|{controller}|{case}|{scope}")
+
+    cases = sorted({r["case"] for r in rows})
+    lines = [
+        "# Glucose study: learning with certified updates",
+        "",
+        f"Generated by `examples/glucose_learning_study.py` in {meta['wall_time_s']:.0f} s "
+        f"({meta['jobs']} jobs). Main grid: seeds {meta['seeds']}, scenarios "
+        f"{meta['scenarios']}; variants: seeds {meta['variant_seeds']}. Settings: off-policy "
+        f"critic, sum-of-sinusoids probing |p| <= {LEARNING.probing_amplitude} µIU/mL, "
+        "saturation certificate `saturation=(0, inf)`, sign constraints `K1 <= 0, K2 >= 0`, "
+        f"T = {LEARNING.T} min, N = {LEARNING.n_intervals}, confidence {LEARNING.confidence}, "
+        "deviation reading of the insulin action (docs/glucose.md). Every accepted gain is "
+        f"checked on the true nonlinear loop for {OUTCOME_HOURS:g} h from the state of "
+        "acceptance (same meals and noise, and at rest).",
+        "",
+        "## Target: at least one certified update per simulated day in every case",
+        "",
+        "Rates pool the fasting (4 h) and meal-day (24 h) runs of all seeds. The gains checked "
+        "are every accepted gain plus every general-mode fallback gain that a frequent-mode "
+        "orthant exit put in force.",
+        "",
+        "| case | " + " | ".join(f"{mode}: accepted / day" for mode in MODES.values())
+        + " | runs with an acceptance (" + ", ".join(MODES.values()) + ") | destabilising "
+        "gains / gains checked | target met (" + ", ".join(MODES.values()) + ") |",
+        "| --- " * (len(MODES) + 4) + "|",
+    ]
+    for case in cases:
+        entries = [get("main", controller, case, "both") for controller in MODES]
+        if any(e is None for e in entries):
+            continue
+        rates = " | ".join(f"{e['accepted']} in {e['simulated_days']:.2f} d = "
+                           f"{_f(e['accepted_per_day'])}" for e in entries)
+        runs = ", ".join(f"{e['runs_with_an_acceptance']}/{e['runs']}" for e in entries)
+        met = ", ".join(_f(e["accepted_per_day"] >= 1) for e in entries)
+        lines.append(
+            f"| {case} | {rates} | {runs} | {sum(e['n_destabilising'] for e in entries)} of "
+            f"{sum(e['outcomes_checked'] for e in entries)} | {met} |")
+    lines += [
+        "",
+        "## Per scenario: accepted updates, how the gain moves",
+        "",
+        "| scenario | case | mode | accepted / attempted | per day | K1 range | K2 range | "
+        "median final K | largest change vs K0 | accepted at (min), first–last | certified | "
+        "orthant exits (fallbacks checked) | destabilising / checked | lowest BG in the 4 h "
+        "after a checked gain |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for scenario in meta["scenarios"]:
+        for case in cases:
+            for controller in MODES:
+                e = get("main", controller, case, scenario)
+                if e is None:
+                    continue
+                lines.append(
+                    f"| {scenario} | {case} | {e['mode']} | {e['accepted']}/{e['attempted']} | "
+                    f"{_f(e['accepted_per_day'])} | [{_f(e['K1_range'][0])}, "
+                    f"{_f(e['K1_range'][1])}] | [{_f(e['K2_range'][0])}, "
+                    f"{_f(e['K2_range'][1])}] | [{_f(e['final_gain_median'][0])}, "
+                    f"{_f(e['final_gain_median'][1])}] | "
+                    f"{_f(100 * e['largest_relative_gain_change'])} % | "
+                    + (f"{e['accepted_at_range_min'][0]:g}–{e['accepted_at_range_min'][1]:g}"
+                       if e["accepted_at_range_min"] else "–")
+                    + f" | {_f(e['all_certified'])} | {e['orthant_exits']} "
+                    f"({e['fallback_gains_checked']}) | {e['n_destabilising']} of "
+                    f"{e['outcomes_checked']} | {_f(e['gain_outcome_lowest_bg'], 4)} |")
+    lines += [
+        "",
+        "## Metrics against the fixed initial policy (means over seeds, same noise)",
+        "",
+        "| scenario | case | mode | min BG | max BG | min < 70 | TIR % | LBGI | HBGI | mean u | "
+        "mean meal peak | next-4-h max BG vs K0 (per gain) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for scenario in meta["scenarios"]:
+        for case in cases:
+            for controller in MODES:
+                e = get("main", controller, case, scenario)
+                if e is None or "metrics_vs_fixed" not in e:
+                    continue
+                mv = e["metrics_vs_fixed"]
+
+                def pair(key, digits=4, mv=mv):
+                    if key not in mv:
+                        return "–"
+                    return f"{_f(mv[key]['learned'], digits)} / {_f(mv[key]['fixed'], digits)}"
+
+                lines.append(
+                    f"| {scenario} | {case} | {e['mode']} | {pair('min_bg_mg_dl')} | "
+                    f"{pair('max_bg_mg_dl')} | {pair('minutes_below_70')} | "
+                    f"{pair('tir_70_180_pct')} | {pair('lbgi', 3)} | {pair('hbgi', 3)} | "
+                    f"{pair('mean_insulin', 3)} | {pair('mean_meal_peak_mg_dl')} | "
+                    f"{_f(e['gain_outcome_max_bg_minus_K0'], 2)} mg/dL |")
+    lines += ["", "Cells read *learned / fixed K0*.", ""]
+    lines += [
+        "## Why updates are refused (status counts, main grid, both scenarios)",
+        "",
+        "| case | mode | statuses | median λ_min(P̂) | median β |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for case in cases:
+        for controller in MODES:
+            e = get("main", controller, case, "both")
+            if e is None:
+                continue
+            members = [r for r in rows if r["variant"] == "main" and r["case"] == case
+                       and r["controller"] == controller]
+            lam = _mean([r["median_lambda_min"] for r in members])
+            beta = _mean([r["median_beta"] for r in members])
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(e["status_counts"].items()))
+            lines.append(f"| {case} | {e['mode']} | {counts} | {_f(lam)} | {_f(beta)} |")
+    variants = [v for v in VARIANTS if any(r["variant"] == v for r in rows)]
+    if variants:
+        lines += [
+            "",
+            "## Variants (what changes what)",
+            "",
+            "| variant | mode | case | accepted / day (fasting + meals) | destabilising | "
+            "K1 range | K2 range | meal day: min BG, learned / fixed | mean meal peak |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for variant in variants:
+            for controller in VARIANTS[variant][0]:
+                for case in cases:
+                    e = get(variant, controller, case, "both")
+                    em = get(variant, controller, case, "meals")
+                    if e is None:
+                        continue
+                    peak = low = "–"
+                    if em is not None and "metrics_vs_fixed" in em:
+                        mx = em["metrics_vs_fixed"]["mean_meal_peak_mg_dl"]
+                        peak = f"{_f(mx['learned'], 4)} / {_f(mx['fixed'], 4)}"
+                        mn = em["metrics_vs_fixed"]["min_bg_mg_dl"]
+                        low = f"{_f(mn['learned'], 4)} / {_f(mn['fixed'], 4)}"
+                    lines.append(
+                        f"| {variant} | {MODES[controller]} | {case} | {e['accepted']} in "
+                        f"{e['simulated_days']:.2f} d = {_f(e['accepted_per_day'])} | "
+                        f"{e['n_destabilising']} of {e['outcomes_checked']} | "
+                        f"[{_f(e['K1_range'][0])}, {_f(e['K1_range'][1])}] | "
+                        f"[{_f(e['K2_range'][0])}, {_f(e['K2_range'][1])}] | {low} | {peak} |")
+    bad = [(e, b) for e in agg.values() if e["scenario"] != "both" for b in e["destabilising"]]
+    lines += ["", "## Gains that destabilise the true loop", ""]
+    if bad:
+        lines += [f"* {e['variant']}, case {e['case']}: "
+                  + _reproducer(b, e["variant"], e["controller"], e["case"]) for e, b in bad]
+    else:
+        total = sum(e["outcomes_checked"] for e in agg.values() if e["scenario"] != "both")
+        fallbacks = sum(e["fallback_gains_checked"] for e in agg.values()
+                        if e["scenario"] != "both")
+        scope = "every run, variants included" if variants else "every run of the main grid"
+        lines.append(f"None: all {total} gains checked ({total - fallbacks} accepted, "
+                     f"{fallbacks} frequent-mode fallbacks; {scope}) "
+                     f"return the true loop to rest and never diverge within "
+                     f"{OUTCOME_HOURS:g} h.")
+    figures = sorted({r["figure"] for r in rows if r.get("figure")})
+    if figures:
+        lines += ["", "## Figures", ""] + [f"* `{name}`" for name in figures + meta["figures"]]
+    lines += ["", f"Total wall time: {meta['wall_time_s']:.1f} s on {meta['jobs']} job(s), "
+              f"{meta['cpu_time_s']:.0f} s of simulation in the workers.", ""]
+    (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    return lines
+
+
+#: ``docs/results`` fragment of each section of ``summary.md`` (by the start of its heading).
+DOC_FRAGMENTS = {
+    "Target": "glucose_learning_target.md",
+    "Per scenario": "glucose_learning_gains.md",
+    "Metrics against": "glucose_learning_metrics.md",
+    "Why updates are refused": "glucose_learning_refusals.md",
+    "Variants": "glucose_learning_variants.md",
+    "Gains that destabilise": "glucose_learning_destabilising.md",
+}
+
+
+def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
+    """Write the sections of ``summary.md`` as the fragments ``docs/glucose.md`` §5 includes.
+
+    Each fragment is one section's body (its heading left to the page), after a header naming
+    the command, date, seeds, package versions and wall time; the first also carries the
+    settings paragraph.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sections: list[tuple[str, list[str]]] = [("", [])]
+    for line in lines:
+        if line.startswith("## "):
+            sections.append((line[3:], []))
+        elif not line.startswith("# "):
+            sections[-1][1].append(line)
+    # the settings paragraph without its first sentences (the header says who ran it, how)
+    intro = [line[line.index("Settings:"):] if "Settings:" in line else line
+             for line in sections[0][1] if line]
+    seeds = meta["seeds"]
+    setting = ("Main grid: " + (f"seeds {seeds[0]}–{seeds[-1]}" if len(seeds) > 1
+                                else f"seed {seeds[0]}") + ", scenarios "
+               f"{', '.join(meta['scenarios'])}, cases {', '.join(map(str, meta['cases']))}"
+               + (f", hours overridden to {meta['hours']:g}" if meta.get("hours") else "")
+               + "; variants: " + (f"seeds {meta['variant_seeds']}" if meta["variant_seeds"]
+                                   else "none") + ".")
+    header = results_fragment_header(meta["command"], seeds=meta["seeds"],
+                                     wall_time_s=meta["wall_time_s"], jobs=meta["jobs"],
+                                     setting=setting)
+    paths = []
+    for title, body in sections[1:]:
+        name = next((f for key, f in DOC_FRAGMENTS.items() if title.startswith(key)), None)
+        if name is None:
+            continue
+        if name == "glucose_learning_target.md":
+            body = intro + [""] + body
+        while body and not body[0]:
+            body = body[1:]
+        path = folder / name
+        path.write_text(header + "\n".join(body).rstrip() + "\n", encoding="utf-8")
+        paths.append(path)
+    for name in DOC_FRAGMENTS.values():  # a smaller run (e.g. --no-variants) lacks a section
+        path = folder / name
+        if path not in paths:
+            path.write_text(header + "*Not part of this run: the command above did not run "
+                            "this section (the script's defaults do).*\n", encoding="utf-8")
+            paths.append(path)
+    return paths
+
+
+def gain_figure(rows: list[dict], path: Path) -> Path:
+    """Gain trajectories ``K1(t)``, ``K2(t)`` of the main grid's first seed (meal day)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    first = min(r["seed"] for r in rows)
+    fig, axes = plt.subplots(2, len(MODES), figsize=(5 * len(MODES), 6), sharex=True)
+    for col, controller in enumerate(MODES):
+        for r in rows:
+            if (r["variant"], r["scenario"], r["seed"], r["controller"]) != (
+                    "main", "meals", first, controller):
+                continue
+            t = np.append(np.asarray(r["gain_times_min"]) / 60.0, r["hours"])
+            K = np.asarray(r["gains"])
+            K = np.vstack([K, K[-1]])
+            for row_, ax in enumerate(axes[:, col]):
+                ax.step(t, K[:, row_], where="post",
+                        label=f"case {r['case']} ({r['n_accepted']} accepted)")
+        axes[0, col].set_title(f"{MODES[controller]} mode")
+        axes[1, col].set_xlabel("time since start (h)")
+    axes[0, 0].set_ylabel("K1 (µIU/mL per mg/dL)")
+    axes[1, 0].set_ylabel("K2 (µIU/mL per 1/min)")
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    fig.suptitle(f"Accepted gains on the meal day (seed {first})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the study; write the summary and the figures; return 0."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default="out/glucose_learning")
+    p.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib), default 2")
+    p.add_argument("--seeds", type=int, default=5, help="seeds of the main grid (default 5)")
+    p.add_argument("--variant-seeds", type=int, default=1, help="seeds of each variant")
+    p.add_argument("--cases", type=int, nargs="+", default=list(CASES))
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    p.add_argument("--hours", type=float, default=None, help="override the scenario length")
+    p.add_argument("--no-variants", dest="variants", action="store_false")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the Markdown fragments of docs/glucose.md §5 into DIR "
+                        "(docs/results for the committed ones)")
+    args = p.parse_args(argv)
+    command = " ".join(["python examples/glucose_learning_study.py",
+                        *(sys.argv[1:] if argv is None else argv)])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.seeds))
+    variant_seeds = list(range(args.variant_seeds))
+    specs = build_specs(seeds, args.cases, args.scenarios, variant_seeds, args.variants, out,
+                        hours=args.hours)
+    # longest first, so that the two workers finish together
+    order = sorted(range(len(specs)), key=lambda k: (specs[k]["scenario"] != "meals",
+                                                      specs[k]["controller"] == "fixed"))
+    started = time.perf_counter()
+    done = parallel_map(run_one, [specs[k] for k in order], jobs=args.jobs,
+                        desc="glucose learning runs")
+    rows = [None] * len(specs)
+    for k, row in zip(order, done, strict=True):
+        rows[k] = row
+    figures = [gain_figure(rows, out / "gains_meals.png").name] if "meals" in args.scenarios \
+        else []
+    agg = aggregate(rows)
+    wall = time.perf_counter() - started
+    meta = {
+        "command": command, "hours": args.hours,
+        "seeds": seeds, "variant_seeds": variant_seeds if args.variants else [],
+        "cases": args.cases, "scenarios": args.scenarios, "jobs": args.jobs,
+        "outcome_hours": OUTCOME_HOURS, "settings": LEARNING.as_dict("robust"),
+        "variants": {k: {"controllers": v[0], "overrides": v[1], "insulin_action": v[2]}
+                     for k, v in VARIANTS.items()} if args.variants else {},
+        "wall_time_s": wall,
+        "cpu_time_s": float(sum(r["wall_time_s"] + r["outcome_check_time_s"] for r in rows)),
+        "python": sys.version.split()[0], "platform": platform.platform(), "figures": figures,
+    }
+    lines = write_summary(rows, agg, out, meta)
+    if args.docs:
+        for path in write_docs(lines, Path(args.docs), meta):
+            print(f"docs fragment written: {path}")
+    print((out / "summary.md").read_text(encoding="utf-8"))
+    print(f"summary and figures written to {out}; wall time {wall:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
