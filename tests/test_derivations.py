@@ -17,6 +17,7 @@ import pytest
 import sympy as sp
 
 from robustlmi import derivations as dv
+from robustlmi.derivations import cli, registry
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = [c.name for c in dv.CHECKS]
@@ -107,17 +108,34 @@ def test_run_all_subset_in_order():
     assert all(isinstance(r, dv.CheckResult) and r.passed for r in results)
 
 
-def test_module_imports_only_stdlib_numpy_sympy():
-    tree = ast.parse((ROOT / "robustlmi" / "derivations.py").read_text(encoding="utf-8"))
+PACKAGE = ROOT / "robustlmi" / "derivations"
+
+
+@pytest.mark.parametrize("path", sorted(PACKAGE.glob("*.py")), ids=lambda p: p.name)
+def test_module_imports_only_stdlib_numpy_sympy(path):
+    """Each module imports only the standard library, NumPy, SymPy and its own package."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
     roots = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             roots |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom):
-            assert node.level == 0, "no relative imports"
+            if node.level:  # relative: only within robustlmi.derivations
+                assert node.level == 1, f"{path.name}: import from outside the package"
+                continue
             roots.add(node.module.split(".")[0])
     third_party = roots - set(sys.stdlib_module_names)
     assert third_party <= {"numpy", "sympy"}, third_party
+
+
+def test_registry_order_follows_the_sections():
+    """CHECKS lists the checks section by section, each section's checks in module order."""
+    modules = [c.verifier.__module__ for c in dv.CHECKS]
+    sections = [f"robustlmi.derivations.{name}" for name in registry.SECTIONS]
+    assert sorted(set(modules), key=sections.index) == sections
+    assert modules == sorted(modules, key=sections.index)
+    assert dv.CHECKS[0].name == "lemma1_lyapunov_derivative"
+    assert dv.CHECKS[-1].name == "vertex_mode_is_exact_on_the_box"
 
 
 # --------------------------------------------------------------------------------------
@@ -320,7 +338,7 @@ def test_cli_reports_failure(monkeypatch, capsys):
         lambda: (),
         lambda: dv.Verdict(False, 1.0, "forced"),
     )
-    monkeypatch.setattr(dv, "CHECKS", (failing,))
+    monkeypatch.setattr(cli, "CHECKS", (failing,))
     assert dv.main([]) == 1
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1] == "0 passed, 1 failed"
