@@ -8,6 +8,7 @@ third block of Eq. (20), a wrong Lemma 2 certificate, and so on.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import re
 import subprocess
 import sys
@@ -292,27 +293,71 @@ def test_maximize_symbolic_definition1():
 # --------------------------------------------------------------------------------------
 
 
-def test_cli_runs_all_checks():
+def _stub_checks(passed=True):
+    """Every registered check with its verifier replaced by a constant verdict.
+
+    The command line's formatting is tested on these, so that every check runs once in the
+    test suite (``test_check_passes``), not again through the command line.
+    """
+    verdict = dv.Verdict(passed, 0.0 if passed else 1.0, "stub verdict\nsecond line")
+    return tuple(dataclasses.replace(c, verifier=lambda: verdict) for c in dv.CHECKS)
+
+
+def test_cli_lists_every_check_in_order(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "CHECKS", _stub_checks())
+    assert dv.main([]) == 0
+    out = capsys.readouterr().out
+    lines = out.strip().splitlines()
+    assert lines[-1] == f"{len(dv.CHECKS)} passed, 0 failed"
+    assert lines[-2].startswith("Total time:")
+    status = [line.split()[1] for line in lines if line.startswith("PASS")]
+    assert status == NAMES
+    references = [line.strip() for line in lines if line.startswith("      ") and
+                  not line.startswith("        ")]
+    assert references == [c.reference for c in dv.CHECKS]
+    assert "stub verdict" not in out  # details only with -v or on failure
+    monkeypatch.setattr(cli, "CHECKS", _stub_checks()[:2])
+    assert dv.main(["-v"]) == 0
+    verbose = capsys.readouterr().out
+    assert verbose.count("        stub verdict") == 2 and "        second line" in verbose
+
+
+def test_cli_runs_in_a_subprocess():
+    """``python -m robustlmi.derivations`` works as a script (on two cheap checks)."""
     proc = subprocess.run(
-        [sys.executable, "-m", "robustlmi.derivations"],
+        [sys.executable, "-m", "robustlmi.derivations", "--only", "lemma2_identity",
+         "--only", "gain_bound_schur"],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stderr == ""
     lines = proc.stdout.strip().splitlines()
-    assert re.match(r"^\d+ passed, 0 failed$", lines[-1]), lines[-1]
-    assert lines[-1] == f"{len(dv.CHECKS)} passed, 0 failed"
-    assert any(line.startswith("Total time:") for line in lines)
-    for name in NAMES:
-        assert re.search(rf"^PASS\s+{name}\s", proc.stdout, re.MULTILINE), name
+    assert re.match(r"^PASS\s+lemma2_identity\s+symbolic-certificate\s+[\d.]+ s  residual 0$",
+                    lines[0]), lines[0]
+    assert re.match(r"^PASS\s+gain_bound_schur\s", lines[2]), lines[2]
+    assert lines[-2].startswith("Total time:")
+    assert lines[-1] == "2 passed, 0 failed"
 
 
-def test_cli_only(capsys):
-    assert dv.main(["--only", "lemma2_identity,lemma3_termwise"]) == 0
+def test_cli_list(capsys):
+    assert dv.main(["--list"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[0] for line in lines] == NAMES
+
+
+def test_cli_only(monkeypatch, capsys):
+    stubs = _stub_checks()
+    monkeypatch.setattr(cli, "CHECKS", stubs)
+    monkeypatch.setattr(registry, "CHECKS", stubs)
+    assert dv.main(["--only", "lemma3_termwise,lemma2_identity", "--only", "beta_norm_exact"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert out[-1] == "2 passed, 0 failed"
+    assert out[-1] == "3 passed, 0 failed"
+    # in the order asked for
+    ran = [line.split()[1] for line in out if line.startswith("PASS")]
+    assert ran == ["lemma3_termwise", "lemma2_identity", "beta_norm_exact"]
 
 
 def test_cli_unknown_name(capsys):
@@ -342,3 +387,9 @@ def test_cli_reports_failure(monkeypatch, capsys):
     assert dv.main([]) == 1
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-1] == "0 passed, 1 failed"
+    assert "        forced" in out  # a failing check prints its detail without -v
+    monkeypatch.setattr(cli, "CHECKS", _stub_checks(passed=False)[:3])
+    assert dv.main([]) == 1
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1] == "0 passed, 3 failed"
+    assert sum(line.startswith("FAIL") for line in out) == 3
