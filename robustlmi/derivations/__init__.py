@@ -83,6 +83,8 @@ from .problem import _blocks as _blocks  # private: the tests build wrong statem
 from .registry import CHECKS, get_check, run_all
 from .theorem1 import _general_block as _general_block  # private, as _blocks
 from .theorem1 import _general_block_rows as _general_block_rows  # private, as _blocks
+from .theorem1 import gain_bound_lmi, theorem1_lmi
+from .theorem2 import theorem2_lmi
 from .verify import (
     maximize_symbolic,
     verify_equality,
@@ -105,6 +107,7 @@ __all__ = [
     "Statement",
     "SymbolicProblem",
     "Verdict",
+    "gain_bound_lmi",
     "get_check",
     "main",
     "maximize_symbolic",
@@ -113,7 +116,9 @@ __all__ = [
     "symbolic_matrix",
     "symbolic_problem",
     "theorem1_lines",
+    "theorem1_lmi",
     "theorem2_lines",
+    "theorem2_lmi",
     "verify_equality",
     "verify_nonnegative",
     "verify_psd_certificate",

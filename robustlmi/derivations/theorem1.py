@@ -43,7 +43,7 @@ from .problem import (
 )
 from .verify import verify_equality, verify_psd_certificate, verify_schur_complement
 
-__all__: list[str] = []
+__all__ = ["gain_bound_lmi", "theorem1_lmi"]
 
 
 def _st_t1_step1() -> tuple[Statement, ...]:
@@ -390,6 +390,86 @@ def _general_block(pb: SymbolicProblem, third: Any) -> sp.Matrix:
     return _blocks([[L["U"], (B * K1).T, b * I], [B * K1, -pb.gamma2 * I, Z], [b * I, Z, third]])
 
 
+def _explicit(pb: SymbolicProblem) -> None:
+    if pb.general:
+        raise ValueError("an explicit block matrix needs integer sizes: symbolic_problem(n, m)")
+
+
+def theorem1_lmi(pb: SymbolicProblem) -> sp.Matrix:
+    r"""The stability LMI of Theorem 1, Eq. (20) as corrected by erratum E5, as one matrix.
+
+    Parameters
+    ----------
+    pb : SymbolicProblem
+        With explicit sizes, ``symbolic_problem(n, m)``.
+
+    Returns
+    -------
+    sympy.Matrix, shape (3n, 3n)
+        The matrix whose Schur complement ``theorem1_lmi_schur`` proves equal to the final
+        bracket of the proof (``⪯ 0`` is the condition of Theorem 1).
+
+    Notes
+    -----
+    With :math:`U` of Eqs. (22)-(24) (``theorem1_lines(pb)["U"]``),
+
+    .. math::
+        \begin{bmatrix} U & K_{i+1}^T B^T & \beta I \\ B K_{i+1} & -\gamma_2 I & 0 \\
+        \beta I & 0 & -\gamma_1 I \end{bmatrix} .
+
+    References
+    ----------
+    Ngo & Godtliebsen, Theorem 1, Eqs. (20), (22)-(24); erratum E5 of ``docs/errata.md``.
+
+    Raises
+    ------
+    ValueError
+        For the general-``n`` (matrix-symbol) problem.
+
+    Examples
+    --------
+    >>> from robustlmi.derivations import symbolic_problem
+    >>> theorem1_lmi(symbolic_problem(2, 1)).shape
+    (6, 6)
+    """
+    _explicit(pb)
+    return _general_block(pb, -pb.gamma1 * pb.I)
+
+
+def gain_bound_lmi(pb: SymbolicProblem) -> sp.Matrix:
+    r"""The gain bound of Eqs. (21) and (28) as corrected by erratum E6, as one matrix.
+
+    Parameters
+    ----------
+    pb : SymbolicProblem
+        With explicit sizes, ``symbolic_problem(n, m)``.
+
+    Returns
+    -------
+    sympy.Matrix, shape (n + m, n + m)
+        :math:`\begin{bmatrix} \zeta I & K_{i+1}^T \\ K_{i+1} & I \end{bmatrix}`
+        (``⪰ 0`` iff :math:`\|K_{i+1}\|_2^2 \le \zeta`, check ``gain_bound_schur``).
+
+    References
+    ----------
+    Ngo & Godtliebsen, Eqs. (21) and (28); erratum E6 of ``docs/errata.md``.
+
+    Raises
+    ------
+    ValueError
+        For the general-``n`` (matrix-symbol) problem.
+
+    Examples
+    --------
+    >>> from robustlmi.derivations import symbolic_problem
+    >>> gain_bound_lmi(symbolic_problem(2, 1)).shape
+    (3, 3)
+    """
+    _explicit(pb)
+    K = pb.K_next
+    return _blocks([[pb.zeta * pb.I, K.T], [K, sp.eye(pb.m)]])
+
+
 def _st_t1_lmi() -> tuple[Statement, ...]:
     g = _G()
     L = theorem1_lines(g)
@@ -441,7 +521,7 @@ def _v_t1_lmi() -> Verdict:
     ]
     for n, m in SIZES:
         pb = symbolic_problem(n, m)
-        blk = _general_block(pb, -pb.gamma1 * pb.I)
+        blk = theorem1_lmi(pb)
         parts.append(
             (f"n={n}, m={m}", verify_schur_complement(blk, n, theorem1_lines(pb)["final"]))
         )
@@ -487,7 +567,7 @@ def _v_gain() -> Verdict:
     for n, m in SIZES:
         pb = symbolic_problem(n, m)
         K = pb.K_next
-        blk = _blocks([[pb.zeta * pb.I, K.T], [K, sp.eye(m)]])
+        blk = gain_bound_lmi(pb)
         parts.append(
             (
                 f"n={n}, m={m}",

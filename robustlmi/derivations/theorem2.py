@@ -51,7 +51,7 @@ from .verify import (
     verify_schur_complement,
 )
 
-__all__: list[str] = []
+__all__ = ["theorem2_lmi"]
 
 
 def _st_t2_eq() -> tuple[Statement, ...]:
@@ -333,6 +333,53 @@ def _st_t2_lmi() -> tuple[Statement, ...]:
     )
 
 
+def theorem2_lmi(pb: SymbolicProblem, C: Any, H: Any) -> sp.Matrix:
+    r"""The stability LMI of Theorem 2, Eq. (27), as one matrix.
+
+    Parameters
+    ----------
+    pb : SymbolicProblem
+        With explicit sizes, ``symbolic_problem(n, m)``.
+    C, H : sympy.Matrix, shape (n, n)
+        :math:`\Delta P_{i,\max} = \mathrm{maximize}(\Delta P_i, x)` and :math:`H_i`, as in
+        :func:`~robustlmi.derivations.theorem2_lines`.
+
+    Returns
+    -------
+    sympy.Matrix, shape (2n, 2n)
+        The matrix whose Schur complement ``theorem2_lmi_schur`` proves equal to the final
+        bracket of the proof (``⪯ 0`` is the condition of Theorem 2).
+
+    Notes
+    -----
+    With :math:`V` of Eqs. (29)-(30) (``theorem2_lines(pb, C, H)["V"]``),
+
+    .. math::
+        \begin{bmatrix} V & K_{i+1}^T B^T \\ B K_{i+1} & -\gamma_2 I \end{bmatrix} .
+
+    References
+    ----------
+    Ngo & Godtliebsen, Theorem 2, Eqs. (27), (29)-(30).
+
+    Raises
+    ------
+    ValueError
+        For the general-``n`` (matrix-symbol) problem.
+
+    Examples
+    --------
+    >>> from robustlmi.derivations import symbolic_matrix, symbolic_problem
+    >>> C = symbolic_matrix("c", 2, 2, symmetric=True)
+    >>> H = symbolic_matrix("h", 2, 2, symmetric=True)
+    >>> theorem2_lmi(symbolic_problem(2, 1), C, H).shape
+    (4, 4)
+    """
+    if pb.general:
+        raise ValueError("an explicit block matrix needs integer sizes: symbolic_problem(n, m)")
+    BK = pb.B * pb.K_next
+    return _blocks([[theorem2_lines(pb, C, H)["V"], BK.T], [BK, -pb.gamma2 * pb.I]])
+
+
 @_register(
     "theorem2_lmi_schur",
     "Eq. (27) [Eq:frequent_stable_cond] with V, M of Eqs. (29)-(30) (ΔP_max^TΔP_max read as "
@@ -362,7 +409,6 @@ def _v_t2_lmi() -> Verdict:
         pb = symbolic_problem(n, m)
         C, H = _frequent_symbols(pb)
         L = theorem2_lines(pb, C, H)
-        BK = pb.B * pb.K_next
-        blk = _blocks([[L["V"], BK.T], [BK, -pb.gamma2 * pb.I]])
+        blk = theorem2_lmi(pb, C, H)
         parts.append((f"n={n}, m={m}", verify_schur_complement(blk, n, L["final"])))
     return _combine(parts)
