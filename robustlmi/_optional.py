@@ -65,8 +65,10 @@ def import_optional(module: str, purpose: str) -> ModuleType:
     KeyError
         If the module's top-level package is not a known optional dependency.
     """
-    extra = EXTRAS[module.split(".")[0]]
+    top = module.split(".")[0]
+    extra = EXTRAS[top]
     try:
+        importlib.import_module(top)  # the distribution itself, even if a submodule is cached
         return importlib.import_module(module)
     except ImportError as exc:
         raise ImportError(
