@@ -32,7 +32,8 @@ def test_no_core_module_imports_the_applications():
 
 def test_importing_the_whole_core_loads_no_application():
     layout = _layout()
-    core = [name for name, _, _ in layout.layout() if not name.startswith("robustlmi.apps")]
+    core = [name for name, _, _ in layout.layout()
+            if not name.startswith("robustlmi.apps") and not name.endswith("__main__")]
     code = ("import importlib, sys\n"
             f"for name in {core!r}:\n"
             "    importlib.import_module(name)\n"

@@ -313,6 +313,31 @@ class Trajectory:
         return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
 
 
+#: Integrals carried next to the plant state over an interval: the cost, the saturation
+#: deficit, ∫u, ∫|u_op - Kx + p|, then the off-policy integrals ∫xg², ∫xg·xc, ∫xc², ∫xg·v,
+#: ∫xc·v, ∫v², ∫xg, ∫xc.
+_N_INTEGRALS = 12
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """The constants of one call of :meth:`GlucoseEnvironment.run`."""
+
+    K: np.ndarray
+    k1: float
+    k2: float
+    q11: float
+    q12: float
+    q22: float
+    r: float
+    operating_point: tuple
+    chi_scale: float
+    atol: np.ndarray
+    sat_tol: float
+    offset: float
+    measured_integrals: bool
+
+
 class GlucoseEnvironment:
     """The glucose–insulin patient as an environment for integral RL.
 
@@ -701,162 +726,10 @@ class GlucoseEnvironment:
         if self.diverged_at is not None:
             raise GlucoseDivergenceError("the environment has already diverged", self.diverged_at)
         self._K_last = K
-        p = self.params
-        k1, k2 = float(K[0, 0]), float(K[0, 1])
-        q11, q12, q22, r = (
-            float(Q[0, 0]),
-            float(Q[0, 1] + Q[1, 0]) / 2,
-            float(Q[1, 1]),
-            float(R[0, 0]),
-        )
-        b = p.insulin_gain
-        inv_tau = 1.0 / p.tau_D
-        meal_gain = p.meal_gain
-        offset = 0.0 if p.insulin_action == "deviation" else p.target_mg_dl
-        linear = self.linearised
-        p1, p2, AG = p.p1, p.p2, p.A_G
-        g_op, chi_op, u_op = self.operating_point
-        cs = self.chi_scale
-        measured_integrals = self.integral_state == "measured"
-        probe_kind = self._probe_kind
-        probe = self.probe
-
-        xs = np.empty((n_intervals, 2))
-        xe = np.empty((n_intervals, 2))
-        cost = np.empty(n_intervals)
-        t_start = np.empty(n_intervals)
-        sat = np.zeros(n_intervals, dtype=bool)
-        sgn = np.zeros(n_intervals, dtype=bool)
-        u_mean = np.empty((n_intervals, 1))
-        XX = np.empty((n_intervals, 2, 2))
-        XU = np.empty((n_intervals, 2, 1))
-        UU = np.empty((n_intervals, 1, 1))
-        XI = np.empty((n_intervals, 2))
-        # plant (4), cost, saturation deficit, ∫u, ∫|u_op - Kx + p|, then the off-policy
-        # integrals ∫xg², ∫xg·xc, ∫xc², ∫xg·v, ∫xc·v, ∫v², ∫xg, ∫xc
-        atol = np.array(
-            [1e-6, 1e-6, 1e-7, 1e-11, 1e-9, 1e-12, 1e-12, 1e-12]
-            + [1e-9, 1e-12 * cs, 1e-15 * cs * cs, 1e-9, 1e-12 * cs, 1e-9, 1e-9, 1e-12 * cs]
-        ) * (self.atol / 1e-9)
-        n_z = 12
-        # an input within integrator noise of zero is not a saturation: g and chi are only
-        # resolved to atol, so -K x is only resolved to |k1| atol_g + |k2| atol_chi
-        sat_tol = abs(k1) * atol[2] + abs(k2) * cs * atol[3]
-
-        for i in range(n_intervals):
-            t0 = self._t
-            t1 = t0 + T
-            t_start[i] = t0
-            xs[i] = self.state()
-            s0 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
-            z = np.zeros(n_z)
-            ends_saturated = False
-            edges = self._segment_edges(t0, t1)
-            for a, bnd in zip(edges[:-1], edges[1:], strict=False):
-                w, v = self.noise_at(a)
-                D = self.meal_rate(a)
-                self._record(a, self._y, v, K)
-                x_now = (self._y[2] + v - g_op, cs * (self._y[3] - chi_op))
-                if u_op - (k1 * x_now[0] + k2 * x_now[1]) + probe(a) < -sat_tol:
-                    ends_saturated = True
-                # the PRBS is constant on a segment (its switching times are segment edges)
-                p_const = probe(0.5 * (a + bnd)) if probe_kind == "prbs" else 0.0
-                timed = probe_kind in ("sines", "callable")
-                vi = v if measured_integrals else 0.0
-
-                def rhs(t, y, w=w, v=v, vi=vi, D=D, p_const=p_const, timed=timed):
-                    g, chi = y[2], y[3]
-                    xg = g + v - g_op
-                    xc = cs * (chi - chi_op)
-                    ua = u_op - (k1 * xg + k2 * xc) + (probe(t) if timed else p_const)
-                    u = ua if ua > 0 else 0.0
-                    uc = u - u_op
-                    act = chi * offset if linear else chi * (g + offset)
-                    xi = g + vi - g_op
-                    return (
-                        AG * D - y[0] * inv_tau,
-                        (y[0] - y[1]) * inv_tau,
-                        -p1 * g - act + y[1] * inv_tau * meal_gain + w,
-                        -p2 * chi + b * u,
-                        q11 * xg * xg + 2 * q12 * xg * xc + q22 * xc * xc + r * uc * uc,
-                        -ua if ua < 0 else 0.0,
-                        u,
-                        abs(ua),
-                        xi * xi,
-                        xi * xc,
-                        xc * xc,
-                        xi * uc,
-                        xc * uc,
-                        uc * uc,
-                        xi,
-                        xc,
-                    )
-
-                def ev_g(_t, y):
-                    return y[2] - g_op
-
-                def ev_chi(_t, y):
-                    return y[3] - chi_op
-
-                def ev_div(_t, y):
-                    return min(self.chi_limit - abs(y[3]), self.g_limit - abs(y[2]))
-
-                ev_div.terminal = True
-                # a component that starts exactly at zero would trigger a spurious event
-                events = [
-                    e
-                    for e, c in ((ev_g, self._y[2] - g_op), (ev_chi, self._y[3] - chi_op))
-                    if c != 0.0
-                ]
-                events.append(ev_div)
-                y0 = np.concatenate([self._y, z])
-                sol = solve_ivp(
-                    rhs,
-                    (a, bnd),
-                    y0,
-                    method="LSODA",
-                    rtol=self.rtol,
-                    atol=atol,
-                    events=events,
-                )
-                yend = sol.y[:, -1]
-                if any(te.size for te in sol.t_events[:-1]):
-                    sgn[i] = True
-                self._y = yend[:4].copy()
-                z = yend[4:].copy()
-                if sol.status == 1 and sol.t_events[-1].size:
-                    self._t = float(sol.t[-1])
-                    self.insulin_integral += z[2]
-                    self.diverged_at = self._t
-                    self._record(self._t, self._y, v, K)
-                    raise GlucoseDivergenceError(
-                        f"closed loop diverged at t = {self._t:.2f} min "
-                        f"(chi = {self._y[3]:.3g} 1/min, g = {self._y[2]:.3g} mg/dL)",
-                        self._t,
-                    )
-                if not sol.success:  # pragma: no cover - integrator failure
-                    raise RuntimeError(f"integration failed: {sol.message}")
-                # left-limit input at the segment end
-                u_end = u_op - (k1 * (self._y[2] + v - g_op) + k2 * cs * (self._y[3] - chi_op))
-                u_end += p_const if probe_kind == "prbs" else probe(bnd)
-                self.peak_u = max(self.peak_u, u_end)
-                if u_end < -sat_tol:
-                    ends_saturated = True
-            self._t = t1
-            self.insulin_integral += z[2]
-            cost[i] = z[0]
-            u_mean[i, 0] = z[2] / T - u_op
-            # saturated: the deficit ∫ max(0, -(u_op - Kx + p)) is not negligible, or an end
-            # point saturated
-            sat[i] = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12 + sat_tol * T
-            XX[i] = ((z[4], z[5]), (z[5], z[6]))
-            XU[i] = ((z[7],), (z[8],))
-            UU[i] = z[9]
-            XI[i] = (z[10], z[11])
-            s1 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
-            if np.any(s0 != s1):
-                sgn[i] = True
-            xe[i] = self.state()
+        loop = self._loop(K, Q, R)
+        rows = [self._interval(loop, T) for _ in range(n_intervals)]
+        column = [np.array(values) for values in zip(*rows, strict=True)]
+        xs, xe, cost, t_start, sat, sgn, u_mean, XX, XU, UU, XI = column
         return IRLData(
             x_start=xs,
             x_end=xe,
@@ -865,13 +738,167 @@ class GlucoseEnvironment:
             T=float(T),
             saturated=sat,
             sign_changed=sgn,
-            u_applied=u_mean,
+            u_applied=u_mean.reshape(n_intervals, 1),
             xx_integral=XX,
             xu_integral=XU,
-            uu_integral=UU,
+            uu_integral=UU.reshape(n_intervals, 1, 1),
             x_integral=XI,
             probed=np.full(n_intervals, self.probing is not None and self.probing_bound > 0),
         )
+
+    def _loop(self, K, Q, R) -> _Loop:
+        """The constants of one call of :meth:`run`: gain, weights, model, tolerances."""
+        p = self.params
+        k1, k2 = float(K[0, 0]), float(K[0, 1])
+        cs = self.chi_scale
+        # plant (4), cost, saturation deficit, ∫u, ∫|u_op - Kx + p|, then the off-policy
+        # integrals ∫xg², ∫xg·xc, ∫xc², ∫xg·v, ∫xc·v, ∫v², ∫xg, ∫xc
+        atol = np.array(
+            [1e-6, 1e-6, 1e-7, 1e-11, 1e-9, 1e-12, 1e-12, 1e-12]
+            + [1e-9, 1e-12 * cs, 1e-15 * cs * cs, 1e-9, 1e-12 * cs, 1e-9, 1e-9, 1e-12 * cs]
+        ) * (self.atol / 1e-9)
+        return _Loop(
+            K=K, k1=k1, k2=k2,
+            q11=float(Q[0, 0]), q12=float(Q[0, 1] + Q[1, 0]) / 2, q22=float(Q[1, 1]),
+            r=float(R[0, 0]),
+            operating_point=tuple(self.operating_point), chi_scale=cs, atol=atol,
+            # an input within integrator noise of zero is not a saturation: g and chi are only
+            # resolved to atol, so -K x is only resolved to |k1| atol_g + |k2| atol_chi
+            sat_tol=abs(k1) * atol[2] + abs(k2) * cs * atol[3],
+            offset=0.0 if p.insulin_action == "deviation" else p.target_mg_dl,
+            measured_integrals=self.integral_state == "measured",
+        )
+
+    def _interval(self, loop: _Loop, T: float) -> tuple:
+        """Integrate one Bellman interval; its row of :class:`IRLData` as a tuple."""
+        g_op, chi_op, u_op = loop.operating_point
+        t0 = self._t
+        t1 = t0 + T
+        x_start = self.state()
+        s0 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
+        z = np.zeros(_N_INTEGRALS)
+        ends_saturated = sign_changed = False
+        edges = self._segment_edges(t0, t1)
+        for a, bnd in zip(edges[:-1], edges[1:], strict=False):
+            z, crossed, saturated = self._segment(loop, a, bnd, z)
+            sign_changed |= crossed
+            ends_saturated |= saturated
+        self._t = t1
+        self.insulin_integral += z[2]
+        # saturated: the deficit ∫ max(0, -(u_op - Kx + p)) is not negligible, or an end
+        # point saturated
+        saturated = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12 + loop.sat_tol * T
+        s1 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
+        sign_changed |= bool(np.any(s0 != s1))
+        return (x_start, self.state(), z[0], t0, saturated, sign_changed, z[2] / T - u_op,
+                ((z[4], z[5]), (z[5], z[6])), ((z[7],), (z[8],)), z[9], (z[10], z[11]))
+
+    def _segment(self, loop: _Loop, a: float, bnd: float, z: np.ndarray):
+        """Integrate ``[a, bnd]``, on which meals, noise and the PRBS are constant.
+
+        Returns the integrals ``z`` at ``bnd``, whether a state crossed its operating point,
+        and whether the input saturated at an end point. Raises
+        :class:`GlucoseDivergenceError` if the loop diverges inside the segment.
+        """
+        g_op, chi_op, u_op = loop.operating_point
+        k1, k2, cs = loop.k1, loop.k2, loop.chi_scale
+        probe, probe_kind = self.probe, self._probe_kind
+        w, v = self.noise_at(a)
+        self._record(a, self._y, v, loop.K)
+        saturated = False
+        x_now = (self._y[2] + v - g_op, cs * (self._y[3] - chi_op))
+        if u_op - (k1 * x_now[0] + k2 * x_now[1]) + probe(a) < -loop.sat_tol:
+            saturated = True
+        # the PRBS is constant on a segment (its switching times are segment edges)
+        p_const = probe(0.5 * (a + bnd)) if probe_kind == "prbs" else 0.0
+        rhs = self._rhs(loop, w, v, self.meal_rate(a), p_const)
+
+        def ev_g(_t, y):
+            return y[2] - g_op
+
+        def ev_chi(_t, y):
+            return y[3] - chi_op
+
+        def ev_div(_t, y):
+            return min(self.chi_limit - abs(y[3]), self.g_limit - abs(y[2]))
+
+        ev_div.terminal = True
+        # a component that starts exactly at zero would trigger a spurious event
+        events = [
+            e
+            for e, c in ((ev_g, self._y[2] - g_op), (ev_chi, self._y[3] - chi_op))
+            if c != 0.0
+        ]
+        events.append(ev_div)
+        sol = solve_ivp(rhs, (a, bnd), np.concatenate([self._y, z]), method="LSODA",
+                        rtol=self.rtol, atol=loop.atol, events=events)
+        yend = sol.y[:, -1]
+        crossed = any(te.size for te in sol.t_events[:-1])
+        self._y = yend[:4].copy()
+        z = yend[4:].copy()
+        if sol.status == 1 and sol.t_events[-1].size:
+            self._t = float(sol.t[-1])
+            self.insulin_integral += z[2]
+            self.diverged_at = self._t
+            self._record(self._t, self._y, v, loop.K)
+            raise GlucoseDivergenceError(
+                f"closed loop diverged at t = {self._t:.2f} min "
+                f"(chi = {self._y[3]:.3g} 1/min, g = {self._y[2]:.3g} mg/dL)",
+                self._t,
+            )
+        if not sol.success:  # pragma: no cover - integrator failure
+            raise RuntimeError(f"integration failed: {sol.message}")
+        # left-limit input at the segment end
+        u_end = u_op - (k1 * (self._y[2] + v - g_op) + k2 * cs * (self._y[3] - chi_op))
+        u_end += p_const if probe_kind == "prbs" else probe(bnd)
+        self.peak_u = max(self.peak_u, u_end)
+        if u_end < -loop.sat_tol:
+            saturated = True
+        return z, crossed, saturated
+
+    def _rhs(self, loop: _Loop, w: float, v: float, D: float, p_const: float):
+        """The right-hand side on one segment: the model of Section 2.4 (Eqs. (38)-(41)) in
+        closed loop, the cost and the off-policy integrals (local names keep it fast)."""
+        p = self.params
+        k1, k2, cs = loop.k1, loop.k2, loop.chi_scale
+        q11, q12, q22, r = loop.q11, loop.q12, loop.q22, loop.r
+        g_op, chi_op, u_op = loop.operating_point
+        b, inv_tau, meal_gain = p.insulin_gain, 1.0 / p.tau_D, p.meal_gain
+        p1, p2, AG = p.p1, p.p2, p.A_G
+        offset, linear = loop.offset, self.linearised
+        probe = self.probe
+        timed = self._probe_kind in ("sines", "callable")
+        vi = v if loop.measured_integrals else 0.0
+
+        def rhs(t, y):
+            g, chi = y[2], y[3]
+            xg = g + v - g_op
+            xc = cs * (chi - chi_op)
+            ua = u_op - (k1 * xg + k2 * xc) + (probe(t) if timed else p_const)
+            u = ua if ua > 0 else 0.0
+            uc = u - u_op
+            act = chi * offset if linear else chi * (g + offset)
+            xi = g + vi - g_op
+            return (
+                AG * D - y[0] * inv_tau,
+                (y[0] - y[1]) * inv_tau,
+                -p1 * g - act + y[1] * inv_tau * meal_gain + w,
+                -p2 * chi + b * u,
+                q11 * xg * xg + 2 * q12 * xg * xc + q22 * xc * xc + r * uc * uc,
+                -ua if ua < 0 else 0.0,
+                u,
+                abs(ua),
+                xi * xi,
+                xi * xc,
+                xc * xc,
+                xi * uc,
+                xc * uc,
+                uc * uc,
+                xi,
+                xc,
+            )
+
+        return rhs
 
     def finish(self) -> Trajectory:
         """Record the current sample (with the last gain) and return the trajectory."""
