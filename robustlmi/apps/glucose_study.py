@@ -480,7 +480,7 @@ def postprandial_peaks(
 def _status_counts(records) -> dict:
     counts: dict[str, int] = {}
     for r in records:
-        counts[r.status] = counts.get(r.status, 0) + 1
+        counts[str(r.status)] = counts.get(str(r.status), 0) + 1
     return counts
 
 
@@ -708,8 +708,8 @@ def simulate(
         begun = _time.perf_counter()
         result = gain_outcome(env, K, hours=outcome_hours, T=st.T, Q=Q, R=R,
                               K_reference=K0_ctrl)
-        result.update(iteration=int(record.iteration), mode=record.mode, source=source,
-                      decay_rate=float(record.decay_rate), status=record.status,
+        result.update(iteration=int(record.iteration), mode=str(record.mode), source=source,
+                      decay_rate=float(record.decay_rate), status=str(record.status),
                       K=(np.asarray(K) @ S).ravel().tolist())
         outcomes.append(result)
         checking[0] += _time.perf_counter() - begun
@@ -771,8 +771,8 @@ def simulate(
         {
             "time_min": float(r.time),
             "decay_rate": float(r.decay_rate),
-            "status": r.status,
-            "mode": r.mode,
+            "status": str(r.status),
+            "mode": str(r.mode),
         }
         for r in accepted
     ]

@@ -644,7 +644,7 @@ def _reason(record) -> str:
     if record.status == "actor_refused":
         return ("p_hat_not_positive_definite" if "positive definite" in record.message
                 else "actor_other")
-    return record.status
+    return str(record.status)
 
 
 def _covers_numerically(P, P_hat, D) -> bool:
@@ -719,9 +719,9 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
     for position, record in enumerate(history.records):
         evaluated_stable = analysis.is_stabilizing(A, B, record.K)
         window = env.gains_applied[marks[position]:marks[position + 1]]
-        entry = {"iteration": record.iteration, "status": record.status,
+        entry = {"iteration": record.iteration, "status": str(record.status),
                  "reason": None if record.accepted else _reason(record),
-                 "accepted": bool(record.accepted), "mode": record.mode,
+                 "accepted": bool(record.accepted), "mode": str(record.mode),
                  "orthant_exit": bool(record.orthant_exit), "gain_stabilizing": evaluated_stable,
                  # the window mixed data of several gains (docs/safety.md, issues found, item 2)
                  "mixed_window": len({K.tobytes() for K in window}) > 1,

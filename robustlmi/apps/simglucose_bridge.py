@@ -1187,8 +1187,8 @@ def simulate(
         if outcome_hours is not None and record.accepted:
             begun = _time.perf_counter()
             result = gain_outcome(env, record.K_next, hours=outcome_hours, K_reference=K0)
-            result.update(iteration=int(record.iteration), mode=record.mode,
-                          decay_rate=float(record.decay_rate), status=record.status,
+            result.update(iteration=int(record.iteration), mode=str(record.mode),
+                          decay_rate=float(record.decay_rate), status=str(record.status),
                           K=np.asarray(record.K_next).ravel().tolist())
             outcomes.append(result)
             checking[0] += _time.perf_counter() - begun
@@ -1228,7 +1228,7 @@ def simulate(
     metrics.pop("settling_time_min", None)
     statuses: dict[str, int] = {}
     for r in records:
-        statuses[r.status] = statuses.get(r.status, 0) + 1
+        statuses[str(r.status)] = statuses.get(str(r.status), 0) + 1
     all_K = np.vstack([K0] + gains) if gains else K0
     estimates = [r for r in records if r.P_hat is not None]
     metrics.update({
