@@ -27,6 +27,8 @@ from scipy import linalg, stats
 
 from ._linalg import solve_triangular
 from ._validation import as_float_array
+from ._vectorize import quadratic_basis as _quadratic_basis
+from ._vectorize import unvech, vech
 from .exceptions import (
     InsufficientDataError,
     InsufficientExcitationError,
@@ -99,14 +101,7 @@ def quadratic_basis(x) -> np.ndarray:
     >>> bool(np.isclose(quadratic_basis(x) @ symmetric_to_vech(P), x @ P @ x))
     True
     """
-    x = np.asarray(x, dtype=float)
-    single = x.ndim == 1
-    x2 = np.atleast_2d(x)
-    n = x2.shape[1]
-    rows, cols = np.triu_indices(n)
-    weight = np.where(rows == cols, 1.0, 2.0)
-    phi = x2[:, rows] * x2[:, cols] * weight
-    return phi[0] if single else phi
+    return _quadratic_basis(x)  # the vech convention of errata E1, robustlmi._vectorize
 
 
 def symmetric_to_vech(P) -> np.ndarray:
@@ -138,8 +133,7 @@ def symmetric_to_vech(P) -> np.ndarray:
     >>> bool(np.array_equal(vech_to_symmetric(symmetric_to_vech(P), 2), P))  # round trip
     True
     """
-    P = np.asarray(P, dtype=float)
-    return P[np.triu_indices(P.shape[0])]
+    return vech(P)
 
 
 def vech_to_symmetric(w, n: int) -> np.ndarray:
@@ -174,9 +168,7 @@ def vech_to_symmetric(w, n: int) -> np.ndarray:
     w = np.asarray(w, dtype=float)
     if w.shape != (n * (n + 1) // 2,):
         raise ShapeError(f"w must have shape ({n * (n + 1) // 2},), got {w.shape}")
-    P = np.zeros((n, n))
-    P[np.triu_indices(n)] = w
-    return P + np.triu(P, 1).T
+    return unvech(w, n)
 
 
 @dataclass(frozen=True)

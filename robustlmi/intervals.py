@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validation import as_float_array, as_matrix
+from ._vectorize import vech_indices
 from .exceptions import InvalidInputError, ShapeError
 
 __all__ = [
@@ -527,7 +528,7 @@ def box_vertices(P_hat, D, *, max_entries: int = MAX_BOX_VERTEX_ENTRIES) -> np.n
     [(1.9, 0.8), (1.9, 1.2), (2.1, 0.8), (2.1, 1.2)]
     """
     P_hat, D = _as_box(P_hat, D)
-    rows, cols = np.triu_indices(P_hat.shape[0])
+    rows, cols = vech_indices(P_hat.shape[0])  # upper triangle, row by row
     uncertain = D[rows, cols] > 0
     rows, cols = rows[uncertain], cols[uncertain]
     k = rows.size

@@ -67,12 +67,12 @@ Structural constraints on the gain are linear: elementwise ``lower <= K <= upper
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._linalg import solve_triangular
+from ._vectorize import svec, svec_indices  # noqa: F401 - public here since 0.1 (errata E19)
 from .enums import Mode
 from .exceptions import InvalidInputError
 from .intervals import (
@@ -96,81 +96,6 @@ __all__ = [
 
 MODES = tuple(mode.value for mode in Mode)
 ALPHA_BOUNDS = ("paper", "young", "tight")
-
-
-def svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row, column and scale of the upper-triangle, column-major ``svec`` of a ``d x d`` matrix.
-
-    Off-diagonal entries are scaled by ``sqrt(2)``, so ``svec(X) @ svec(Y) = trace(X Y)``; this
-    is the layout of Clarabel's ``PSDTriangleConeT``.
-
-    Parameters
-    ----------
-    d : int
-        Matrix order.
-
-    Returns
-    -------
-    rows, cols : ndarray of int
-        Indices of the ``d (d + 1) / 2`` upper-triangle entries, column by column.
-    scale : ndarray
-        1 on the diagonal, ``sqrt(2)`` off it.
-
-    Raises
-    ------
-    ValueError
-        If ``d`` is negative.
-
-    Examples
-    --------
-    >>> rows, cols, scale = svec_indices(2)
-    >>> rows.tolist(), cols.tolist()
-    ([0, 0, 1], [0, 1, 1])
-    >>> bool(scale[1] == 2 ** 0.5)
-    True
-    """
-    return _svec_indices(int(d))
-
-
-@functools.lru_cache(maxsize=64)
-def _svec_indices(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    # cached (vertex mode assembles one cone per vertex, thousands at n = 4); read-only arrays
-    cols, rows = np.tril_indices(d)  # (row, col) of the lower triangle, row-major, transposed
-    order = np.lexsort((rows, cols))
-    rows, cols = rows[order], cols[order]
-    scale = np.where(rows == cols, 1.0, np.sqrt(2.0))
-    for array in (rows, cols, scale):
-        array.setflags(write=False)
-    return rows, cols, scale
-
-
-def svec(X: np.ndarray) -> np.ndarray:
-    """The scaled upper-triangle, column-major vectorisation of a symmetric matrix (or stack).
-
-    Parameters
-    ----------
-    X : array_like, shape (..., d, d)
-        Symmetric matrix, or a stack of them.
-
-    Returns
-    -------
-    ndarray, shape (..., d (d + 1) / 2)
-
-    Raises
-    ------
-    IndexError
-        If ``X`` is not square in its last two axes.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> X = np.array([[1.0, 2.0], [2.0, 3.0]]); Y = np.array([[0.5, -1.0], [-1.0, 4.0]])
-    >>> bool(np.isclose(svec(X) @ svec(Y), np.trace(X @ Y)))
-    True
-    """
-    X = np.asarray(X, dtype=float)
-    rows, cols, scale = svec_indices(X.shape[-1])
-    return X[..., rows, cols] * scale
 
 
 @dataclass(frozen=True)

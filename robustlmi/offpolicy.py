@@ -27,18 +27,11 @@ from __future__ import annotations
 import numpy as np
 
 from ._validation import as_float_array, as_matrix, as_symmetric
+from ._vectorize import weighted_vech
 from .critic import ValueFunctionEstimate, quadratic_basis, regress_value_kernel
 from .exceptions import ShapeError
 
 __all__ = ["fit_value_function_offpolicy", "offpolicy_regressor"]
-
-
-def _weighted_vech(S: np.ndarray) -> np.ndarray:
-    """Coefficients of ``tr(P S)`` on the weighted-vech entries of symmetric ``P``."""
-    n = S.shape[-1]
-    rows, cols = np.triu_indices(n)
-    sym = 0.5 * (S + np.swapaxes(S, -1, -2))
-    return sym[..., rows, cols] * np.where(rows == cols, 1.0, 2.0)
 
 
 def offpolicy_regressor(x_start, x_end, xx_integral, xu_integral, K, Q, R, B):
@@ -91,7 +84,7 @@ def offpolicy_regressor(x_start, x_end, xx_integral, xu_integral, K, Q, R, B):
         )
     M = XU + XX @ K.T  # ∫ x (u + K x)^T
     S = B[None] @ np.swapaxes(M, 1, 2)  # B M^T
-    X = quadratic_basis(x_start) - quadratic_basis(x_end) + 2.0 * _weighted_vech(S)
+    X = quadratic_basis(x_start) - quadratic_basis(x_end) + 2.0 * weighted_vech(S)
     Q_i = Q + K.T @ R @ K
     Y = np.einsum("ij,kji->k", Q_i, XX)  # tr(Q_i XX)
     return X, Y

@@ -15,6 +15,7 @@ import time
 import numpy as np
 from scipy import sparse
 
+from .._vectorize import svec
 from . import FEASIBILITY_TOL, SolverOutcome
 
 __all__ = ["solve"]
@@ -78,8 +79,6 @@ def solve(
     ('optimal', True)
     """
     import clarabel
-
-    from ..lmi import svec
 
     F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
     nz = lmi.n_variables

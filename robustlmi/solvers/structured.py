@@ -41,6 +41,7 @@ import time
 import numpy as np
 from scipy import linalg, optimize
 
+from .._vectorize import svec, unsvec
 from . import FEASIBILITY_TOL, SolverOutcome
 
 __all__ = ["solve", "GAP_RTOL"]
@@ -346,8 +347,6 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     import clarabel
     from scipy import sparse
 
-    from ..lmi import svec
-
     r = vectors.shape[1]
     if r == 1:
         return np.ones((1, 1))
@@ -370,13 +369,7 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     solution = solver.solve()
     if str(solution.status).split(".")[-1] != "Solved":
         return None
-    y = np.array(solution.x)
-    rows_idx, cols_idx = np.triu_indices(r)
-    order = np.lexsort((rows_idx, cols_idx))
-    Y = np.zeros((r, r))
-    scale = np.where(rows_idx[order] == cols_idx[order], 1.0, 1.0 / np.sqrt(2.0))
-    Y[rows_idx[order], cols_idx[order]] = y * scale
-    Y = Y + np.triu(Y, 1).T
+    Y = unsvec(np.array(solution.x), r)  # Clarabel's PSD-triangle layout, errata E19
     eigenvalues, eigenvectors = np.linalg.eigh(Y)
     Y = (eigenvectors * np.clip(eigenvalues, 0.0, None)) @ eigenvectors.T
     return Y / np.trace(Y)
