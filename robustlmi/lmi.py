@@ -73,15 +73,10 @@ import numpy as np
 
 from ._linalg import solve_triangular
 from ._vectorize import svec, svec_indices  # noqa: F401 - public here since 0.1 (errata E19)
+from .bounds import ALPHA_BOUNDS, theorem1_bounds, theorem2_bounds
 from .enums import Mode
 from .exceptions import InvalidInputError
-from .intervals import (
-    box_vertices,
-    maximize,
-    sign_pattern,
-    symmetric_product_radius,
-    worst_case_norm,
-)
+from .intervals import box_vertices, sign_pattern, worst_case_norm
 
 __all__ = [
     "PolicyLMI",
@@ -95,7 +90,6 @@ __all__ = [
 ]
 
 MODES = tuple(mode.value for mode in Mode)
-ALPHA_BOUNDS = ("paper", "young", "tight")
 
 
 @dataclass(frozen=True)
@@ -272,6 +266,8 @@ class PolicyLMI(_GainBoundLMI):
     beta: float = field(init=False)
     sign_pattern: np.ndarray | None = field(init=False)
     C: np.ndarray | None = field(init=False, repr=False)
+    CCt: np.ndarray | None = field(init=False, repr=False)
+    G_i: np.ndarray | None = field(init=False, repr=False)
     H_i: np.ndarray | None = field(init=False, repr=False)
     M0: np.ndarray = field(init=False, repr=False)
     H: np.ndarray = field(init=False, repr=False)
@@ -282,41 +278,28 @@ class PolicyLMI(_GainBoundLMI):
                 f"PolicyLMI mode must be 'general' or 'frequent', got {self.mode!r} (vertex mode "
                 "is VertexLMI)"
             )
-        n = self.n
-        identity = np.eye(n)
         B, K_i, P_hat = self.B, self.K_current, self.P_hat
         beta = worst_case_norm(self.D)
         object.__setattr__(self, "beta", beta)
         # M without its gamma terms: -Q - K_i^T R K_i + P_hat B K_i + K_i^T B^T P_hat
         PBKi = P_hat @ B @ K_i
         M0 = -self.Q - K_i.T @ self.R @ K_i + PBKi + PBKi.T
+        # the matrices of Lemma 2 (Theorem 1) and Lemma 3 (Theorem 2) come from robustlmi.bounds
         if self.mode == "general":
-            s = C = H_i = None
-            if self.alpha_bound == "paper":  # alpha dP ⪯ alpha (β²/2 + 1) I, Theorem 1
-                H = P_hat + (beta**2 / 2 + 1.0) * identity
-            elif self.alpha_bound == "young":  # alpha dP ⪯ alpha (β²/2 + 1/2) I
-                H = P_hat + (beta**2 / 2 + 0.5) * identity
-            else:  # alpha dP ⪯ alpha β I, exact uniform bound
-                H = P_hat + beta * identity
+            s = C = CCt = H_i = None
+            G_i, H = theorem1_bounds(P_hat, B @ K_i, beta, self.alpha_bound)
         else:
             s = sign_pattern(self.x)
-            C = maximize(-self.D, self.D, s)  # ΔP_max, Theorem 2
-            # H_i = maximize(dP B K_i + K_i^T B^T dP, x): the centre of this image is 0
-            radius = symmetric_product_radius(self.D, B @ K_i)
-            H_i = maximize(-radius, radius, s)
+            G_i = None
+            C, CCt, H_i, H = theorem2_bounds(P_hat, B @ K_i, self.D, self.x, self.alpha_bound)
             M0 = M0 + H_i
-            CCt = C @ C.T
-            if self.alpha_bound == "paper":  # alpha (P_hat + ½ C C^T + I), Theorem 2
-                H = P_hat + 0.5 * CCt + identity
-            elif self.alpha_bound == "young":
-                H = P_hat + 0.5 * CCt + 0.5 * identity
-            else:  # Lemma 3 applied to alpha dP directly
-                H = P_hat + C
         saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
                       else np.asarray(self.saturating, dtype=bool))
         object.__setattr__(self, "vertices", saturation_vertices(saturating))
         object.__setattr__(self, "sign_pattern", s)
         object.__setattr__(self, "C", C)
+        object.__setattr__(self, "CCt", CCt)
+        object.__setattr__(self, "G_i", G_i)
         object.__setattr__(self, "H_i", H_i)
         object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
         object.__setattr__(self, "H", 0.5 * (H + H.T))
@@ -441,29 +424,10 @@ class PolicyLMI(_GainBoundLMI):
         PBK = self.P_hat @ BK
         U = self.M0 - PBK - PBK.T + alpha * self.H
         if self.mode == "general":
-            U = U + gamma1 * self._G_i + self.beta**2 * gamma2 * np.eye(self.n)  # M, Eq. (20)
+            U = U + gamma1 * self.G_i + self.beta**2 * gamma2 * np.eye(self.n)  # M, Eq. (20)
         else:
-            U = U + gamma2 * self._CCt  # V, Theorem 2
+            U = U + gamma2 * self.CCt  # V, Theorem 2
         return U
-
-    @property
-    def _G_i(self) -> np.ndarray:
-        """``K_i^T B^T B K_i`` (cached)."""
-        value = self.__dict__.get("_G_i_cache")
-        if value is None:
-            BKi = self.B @ self.K_current
-            value = BKi.T @ BKi
-            object.__setattr__(self, "_G_i_cache", value)
-        return value
-
-    @property
-    def _CCt(self) -> np.ndarray:
-        """``C C^T`` (cached; frequent mode)."""
-        value = self.__dict__.get("_CCt_cache")
-        if value is None:
-            value = self.C @ self.C.T
-            object.__setattr__(self, "_CCt_cache", value)
-        return value
 
     def stability_matrices(self, z) -> list[np.ndarray]:
         """The stability LMIs of every vertex at ``z``."""

@@ -88,8 +88,6 @@ def solve(
     K_tilde = picos.RealVariable("K", (m, n))
     alpha = picos.RealVariable("alpha")
     K = k_scale * K_tilde
-    K_i = lmi.K_current
-    BKi = lmi.B @ K_i
     problem = picos.Problem()
     multipliers = {}
     for vertex, theta in enumerate(lmi.vertices):
@@ -106,7 +104,7 @@ def solve(
                 gamma1_tilde = picos.RealVariable("gamma1" + suffix)
                 multipliers["gamma1" + suffix] = gamma1_tilde
                 gamma1 = tail_scale["gamma1" + suffix] * gamma1_tilde
-                M = M + gamma1 * (BKi.T @ BKi)
+                M = M + gamma1 * lmi.G_i  # K_i^T B^T B K_i, Lemma 2
             U = M - PBK - PBK.T + alpha * lmi.H
             if lmi.uses_gamma1:
                 stability = picos.block(
@@ -119,9 +117,8 @@ def solve(
             else:
                 stability = picos.block([[U, BK.T], [BK, -gamma2 * I_n]])
         else:
-            CCt = lmi.C @ lmi.C.T
             # V of Theorem 2 (M already holds H_i)
-            V = lmi.M0 + gamma2 * CCt - PBK - PBK.T + alpha * lmi.H
+            V = lmi.M0 + gamma2 * lmi.CCt - PBK - PBK.T + alpha * lmi.H
             stability = picos.block([[V, BK.T], [BK, -gamma2 * I_n]])
         problem.add_constraint(stability << 0)
     G_lin, h_lin = lmi.linear_constraints()

@@ -77,10 +77,9 @@ class _Reduced:
         self.L_inverse = lmi._H_factor_inverse  # H = L L^T, shared with the verification
         self.beta = lmi.beta
         self.general = lmi.mode == "general"
-        BKi = B @ lmi.K_current
-        self.G = BKi.T @ BKi
+        self.G = lmi.G_i  # K_i^T B^T B K_i of Lemma 2 (general mode; None in frequent mode)
         self.M0 = lmi.M0
-        self.CCt = None if self.general else lmi.C @ lmi.C.T
+        self.CCt = lmi.CCt  # C C^T of Theorem 2 (frequent mode; None in general mode)
         self.A0 = self._transform(-self.M0)
         self.Jt = self._transform(self.J)
         if self.general:
