@@ -1,6 +1,7 @@
 """Backends that solve the policy-update LMIs of :mod:`robustlmi.lmi`.
 
-Each backend takes a :class:`~robustlmi.lmi.PolicyLMI` and returns a :class:`SolverOutcome`.
+Each backend takes a problem that implements :class:`robustlmi.lmi.UpdateLMI` (the PICOS and
+structured backends a :class:`~robustlmi.lmi.PolicyLMI`) and returns a :class:`SolverOutcome`.
 The outcome is *not* trusted: :func:`robustlmi.robust_policy_update` re-verifies every solution
 by eigenvalues before it certifies a gain.
 
@@ -19,10 +20,14 @@ answers instead.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..exceptions import InputTypeError, InvalidInputError
+
+if TYPE_CHECKING:
+    from ..lmi import UpdateLMI
 
 __all__ = [
     "SolverOutcome",
@@ -160,13 +165,13 @@ def default_solver(n: int) -> str:
     return "structured"
 
 
-def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:
+def solve_lmi(lmi: UpdateLMI, solver: str | None = None, **options) -> SolverOutcome:
     """Solve ``lmi`` with the named backend (``None`` picks :func:`default_solver`).
 
     Parameters
     ----------
-    lmi : PolicyLMI
-        The problem.
+    lmi : UpdateLMI
+        The problem (:class:`~robustlmi.lmi.PolicyLMI` or :class:`~robustlmi.lmi.VertexLMI`).
     solver : str, optional
         A key of :data:`SOLVERS`.
     **options

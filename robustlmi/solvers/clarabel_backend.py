@@ -11,12 +11,16 @@ Clarabel solves ``min q^T z`` subject to ``A z + s = b``, ``s`` in a product of 
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import sparse
 
 from .._vectorize import svec
 from . import FEASIBILITY_TOL, SolverOutcome
+
+if TYPE_CHECKING:
+    from ..lmi import UpdateLMI
 
 __all__ = ["solve"]
 
@@ -36,18 +40,20 @@ def _status(raw: str) -> str:
 
 
 def solve(
-    lmi,
+    lmi: UpdateLMI,
     *,
     max_iter: int = 200,
     time_limit: float | None = None,
     tol: float = FEASIBILITY_TOL,
     verbose: bool = False,
 ) -> SolverOutcome:
-    """Solve a :class:`~robustlmi.lmi.PolicyLMI` with Clarabel.
+    """Solve a policy-update LMI (:class:`~robustlmi.lmi.PolicyLMI` or
+    :class:`~robustlmi.lmi.VertexLMI`) with Clarabel.
 
     Parameters
     ----------
-    lmi : PolicyLMI
+    lmi : UpdateLMI
+        Read only through the protocol :class:`robustlmi.lmi.UpdateLMI` (its affine form).
     max_iter : int, optional
         Interior-point iteration limit (default 200).
     time_limit : float, optional

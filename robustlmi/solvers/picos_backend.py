@@ -8,10 +8,14 @@ check of the direct Clarabel assembly.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import FEASIBILITY_TOL, SolverOutcome
+
+if TYPE_CHECKING:
+    from ..lmi import PolicyLMI
 
 __all__ = ["solve"]
 
@@ -34,7 +38,7 @@ def _status(solution) -> str:
 
 
 def solve(
-    lmi,
+    lmi: PolicyLMI,
     *,
     max_iter: int = 200,
     tol: float = FEASIBILITY_TOL,
@@ -46,6 +50,8 @@ def solve(
     Parameters
     ----------
     lmi : PolicyLMI
+        The protocol :class:`robustlmi.lmi.UpdateLMI` and the Theorem 1 and 2 data of
+        :data:`robustlmi.lmi.POLICY_LMI_DATA` (general and frequent modes).
     max_iter : int, optional
         Iteration limit (default 200).
     tol : float, optional

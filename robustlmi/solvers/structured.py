@@ -37,12 +37,16 @@ has ``gamma2 <= Gamma`` (from the ``U`` block with ``||K|| <= gain_bound`` and
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import linalg, optimize
 
 from .._vectorize import svec, unsvec
 from . import FEASIBILITY_TOL, SolverOutcome
+
+if TYPE_CHECKING:
+    from ..lmi import PolicyLMI
 
 __all__ = ["solve", "GAP_RTOL"]
 
@@ -57,7 +61,7 @@ class _Handoff(Exception):
 class _Reduced:
     """``alpha(gamma) = lambda_min(-N(gamma), H)`` in the Cholesky coordinates of ``H``."""
 
-    def __init__(self, lmi, saturated_vertex: bool = False):
+    def __init__(self, lmi: PolicyLMI, saturated_vertex: bool = False):
         self.lmi = lmi
         n = lmi.n
         B = lmi.B
@@ -74,7 +78,7 @@ class _Reduced:
         self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
-        self.L_inverse = lmi._H_factor_inverse  # H = L L^T, shared with the verification
+        self.L_inverse = lmi.H_factor_inverse  # H = L L^T, shared with the verification
         self.beta = lmi.beta
         self.general = lmi.mode == "general"
         self.G = lmi.G_i  # K_i^T B^T B K_i of Lemma 2 (general mode; None in frequent mode)
@@ -496,13 +500,15 @@ def _solve_reduced(reduced, gain_bound, lmi):
     return gamma1, gamma2, alpha, upper, at_cap
 
 
-def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
+def solve(lmi: PolicyLMI, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
           **_ignored) -> SolverOutcome:
     """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
 
     Parameters
     ----------
     lmi : PolicyLMI
+        The protocol :class:`robustlmi.lmi.UpdateLMI` and the Theorem 1 and 2 data of
+        :data:`robustlmi.lmi.POLICY_LMI_DATA`.
     tol : float, optional
         Reported feasibility tolerance (the verification in
         :func:`robustlmi.robust_policy_update` scales from it).
