@@ -6,7 +6,7 @@ is not. See the errata page of the docs (``docs/errata.md``, entries E1, E2, ...
 this library departs from the printed formulas, and why.
 """
 
-from . import analysis, bounds, exceptions, intervals, lmi
+from . import analysis, bounds, config, exceptions, intervals, lmi
 from .critic import ValueFunctionEstimate, fit_value_function, quadratic_basis
 from .intervals import IntervalMatrix, maximize, sign_pattern, worst_case_norm
 from .update import PolicyUpdateResult, optimal_policy_update, robust_policy_update
@@ -16,6 +16,7 @@ __version__ = "0.1.0"
 __all__ = [
     "analysis",
     "bounds",
+    "config",
     "exceptions",
     "intervals",
     "lmi",

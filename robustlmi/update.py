@@ -20,11 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import config
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
 from .enums import Status
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
-from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI, VertexLMI
+from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI, UpdateLMI, VertexLMI
 from .solvers import SOLVERS, default_solver, solve_lmi
 
 __all__ = [
@@ -35,10 +36,6 @@ __all__ = [
     "saturating_inputs",
     "as_gain_constraints",
 ]
-
-#: Back-off applied to the exact decay rate before it is reported (relative).
-_ALPHA_BACKOFF = 1e-9
-
 
 @dataclass(frozen=True)
 class PolicyUpdateResult:
@@ -276,19 +273,6 @@ def as_gain_constraints(constraints, m: int, n: int) -> GainConstraints | None:
     return constraints
 
 
-def _validate(plant, K, P_hat, D, Q, R):
-    B = input_matrix(plant)
-    n, m = B.shape
-    K = as_matrix("K", K, (m, n))
-    P_hat = as_symmetric("P_hat", P_hat, n)
-    D = as_symmetric("D", D, n)
-    if np.any(D < 0):
-        raise InvalidInputError(f"D must be elementwise non-negative (min {D.min():.3g})")
-    Q = as_symmetric("Q", Q, n, psd="psd")
-    R = as_symmetric("R", R, m, psd="pd")
-    return B, K, P_hat, D, Q, R
-
-
 def _refuse(K, status, message, mode, *, solver="", **extra) -> PolicyUpdateResult:
     return PolicyUpdateResult(
         K=K.copy(), decay_rate=float("nan"), gamma1=float("nan"), gamma2=float("nan"),
@@ -310,7 +294,7 @@ def robust_policy_update(
     x=None,
     solver: str | None = None,
     alpha_bound: str = "paper",
-    alpha_tol: float = 1e-6,
+    alpha_tol: float | None = None,
     saturation=None,
     gain_constraints=None,
     solver_options: dict | None = None,
@@ -354,7 +338,8 @@ def robust_policy_update(
         Bound on the ``alpha dP`` term; ``"paper"`` (default) is the printed one, the others are
         tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
     alpha_tol : float, optional
-        A decay rate at or below this is not a strict decrease: no update (default 1e-6).
+        A decay rate at or below this is not a strict decrease: no update (default
+        ``robustlmi.config.defaults["update.alpha_tol"]``, 1e-6).
     saturation : None, (lower, upper) or array_like of bool, optional
         Input limits, or a mask of the inputs that saturate. The certificate then holds for
         the saturated loop ``u = sat(-K_{i+1} x)``: the LMI is imposed at every vertex of the
@@ -439,158 +424,16 @@ def robust_policy_update(
     >>> bool(analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-8)
     True
     """
-    B, K, P_hat, D, Q, R = _validate(plant, K, P_hat, D, Q, R)
-    n = B.shape[0]
-    if mode not in MODES:
-        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
-    if solver is not None and solver not in SOLVERS:
-        raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {solver!r}")
-    if alpha_bound not in ALPHA_BOUNDS:
-        raise InvalidInputError(f"alpha_bound must be one of {ALPHA_BOUNDS}, got {alpha_bound!r}")
-    alpha_tol = as_positive_scalar("alpha_tol", alpha_tol, allow_zero=True)
-    if mode == "frequent":
-        if x is None:
-            raise InvalidInputError("x is required when mode='frequent' (it fixes the orthant)")
-        x = as_float_array("x", x, ndim=1)
-        if x.shape != (n,):
-            raise ShapeError(f"x must have shape ({n},), got {x.shape}")
-    elif x is not None:
-        x = as_float_array("x", x, ndim=1)
-    if gain_bound is None:
-        gain_bound = default_gain_bound(K, P_hat, B, R)
-    gain_bound = as_positive_scalar("gain_bound", gain_bound)
-    eig_min = float(np.linalg.eigvalsh(P_hat)[0])
-    if eig_min <= 0:
-        raise NotPositiveDefiniteError(
-            f"P_hat must be positive definite (smallest eigenvalue {eig_min:.4g}); an indefinite "
-            "estimate cannot be the value kernel of a stabilising gain"
-        )
-    saturating = saturating_inputs(saturation, B.shape[1])
-    if saturating is not None and saturating.sum() > 6:
-        raise InvalidInputError("saturation: at most 6 saturating inputs (2^6 sector vertices)")
-    constraints = as_gain_constraints(gain_constraints, B.shape[1], n)
-    if mode == "vertex":
-        if solver not in (None, "clarabel"):
-            raise InvalidInputError(
-                f"solver={solver!r} does not solve mode='vertex'; use solver=None or 'clarabel'"
-            )
-        backend = "clarabel"
-        lmi = VertexLMI(B, K, P_hat, D, Q, R, gain_bound=gain_bound, saturating=saturating,
-                        constraints=constraints)
-    else:
-        backend = default_solver(n) if solver is None else solver
-        lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
-                        alpha_bound=alpha_bound, saturating=saturating, constraints=constraints)
-    # Errata E8: V = x^T P x must be a Lyapunov function for every P in the box. The
-    # quick test lambda_min(P_hat) > beta is sufficient; when it fails, Rohn's vertex test
-    # decides exactly (n <= MAX_EXACT_BOX_STATES).
-    margin = eig_min - lmi.beta
-    box_min = margin if margin > 0 else box_min_eigenvalue(P_hat, D)
-    common = dict(beta=lmi.beta, margin=margin, box_min_eigenvalue=box_min,
-                  gain_bound=gain_bound, alpha_bound=alpha_bound,
-                  sign_pattern=lmi.sign_pattern, saturating=saturating)
-    if box_min <= 1e-12 * max(1.0, float(np.abs(P_hat).max())):
-        if n <= MAX_EXACT_BOX_STATES:
-            finding = (f"contains matrices that are not positive definite (lambda_min(P_hat) = "
-                       f"{eig_min:.4g}, beta = {lmi.beta:.4g}; smallest eigenvalue over the box "
-                       f"{box_min:.4g})")
-        else:
-            finding = (f"is not shown positive definite (lambda_min(P_hat) = {eig_min:.4g} <= "
-                       f"beta = {lmi.beta:.4g}; the exact vertex test needs n <= "
-                       f"{MAX_EXACT_BOX_STATES})")
-        return _refuse(
-            K, Status.BOX_NOT_POSITIVE_DEFINITE,
-            f"the box P_hat ± D {finding}, so no certificate is possible. Collect more or "
-            "better-excited data to shrink D.",
-            mode, solver=backend, **common,
-        )
-
-    if mode == "vertex":
-        # Θ = 0 (every input saturated) is the open loop: its vertex LMIs do not contain K, so
-        # their exact rate caps alpha for every gain and decides a hopeless box without a solve
-        cap = lmi.open_loop_rate()
-        if cap <= alpha_tol:
-            return _refuse(
-                K, Status.DECAY_RATE_TOO_SMALL,
-                f"with every input saturated the loop is open, and over the box its decrease "
-                f"caps the decay rate at {cap:.4g} <= alpha_tol = {alpha_tol:.3g} for every "
-                "gain (exact, no solve needed), so K is unchanged. Shrink D in the directions "
-                "that P_hat B K_i amplifies.",
-                mode, solver=backend, **common,
-            )
+    args = _validate_update(plant, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
+                            solver=solver, alpha_bound=alpha_bound, alpha_tol=alpha_tol,
+                            saturation=saturation, gain_constraints=gain_constraints)
+    lmi, backend = _build_lmi(args)
+    common = _box_report(args, lmi)
+    refusal = _refuse_before_solve(args, lmi, backend, common)
+    if refusal is not None:
+        return refusal
     outcome = solve_lmi(lmi, backend, **(solver_options or {}))
-    backend = outcome.solver  # e.g. "structured->clarabel" after a hand-off
-    handoff = outcome.info.get("handoff_reason")
-    handoff_note = f"; structured reduction handed off: {handoff}" if handoff else ""
-    common.update(solver_status=outcome.status, solve_time=outcome.solve_time)
-    if outcome.z is None:
-        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
-                  Status.SOLVER_FAILED)
-        return _refuse(
-            K, status,
-            f"{backend} returned no usable point (status {outcome.raw_status}); K unchanged.",
-            mode, solver=backend, **common,
-        )
-    K_new, alpha_solver, pairs = lmi.unpack_all(outcome.z)
-    gamma1, gamma2 = pairs[0]
-    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries; a gain
-    # that exceeds the bound within that tolerance is scaled onto it (Eq. 22 / errata E6 must
-    # hold exactly, whatever the size of the bound), and everything below is verified for the
-    # scaled gain
-    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
-    gain_ok = gain_eig >= -10.0 * outcome.tolerance * max(1.0, lmi.zeta)
-    gain_norm = float(np.linalg.norm(K_new, 2))
-    if gain_ok and gain_norm > gain_bound:
-        K_new = K_new * (gain_bound / gain_norm)
-        gain_norm = float(np.linalg.norm(K_new, 2))
-    gain_ok = gain_ok and gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
-    alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
-    alpha = alpha_exact - _ALPHA_BACKOFF * max(1.0, abs(alpha_exact))
-    if np.isfinite(alpha):
-        matrices = lmi.stability_matrices(lmi.pack(K_new, alpha, gamma1, gamma2, pairs[1:]))
-        scale = max(1.0, max(float(np.max(np.abs(F))) for F in matrices))
-        max_eig = max(float(np.linalg.eigvalsh(F)[-1]) for F in matrices)
-    else:
-        scale, max_eig = 1.0, float("inf")
-    verify_tol = 10.0 * outcome.tolerance * scale
-    violation = constraints.violation(K_new) if constraints is not None else float("-inf")
-    constraint_ok = violation <= 10.0 * outcome.tolerance * max(1.0, float(np.abs(K_new).max()))
-    common.update(solver_decay_rate=float(alpha_solver), max_eigenvalue=max_eig,
-                  verify_tol=verify_tol, gain_norm=gain_norm, constraint_violation=violation)
-    if not (np.isfinite(alpha) and max_eig <= verify_tol and gain_ok and constraint_ok):
-        return _refuse(
-            K, Status.VERIFICATION_FAILED,
-            f"{backend} (status {outcome.raw_status}) returned a point that does not verify: "
-            f"exact alpha {alpha_exact:.4g}, largest LMI eigenvalue {max_eig:.3g} (tol "
-            f"{verify_tol:.2g}), ||K|| = {gain_norm:.4g} vs bound {gain_bound:.4g}, gain "
-            f"constraint violation {violation:.3g}.",
-            mode, solver=backend, **common,
-        )
-    if alpha <= alpha_tol:
-        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
-                  Status.DECAY_RATE_TOO_SMALL)
-        return _refuse(
-            K, status,
-            f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
-            "no strict decrease can be certified for this box, so K is unchanged"
-            + ("." if outcome.status == "optimal" else
-               f" ({backend} stopped with status {outcome.raw_status}, so a better point may "
-               "exist: raise max_iter)."),
-            mode, solver=backend, **common,
-        )
-    note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
-    note += handoff_note
-    where = ("" if mode != "frequent"
-             else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}")
-    if saturating is not None and saturating.any():
-        where += f" and every saturation of inputs {np.flatnonzero(saturating).tolist()}"
-    return PolicyUpdateResult(
-        K=K_new, decay_rate=float(alpha), gamma1=float(gamma1) if lmi.uses_gamma1 else float("nan"),
-        gamma2=float(gamma2), success=True, status=Status.CERTIFIED,
-        message=f"certified decay rate {alpha:.6g} for the true P of K, wherever it lies in "
-                f"the box{where}{note}",
-        solver=backend, mode=mode, K_previous=K.copy(), **common,
-    )
+    return _certify(args, lmi, outcome, common)
 
 
 def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
@@ -636,10 +479,8 @@ def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
     >>> res.K.tolist()
     [[0.0, 1.0]]
     """
-    B = input_matrix(plant)
+    B, _, P_hat, _, _, R = _validate(plant, P_hat, R)
     n, m = B.shape
-    P_hat = as_symmetric("P_hat", P_hat, n)
-    R = as_symmetric("R", R, m, psd="pd")
     K = np.linalg.solve(R, B.T @ P_hat)
     return PolicyUpdateResult(
         K=K, decay_rate=float("nan"), gamma1=float("nan"), gamma2=float("nan"), success=True,
@@ -647,3 +488,271 @@ def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
         solver="closed-form", mode="optimal", K_previous=np.full((m, n), np.nan),
         gain_norm=float(np.linalg.norm(K, 2)),
     )
+
+
+# ----------------------------------------------------------------------- private workers
+@dataclass(frozen=True)
+class _UpdateArgs:
+    """The validated arguments of :func:`robust_policy_update`."""
+
+    B: np.ndarray
+    K: np.ndarray
+    P_hat: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    mode: str
+    solver: str | None
+    alpha_bound: str
+    alpha_tol: float
+    x: np.ndarray | None
+    gain_bound: float
+    eig_min: float
+    saturating: np.ndarray | None
+    constraints: GainConstraints | None
+
+
+@dataclass(frozen=True)
+class _Verification:
+    """What the post-solve verification found for the backend's point (errata E9)."""
+
+    K: np.ndarray
+    alpha: float
+    alpha_exact: float
+    alpha_solver: float
+    gamma1: float
+    gamma2: float
+    max_eigenvalue: float
+    verify_tol: float
+    gain_norm: float
+    violation: float
+    verified: bool
+
+
+def _validate(plant, P_hat, R, *, K=None, D=None, Q=None):
+    """``B`` and the validated matrices, in the order they are checked (shared by both updates).
+
+    Returns ``(B, K, P_hat, D, Q, R)``, ``None`` for the matrices not given.
+    """
+    B = input_matrix(plant)
+    n, m = B.shape
+    if K is not None:
+        K = as_matrix("K", K, (m, n))
+    P_hat = as_symmetric("P_hat", P_hat, n)
+    if D is not None:
+        D = as_symmetric("D", D, n)
+        if np.any(D < 0):
+            raise InvalidInputError(f"D must be elementwise non-negative (min {D.min():.3g})")
+    if Q is not None:
+        Q = as_symmetric("Q", Q, n, psd="psd")
+    R = as_symmetric("R", R, m, psd="pd")
+    return B, K, P_hat, D, Q, R
+
+
+def _validate_update(plant, K, P_hat, D, Q, R, *, mode, gain_bound, x, solver, alpha_bound,
+                     alpha_tol, saturation, gain_constraints) -> _UpdateArgs:
+    """Every check of :func:`robust_policy_update` that can raise, in its documented order."""
+    B, K, P_hat, D, Q, R = _validate(plant, P_hat, R, K=K, D=D, Q=Q)
+    n, m = B.shape
+    if mode not in MODES:
+        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
+    if solver is not None and solver not in SOLVERS:
+        raise InvalidInputError(f"solver must be one of {sorted(SOLVERS)} or None, got {solver!r}")
+    if alpha_bound not in ALPHA_BOUNDS:
+        raise InvalidInputError(f"alpha_bound must be one of {ALPHA_BOUNDS}, got {alpha_bound!r}")
+    if alpha_tol is None:
+        alpha_tol = config.defaults["update.alpha_tol"]
+    alpha_tol = as_positive_scalar("alpha_tol", alpha_tol, allow_zero=True)
+    if mode == "frequent":
+        if x is None:
+            raise InvalidInputError("x is required when mode='frequent' (it fixes the orthant)")
+        x = as_float_array("x", x, ndim=1)
+        if x.shape != (n,):
+            raise ShapeError(f"x must have shape ({n},), got {x.shape}")
+    elif x is not None:
+        x = as_float_array("x", x, ndim=1)
+    if gain_bound is None:
+        gain_bound = default_gain_bound(K, P_hat, B, R)
+    gain_bound = as_positive_scalar("gain_bound", gain_bound)
+    eig_min = float(np.linalg.eigvalsh(P_hat)[0])
+    if eig_min <= 0:
+        raise NotPositiveDefiniteError(
+            f"P_hat must be positive definite (smallest eigenvalue {eig_min:.4g}); an indefinite "
+            "estimate cannot be the value kernel of a stabilising gain"
+        )
+    saturating = saturating_inputs(saturation, m)
+    if saturating is not None and saturating.sum() > 6:
+        raise InvalidInputError("saturation: at most 6 saturating inputs (2^6 sector vertices)")
+    constraints = as_gain_constraints(gain_constraints, m, n)
+    if mode == "vertex" and solver not in (None, "clarabel"):
+        raise InvalidInputError(
+            f"solver={solver!r} does not solve mode='vertex'; use solver=None or 'clarabel'"
+        )
+    return _UpdateArgs(B, K, P_hat, D, Q, R, mode, solver, alpha_bound, alpha_tol, x,
+                       gain_bound, eig_min, saturating, constraints)
+
+
+def _build_lmi(args: _UpdateArgs) -> tuple[UpdateLMI, str]:
+    """The problem of the mode and the backend that solves it."""
+    B, K, P_hat, D, Q, R = args.B, args.K, args.P_hat, args.D, args.Q, args.R
+    if args.mode == "vertex":
+        lmi = VertexLMI(B, K, P_hat, D, Q, R, gain_bound=args.gain_bound,
+                        saturating=args.saturating, constraints=args.constraints)
+        return lmi, "clarabel"
+    backend = default_solver(B.shape[0]) if args.solver is None else args.solver
+    lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=args.mode, gain_bound=args.gain_bound, x=args.x,
+                    alpha_bound=args.alpha_bound, saturating=args.saturating,
+                    constraints=args.constraints)
+    return lmi, backend
+
+
+def _box_report(args: _UpdateArgs, lmi: UpdateLMI) -> dict:
+    """The positive-definiteness test of the box (errata E8) and the result fields it fills.
+
+    ``V = x^T P x`` must be a Lyapunov function for every ``P`` in the box. The quick test
+    ``lambda_min(P_hat) > beta`` is sufficient; when it fails, Rohn's vertex test decides
+    exactly (``n <= MAX_EXACT_BOX_STATES``).
+    """
+    margin = args.eig_min - lmi.beta
+    box_min = margin if margin > 0 else box_min_eigenvalue(args.P_hat, args.D)
+    return dict(beta=lmi.beta, margin=margin, box_min_eigenvalue=box_min,
+                gain_bound=args.gain_bound, alpha_bound=args.alpha_bound,
+                sign_pattern=lmi.sign_pattern, saturating=args.saturating)
+
+
+def _refuse_before_solve(args: _UpdateArgs, lmi: UpdateLMI, backend: str,
+                         common: dict) -> PolicyUpdateResult | None:
+    """The refusals decided without a solve: a box that is not positive definite (errata E8)
+    and, in vertex mode, an open-loop vertex that caps ``alpha`` at or below ``alpha_tol``."""
+    box_min = common["box_min_eigenvalue"]
+    floor = config.defaults["update.box_eigenvalue_rtol"]
+    if box_min <= floor * max(1.0, float(np.abs(args.P_hat).max())):
+        return _refuse(args.K, Status.BOX_NOT_POSITIVE_DEFINITE,
+                       _box_message(args, lmi.beta, box_min), args.mode, solver=backend,
+                       **common)
+    if args.mode == "vertex":
+        # Θ = 0 (every input saturated) is the open loop: its vertex LMIs do not contain K, so
+        # their exact rate caps alpha for every gain and decides a hopeless box without a solve
+        cap = lmi.open_loop_rate()
+        if cap <= args.alpha_tol:
+            return _refuse(
+                args.K, Status.DECAY_RATE_TOO_SMALL,
+                f"with every input saturated the loop is open, and over the box its decrease "
+                f"caps the decay rate at {cap:.4g} <= alpha_tol = {args.alpha_tol:.3g} for "
+                "every gain (exact, no solve needed), so K is unchanged. Shrink D in the "
+                "directions that P_hat B K_i amplifies.",
+                args.mode, solver=backend, **common,
+            )
+    return None
+
+
+def _verify(lmi: UpdateLMI, outcome, gain_bound: float, constraints) -> _Verification:
+    """Recompute the backend's point exactly: gain bound, decay rate, LMI eigenvalues (E9)."""
+    tol = outcome.tolerance
+    factor = config.defaults["update.verify_factor"]
+    K_new, alpha_solver, pairs = lmi.unpack_all(outcome.z)
+    gamma1, gamma2 = pairs[0]
+    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries; a gain
+    # that exceeds the bound within that tolerance is scaled onto it (Eq. 22 / errata E6 must
+    # hold exactly, whatever the size of the bound), and everything below is verified for the
+    # scaled gain
+    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
+    gain_ok = gain_eig >= -factor * tol * max(1.0, lmi.zeta)
+    gain_norm = float(np.linalg.norm(K_new, 2))
+    if gain_ok and gain_norm > gain_bound:
+        K_new = K_new * (gain_bound / gain_norm)
+        gain_norm = float(np.linalg.norm(K_new, 2))
+    gain_ok = gain_ok and gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
+    alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
+    alpha = alpha_exact - config.defaults["update.alpha_backoff"] * max(1.0, abs(alpha_exact))
+    if np.isfinite(alpha):
+        matrices = lmi.stability_matrices(lmi.pack(K_new, alpha, gamma1, gamma2, pairs[1:]))
+        scale = max(1.0, max(float(np.max(np.abs(F))) for F in matrices))
+        max_eig = max(float(np.linalg.eigvalsh(F)[-1]) for F in matrices)
+    else:
+        scale, max_eig = 1.0, float("inf")
+    verify_tol = factor * tol * scale
+    violation = constraints.violation(K_new) if constraints is not None else float("-inf")
+    constraint_ok = violation <= factor * tol * max(1.0, float(np.abs(K_new).max()))
+    verified = bool(np.isfinite(alpha) and max_eig <= verify_tol and gain_ok and constraint_ok)
+    return _Verification(K_new, alpha, alpha_exact, float(alpha_solver), gamma1, gamma2,
+                         max_eig, verify_tol, gain_norm, violation, verified)
+
+
+def _certify(args: _UpdateArgs, lmi: UpdateLMI, outcome, common: dict) -> PolicyUpdateResult:
+    """The result for the backend's outcome: refused unless its point verifies (errata E9)."""
+    backend = outcome.solver  # e.g. "structured->clarabel" after a hand-off
+    common.update(solver_status=outcome.status, solve_time=outcome.solve_time)
+    K, mode = args.K, args.mode
+    if outcome.z is None:
+        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
+                  Status.SOLVER_FAILED)
+        return _refuse(
+            K, status,
+            f"{backend} returned no usable point (status {outcome.raw_status}); K unchanged.",
+            mode, solver=backend, **common,
+        )
+    check = _verify(lmi, outcome, args.gain_bound, args.constraints)
+    common.update(solver_decay_rate=check.alpha_solver, max_eigenvalue=check.max_eigenvalue,
+                  verify_tol=check.verify_tol, gain_norm=check.gain_norm,
+                  constraint_violation=check.violation)
+    if not check.verified:
+        return _refuse(K, Status.VERIFICATION_FAILED,
+                       _verification_message(backend, outcome, check, args.gain_bound),
+                       mode, solver=backend, **common)
+    if check.alpha <= args.alpha_tol:
+        status = (Status.INFEASIBLE if outcome.status == "infeasible" else
+                  Status.DECAY_RATE_TOO_SMALL)
+        return _refuse(K, status, _too_small_message(backend, outcome, check.alpha,
+                                                      args.alpha_tol),
+                       mode, solver=backend, **common)
+    return PolicyUpdateResult(
+        K=check.K, decay_rate=float(check.alpha),
+        gamma1=float(check.gamma1) if lmi.uses_gamma1 else float("nan"),
+        gamma2=float(check.gamma2), success=True, status=Status.CERTIFIED,
+        message=_certified_message(args, lmi, outcome, check.alpha),
+        solver=backend, mode=mode, K_previous=K.copy(), **common,
+    )
+
+
+# ---------------------------------------------------------------------------- messages
+def _box_message(args: _UpdateArgs, beta: float, box_min: float) -> str:
+    n, eig_min = args.B.shape[0], args.eig_min
+    if n <= MAX_EXACT_BOX_STATES:
+        finding = (f"contains matrices that are not positive definite (lambda_min(P_hat) = "
+                   f"{eig_min:.4g}, beta = {beta:.4g}; smallest eigenvalue over the box "
+                   f"{box_min:.4g})")
+    else:
+        finding = (f"is not shown positive definite (lambda_min(P_hat) = {eig_min:.4g} <= "
+                   f"beta = {beta:.4g}; the exact vertex test needs n <= "
+                   f"{MAX_EXACT_BOX_STATES})")
+    return (f"the box P_hat ± D {finding}, so no certificate is possible. Collect more or "
+            "better-excited data to shrink D.")
+
+
+def _verification_message(backend: str, outcome, check: _Verification, gain_bound) -> str:
+    return (f"{backend} (status {outcome.raw_status}) returned a point that does not verify: "
+            f"exact alpha {check.alpha_exact:.4g}, largest LMI eigenvalue "
+            f"{check.max_eigenvalue:.3g} (tol {check.verify_tol:.2g}), ||K|| = "
+            f"{check.gain_norm:.4g} vs bound {gain_bound:.4g}, gain constraint violation "
+            f"{check.violation:.3g}.")
+
+
+def _too_small_message(backend: str, outcome, alpha: float, alpha_tol: float) -> str:
+    return (f"best certified decay rate {alpha:.4g} is not above alpha_tol = {alpha_tol:.3g}: "
+            "no strict decrease can be certified for this box, so K is unchanged"
+            + ("." if outcome.status == "optimal" else
+               f" ({backend} stopped with status {outcome.raw_status}, so a better point may "
+               "exist: raise max_iter)."))
+
+
+def _certified_message(args: _UpdateArgs, lmi: UpdateLMI, outcome, alpha: float) -> str:
+    handoff = outcome.info.get("handoff_reason")
+    note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
+    note += f"; structured reduction handed off: {handoff}" if handoff else ""
+    where = ("" if args.mode != "frequent"
+             else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}")
+    if args.saturating is not None and args.saturating.any():
+        where += f" and every saturation of inputs {np.flatnonzero(args.saturating).tolist()}"
+    return (f"certified decay rate {alpha:.6g} for the true P of K, wherever it lies in "
+            f"the box{where}{note}")

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import config
 from ..exceptions import InputTypeError, InvalidInputError
 
 if TYPE_CHECKING:
@@ -38,10 +39,38 @@ __all__ = [
     "backend_options",
     "check_solver_options",
     "FEASIBILITY_TOL",
+    "feasibility_tol",
 ]
 
-#: The feasibility tolerance asked of every backend; verification tolerances derive from it.
-FEASIBILITY_TOL = 1e-8
+#: The shipped default of ``robustlmi.config.defaults["solvers.feasibility_tol"]``, the
+#: feasibility tolerance asked of every backend (verification tolerances derive from it). Kept
+#: for backwards compatibility: the backends read the config at call time, not this alias.
+FEASIBILITY_TOL = config.defaults["solvers.feasibility_tol"]
+
+
+def feasibility_tol(tol: float | None = None) -> float:
+    """``tol``, or the configured default ``config.defaults["solvers.feasibility_tol"]``.
+
+    Parameters
+    ----------
+    tol : float, optional
+        A tolerance given by the caller (``solver_options={"tol": ...}``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError, ValueError
+        If ``tol`` cannot be converted to a float.
+
+    Examples
+    --------
+    >>> feasibility_tol(), feasibility_tol(1e-6)
+    (1e-08, 1e-06)
+    """
+    return float(config.defaults["solvers.feasibility_tol"] if tol is None else tol)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy import sparse
 
 from .._vectorize import svec
-from . import FEASIBILITY_TOL, SolverOutcome
+from . import SolverOutcome, feasibility_tol
 
 if TYPE_CHECKING:
     from ..lmi import UpdateLMI
@@ -44,7 +44,7 @@ def solve(
     *,
     max_iter: int = 200,
     time_limit: float | None = None,
-    tol: float = FEASIBILITY_TOL,
+    tol: float | None = None,
     verbose: bool = False,
 ) -> SolverOutcome:
     """Solve a policy-update LMI (:class:`~robustlmi.lmi.PolicyLMI` or
@@ -59,7 +59,8 @@ def solve(
     time_limit : float, optional
         Seconds; default none.
     tol : float, optional
-        Feasibility and gap tolerance (default :data:`FEASIBILITY_TOL`).
+        Feasibility and gap tolerance (default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``, 1e-8).
     verbose : bool, optional
         Print Clarabel's log.
 
@@ -86,6 +87,7 @@ def solve(
     """
     import clarabel
 
+    tol = feasibility_tol(tol)
     F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
     nz = lmi.n_variables
     scale = lmi.variable_scale()  # solve in z / scale, see PolicyLMI.variable_scale

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import FEASIBILITY_TOL, SolverOutcome
+from . import SolverOutcome, feasibility_tol
 
 if TYPE_CHECKING:
     from ..lmi import PolicyLMI
@@ -41,7 +41,7 @@ def solve(
     lmi: PolicyLMI,
     *,
     max_iter: int = 200,
-    tol: float = FEASIBILITY_TOL,
+    tol: float | None = None,
     verbose: bool = False,
     cvxopt_solver: str = "cvxopt",
 ) -> SolverOutcome:
@@ -55,7 +55,8 @@ def solve(
     max_iter : int, optional
         Iteration limit (default 200).
     tol : float, optional
-        Absolute/relative/feasibility tolerances (default :data:`FEASIBILITY_TOL`).
+        Absolute/relative/feasibility tolerances (default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``, 1e-8).
     verbose : bool, optional
     cvxopt_solver : str, optional
         PICOS solver name, default ``"cvxopt"``.
@@ -84,6 +85,7 @@ def solve(
     """
     import picos
 
+    tol = feasibility_tol(tol)
     n, m = lmi.n, lmi.m
     I_n = np.eye(n)
     P_hat = picos.Constant("P_hat", lmi.P_hat)

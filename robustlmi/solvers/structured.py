@@ -42,16 +42,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import linalg, optimize
 
+from .. import config
 from .._vectorize import svec, unsvec
-from . import FEASIBILITY_TOL, SolverOutcome
+from . import SolverOutcome, feasibility_tol
 
 if TYPE_CHECKING:
     from ..lmi import PolicyLMI
 
 __all__ = ["solve", "GAP_RTOL"]
 
-#: Relative duality gap below which the reduction's answer is accepted as the SDP optimum.
-GAP_RTOL = 1e-7
+#: The shipped default of ``robustlmi.config.defaults["structured.gap_rtol"]``, the relative
+#: duality gap below which the reduction's answer is accepted as the SDP optimum. Kept for
+#: backwards compatibility: :func:`solve` reads the config at call time, not this alias.
+GAP_RTOL = config.defaults["structured.gap_rtol"]
 
 
 class _Handoff(Exception):
@@ -500,7 +503,7 @@ def _solve_reduced(reduced, gain_bound, lmi):
     return gamma1, gamma2, alpha, upper, at_cap
 
 
-def solve(lmi: PolicyLMI, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
+def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = None,
           **_ignored) -> SolverOutcome:
     """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
 
@@ -511,9 +514,11 @@ def solve(lmi: PolicyLMI, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP
         :data:`robustlmi.lmi.POLICY_LMI_DATA`.
     tol : float, optional
         Reported feasibility tolerance (the verification in
-        :func:`robustlmi.robust_policy_update` scales from it).
+        :func:`robustlmi.robust_policy_update` scales from it); default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``.
     gap_rtol : float, optional
-        Largest relative duality gap accepted as proof (default :data:`GAP_RTOL`).
+        Largest relative duality gap accepted as proof (default
+        ``robustlmi.config.defaults["structured.gap_rtol"]``, 1e-7).
 
     Returns
     -------
@@ -542,6 +547,9 @@ def solve(lmi: PolicyLMI, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP
     >>> outcome.status in ("optimal", "handoff")   # "handoff" when it cannot prove optimality
     True
     """
+    tol = feasibility_tol(tol)
+    if gap_rtol is None:
+        gap_rtol = config.defaults["structured.gap_rtol"]
     start = time.perf_counter()
     reduced = None
     try:
