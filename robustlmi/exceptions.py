@@ -20,7 +20,6 @@ __all__ = [
     "NotPositiveDefiniteError",
     "InsufficientDataError",
     "InsufficientExcitationError",
-    "SolverError",
     "SimulationError",
 ]
 
@@ -141,16 +140,6 @@ class InsufficientExcitationError(InvalidInputError):
         self.rank = rank
         self.required_rank = required_rank
         self.weak_directions = list(weak_directions)
-
-
-class SolverError(RobustLMIError, RuntimeError):
-    """A backend is missing or failed in a way that is not an infeasible or inaccurate solve.
-
-    Parameters
-    ----------
-    message : str
-        The backend and what failed.
-    """
 
 
 class SimulationError(RobustLMIError, RuntimeError):

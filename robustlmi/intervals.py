@@ -29,7 +29,6 @@ __all__ = [
     "IntervalMatrix",
     "maximize",
     "sign_pattern",
-    "orthant_matrix",
     "linear_image_bounds",
     "symmetric_product_radius",
     "worst_case_norm",
@@ -143,41 +142,6 @@ def sign_pattern(x) -> np.ndarray:
     """
     x = as_float_array("x", x, ndim=1)
     return np.where(x >= 0, 1.0, -1.0)
-
-
-def orthant_matrix(x) -> np.ndarray:
-    """``S = s s^T`` for ``s = sign_pattern(x)``: ``S_ij = +1`` where ``s_i s_j >= 0``.
-
-    Parameters
-    ----------
-    x : array_like, shape (n,)
-        A state that fixes the orthant (a zero component is read as positive).
-
-    Returns
-    -------
-    S : ndarray, shape (n, n)
-        ``S_ij = s_i s_j``, ``+1`` where the products ``z_i z_j`` are non-negative on the
-        closed orthant of ``x`` and ``-1`` where they are non-positive.
-
-    Raises
-    ------
-    ShapeError
-        If ``x`` is not one-dimensional.
-    NonFiniteError
-        If ``x`` holds NaN or infinity.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> S = orthant_matrix([1.0, -3.0])
-    >>> S.tolist()
-    [[1.0, -1.0], [-1.0, 1.0]]
-    >>> z = np.array([0.5, -2.0])  # another state of the same orthant
-    >>> bool(np.all(S * np.outer(z, z) >= 0))
-    True
-    """
-    s = sign_pattern(x)
-    return np.outer(s, s)
 
 
 def maximize(lower, upper, x) -> np.ndarray:
