@@ -2,4 +2,7 @@
 
 from .cli import main
 
-raise SystemExit(main())
+__all__: list[str] = []
+
+if __name__ == "__main__":  # importing the module (as the layout test does) runs nothing
+    raise SystemExit(main())
