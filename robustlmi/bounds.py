@@ -266,7 +266,7 @@ def theorem1_bounds(P_hat, BK_i, beta: float, alpha_bound: str = "paper"):
     Lemma 2 with ``E = (B K_i)^T``, ``F = dP`` and ``dP dP^T ⪯ beta^2 I`` gives
 
     .. math::
-        dP B K_i + K_i^T B^T dP \preceq \gamma_1 G_i + rac{eta^2}{\gamma_1} I,
+        dP B K_i + K_i^T B^T dP \preceq \gamma_1 G_i + \frac{\beta^2}{\gamma_1} I,
 
     with ``E = dP``, ``F = -(B K)^T`` it gives
     ``-(dP B K + K^T B^T dP) ⪯ gamma2 beta^2 I + (1/gamma2) K^T B^T B K`` (the ``beta^2 I`` of
