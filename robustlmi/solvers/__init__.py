@@ -1,6 +1,7 @@
 """Backends that solve the policy-update LMIs of :mod:`robustlmi.lmi`.
 
-Each backend takes a :class:`~robustlmi.lmi.PolicyLMI` and returns a :class:`SolverOutcome`.
+Each backend takes a problem that implements :class:`robustlmi.lmi.UpdateLMI` (the PICOS and
+structured backends a :class:`~robustlmi.lmi.PolicyLMI`) and returns a :class:`SolverOutcome`.
 The outcome is *not* trusted: :func:`robustlmi.robust_policy_update` re-verifies every solution
 by eigenvalues before it certifies a gain.
 
@@ -19,10 +20,15 @@ answers instead.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import config
 from ..exceptions import InputTypeError, InvalidInputError
+
+if TYPE_CHECKING:
+    from ..lmi import UpdateLMI
 
 __all__ = [
     "SolverOutcome",
@@ -33,10 +39,38 @@ __all__ = [
     "backend_options",
     "check_solver_options",
     "FEASIBILITY_TOL",
+    "feasibility_tol",
 ]
 
-#: The feasibility tolerance asked of every backend; verification tolerances derive from it.
-FEASIBILITY_TOL = 1e-8
+#: The shipped default of ``robustlmi.config.defaults["solvers.feasibility_tol"]``, the
+#: feasibility tolerance asked of every backend (verification tolerances derive from it). Kept
+#: for backwards compatibility: the backends read the config at call time, not this alias.
+FEASIBILITY_TOL = config.defaults["solvers.feasibility_tol"]
+
+
+def feasibility_tol(tol: float | None = None) -> float:
+    """``tol``, or the configured default ``config.defaults["solvers.feasibility_tol"]``.
+
+    Parameters
+    ----------
+    tol : float, optional
+        A tolerance given by the caller (``solver_options={"tol": ...}``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError, ValueError
+        If ``tol`` cannot be converted to a float.
+
+    Examples
+    --------
+    >>> feasibility_tol(), feasibility_tol(1e-6)
+    (1e-08, 1e-06)
+    """
+    return float(config.defaults["solvers.feasibility_tol"] if tol is None else tol)
 
 
 @dataclass(frozen=True)
@@ -160,13 +194,13 @@ def default_solver(n: int) -> str:
     return "structured"
 
 
-def solve_lmi(lmi, solver: str | None = None, **options) -> SolverOutcome:
+def solve_lmi(lmi: UpdateLMI, solver: str | None = None, **options) -> SolverOutcome:
     """Solve ``lmi`` with the named backend (``None`` picks :func:`default_solver`).
 
     Parameters
     ----------
-    lmi : PolicyLMI
-        The problem.
+    lmi : UpdateLMI
+        The problem (:class:`~robustlmi.lmi.PolicyLMI` or :class:`~robustlmi.lmi.VertexLMI`).
     solver : str, optional
         A key of :data:`SOLVERS`.
     **options

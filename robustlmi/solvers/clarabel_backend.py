@@ -11,11 +11,16 @@ Clarabel solves ``min q^T z`` subject to ``A z + s = b``, ``s`` in a product of 
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import sparse
 
-from . import FEASIBILITY_TOL, SolverOutcome
+from .._vectorize import svec
+from . import SolverOutcome, feasibility_tol
+
+if TYPE_CHECKING:
+    from ..lmi import UpdateLMI
 
 __all__ = ["solve"]
 
@@ -35,24 +40,27 @@ def _status(raw: str) -> str:
 
 
 def solve(
-    lmi,
+    lmi: UpdateLMI,
     *,
     max_iter: int = 200,
     time_limit: float | None = None,
-    tol: float = FEASIBILITY_TOL,
+    tol: float | None = None,
     verbose: bool = False,
 ) -> SolverOutcome:
-    """Solve a :class:`~robustlmi.lmi.PolicyLMI` with Clarabel.
+    """Solve a policy-update LMI (:class:`~robustlmi.lmi.PolicyLMI` or
+    :class:`~robustlmi.lmi.VertexLMI`) with Clarabel.
 
     Parameters
     ----------
-    lmi : PolicyLMI
+    lmi : UpdateLMI
+        Read only through the protocol :class:`robustlmi.lmi.UpdateLMI` (its affine form).
     max_iter : int, optional
         Interior-point iteration limit (default 200).
     time_limit : float, optional
         Seconds; default none.
     tol : float, optional
-        Feasibility and gap tolerance (default :data:`FEASIBILITY_TOL`).
+        Feasibility and gap tolerance (default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``, 1e-8).
     verbose : bool, optional
         Print Clarabel's log.
 
@@ -79,8 +87,7 @@ def solve(
     """
     import clarabel
 
-    from ..lmi import svec
-
+    tol = feasibility_tol(tol)
     F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
     nz = lmi.n_variables
     scale = lmi.variable_scale()  # solve in z / scale, see PolicyLMI.variable_scale

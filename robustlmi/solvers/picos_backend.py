@@ -8,10 +8,14 @@ check of the direct Clarabel assembly.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import FEASIBILITY_TOL, SolverOutcome
+from . import SolverOutcome, feasibility_tol
+
+if TYPE_CHECKING:
+    from ..lmi import PolicyLMI
 
 __all__ = ["solve"]
 
@@ -34,10 +38,10 @@ def _status(solution) -> str:
 
 
 def solve(
-    lmi,
+    lmi: PolicyLMI,
     *,
     max_iter: int = 200,
-    tol: float = FEASIBILITY_TOL,
+    tol: float | None = None,
     verbose: bool = False,
     cvxopt_solver: str = "cvxopt",
 ) -> SolverOutcome:
@@ -46,10 +50,13 @@ def solve(
     Parameters
     ----------
     lmi : PolicyLMI
+        The protocol :class:`robustlmi.lmi.UpdateLMI` and the Theorem 1 and 2 data of
+        :data:`robustlmi.lmi.POLICY_LMI_DATA` (general and frequent modes).
     max_iter : int, optional
         Iteration limit (default 200).
     tol : float, optional
-        Absolute/relative/feasibility tolerances (default :data:`FEASIBILITY_TOL`).
+        Absolute/relative/feasibility tolerances (default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``, 1e-8).
     verbose : bool, optional
     cvxopt_solver : str, optional
         PICOS solver name, default ``"cvxopt"``.
@@ -78,6 +85,7 @@ def solve(
     """
     import picos
 
+    tol = feasibility_tol(tol)
     n, m = lmi.n, lmi.m
     I_n = np.eye(n)
     P_hat = picos.Constant("P_hat", lmi.P_hat)
@@ -88,8 +96,6 @@ def solve(
     K_tilde = picos.RealVariable("K", (m, n))
     alpha = picos.RealVariable("alpha")
     K = k_scale * K_tilde
-    K_i = lmi.K_current
-    BKi = lmi.B @ K_i
     problem = picos.Problem()
     multipliers = {}
     for vertex, theta in enumerate(lmi.vertices):
@@ -106,7 +112,7 @@ def solve(
                 gamma1_tilde = picos.RealVariable("gamma1" + suffix)
                 multipliers["gamma1" + suffix] = gamma1_tilde
                 gamma1 = tail_scale["gamma1" + suffix] * gamma1_tilde
-                M = M + gamma1 * (BKi.T @ BKi)
+                M = M + gamma1 * lmi.G_i  # K_i^T B^T B K_i, Lemma 2
             U = M - PBK - PBK.T + alpha * lmi.H
             if lmi.uses_gamma1:
                 stability = picos.block(
@@ -119,9 +125,8 @@ def solve(
             else:
                 stability = picos.block([[U, BK.T], [BK, -gamma2 * I_n]])
         else:
-            CCt = lmi.C @ lmi.C.T
             # V of Theorem 2 (M already holds H_i)
-            V = lmi.M0 + gamma2 * CCt - PBK - PBK.T + alpha * lmi.H
+            V = lmi.M0 + gamma2 * lmi.CCt - PBK - PBK.T + alpha * lmi.H
             stability = picos.block([[V, BK.T], [BK, -gamma2 * I_n]])
         problem.add_constraint(stability << 0)
     G_lin, h_lin = lmi.linear_constraints()

@@ -37,16 +37,24 @@ has ``gamma2 <= Gamma`` (from the ``U`` block with ``||K|| <= gain_bound`` and
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import linalg, optimize
 
-from . import FEASIBILITY_TOL, SolverOutcome
+from .. import config
+from .._vectorize import svec, unsvec
+from . import SolverOutcome, feasibility_tol
+
+if TYPE_CHECKING:
+    from ..lmi import PolicyLMI
 
 __all__ = ["solve", "GAP_RTOL"]
 
-#: Relative duality gap below which the reduction's answer is accepted as the SDP optimum.
-GAP_RTOL = 1e-7
+#: The shipped default of ``robustlmi.config.defaults["structured.gap_rtol"]``, the relative
+#: duality gap below which the reduction's answer is accepted as the SDP optimum. Kept for
+#: backwards compatibility: :func:`solve` reads the config at call time, not this alias.
+GAP_RTOL = config.defaults["structured.gap_rtol"]
 
 
 class _Handoff(Exception):
@@ -56,7 +64,7 @@ class _Handoff(Exception):
 class _Reduced:
     """``alpha(gamma) = lambda_min(-N(gamma), H)`` in the Cholesky coordinates of ``H``."""
 
-    def __init__(self, lmi, saturated_vertex: bool = False):
+    def __init__(self, lmi: PolicyLMI, saturated_vertex: bool = False):
         self.lmi = lmi
         n = lmi.n
         B = lmi.B
@@ -73,13 +81,12 @@ class _Reduced:
         self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
-        self.L_inverse = lmi._H_factor_inverse  # H = L L^T, shared with the verification
+        self.L_inverse = lmi.H_factor_inverse  # H = L L^T, shared with the verification
         self.beta = lmi.beta
         self.general = lmi.mode == "general"
-        BKi = B @ lmi.K_current
-        self.G = BKi.T @ BKi
+        self.G = lmi.G_i  # K_i^T B^T B K_i of Lemma 2 (general mode; None in frequent mode)
         self.M0 = lmi.M0
-        self.CCt = None if self.general else lmi.C @ lmi.C.T
+        self.CCt = lmi.CCt  # C C^T of Theorem 2 (frequent mode; None in general mode)
         self.A0 = self._transform(-self.M0)
         self.Jt = self._transform(self.J)
         if self.general:
@@ -346,8 +353,6 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     import clarabel
     from scipy import sparse
 
-    from ..lmi import svec
-
     r = vectors.shape[1]
     if r == 1:
         return np.ones((1, 1))
@@ -370,13 +375,7 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     solution = solver.solve()
     if str(solution.status).split(".")[-1] != "Solved":
         return None
-    y = np.array(solution.x)
-    rows_idx, cols_idx = np.triu_indices(r)
-    order = np.lexsort((rows_idx, cols_idx))
-    Y = np.zeros((r, r))
-    scale = np.where(rows_idx[order] == cols_idx[order], 1.0, 1.0 / np.sqrt(2.0))
-    Y[rows_idx[order], cols_idx[order]] = y * scale
-    Y = Y + np.triu(Y, 1).T
+    Y = unsvec(np.array(solution.x), r)  # Clarabel's PSD-triangle layout, errata E19
     eigenvalues, eigenvectors = np.linalg.eigh(Y)
     Y = (eigenvectors * np.clip(eigenvalues, 0.0, None)) @ eigenvectors.T
     return Y / np.trace(Y)
@@ -504,18 +503,22 @@ def _solve_reduced(reduced, gain_bound, lmi):
     return gamma1, gamma2, alpha, upper, at_cap
 
 
-def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
+def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = None,
           **_ignored) -> SolverOutcome:
     """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
 
     Parameters
     ----------
     lmi : PolicyLMI
+        The protocol :class:`robustlmi.lmi.UpdateLMI` and the Theorem 1 and 2 data of
+        :data:`robustlmi.lmi.POLICY_LMI_DATA`.
     tol : float, optional
         Reported feasibility tolerance (the verification in
-        :func:`robustlmi.robust_policy_update` scales from it).
+        :func:`robustlmi.robust_policy_update` scales from it); default
+        ``robustlmi.config.defaults["solvers.feasibility_tol"]``.
     gap_rtol : float, optional
-        Largest relative duality gap accepted as proof (default :data:`GAP_RTOL`).
+        Largest relative duality gap accepted as proof (default
+        ``robustlmi.config.defaults["structured.gap_rtol"]``, 1e-7).
 
     Returns
     -------
@@ -544,6 +547,9 @@ def solve(lmi, *, tol: float = FEASIBILITY_TOL, gap_rtol: float = GAP_RTOL,
     >>> outcome.status in ("optimal", "handoff")   # "handoff" when it cannot prove optimality
     True
     """
+    tol = feasibility_tol(tol)
+    if gap_rtol is None:
+        gap_rtol = config.defaults["structured.gap_rtol"]
     start = time.perf_counter()
     reduced = None
     try:
