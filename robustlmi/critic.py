@@ -442,35 +442,9 @@ def regress_value_kernel(
             f"need more than n(n+1)/2 = {p} intervals for n = {n} states, got N = {N}"
             + (f" after holding out {n_holdout}" if n_holdout else "")
         )
-    pairs = basis_pairs(n)
-
-    # Equilibrate the columns so that rank and conditioning do not depend on state units.
-    column_norm = np.linalg.norm(X, axis=0)
-    safe_norm = np.where(column_norm > 0, column_norm, 1.0)
+    safe_norm, singular_values, rank, condition, weak_directions = _excitation(
+        X, n, rank_tol=rank_tol, max_condition=max_condition)
     Xs = X / safe_norm
-    singular_values, right_vectors = linalg.svd(Xs, full_matrices=False)[1:]
-    tol = (rank_tol if rank_tol is not None else max(N, p) * np.finfo(float).eps)
-    rank = int(np.sum(singular_values > tol * singular_values[0])) if singular_values[0] > 0 else 0
-    condition = (
-        float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else np.inf
-    )
-    weakest = np.abs(right_vectors[-1])
-    order = np.argsort(weakest)[::-1]
-    weak_directions = [pairs[k] for k in order if weakest[k] > 0.25]
-    if rank < p or (max_condition is not None and condition > max_condition):
-        reason = (
-            f"rank {rank} of {p} needed" if rank < p
-            else f"condition number {condition:.3g} exceeds max_condition {max_condition:.3g}"
-        )
-        raise InsufficientExcitationError(
-            f"insufficient excitation: the IRL regressor has {reason}; the weakest direction "
-            f"involves the state pairs {weak_directions}. Excite these states, or collect "
-            "intervals from more varied initial states.",
-            rank=rank,
-            required_rank=p,
-            weak_directions=weak_directions,
-        )
-
     q_factor, r_factor = linalg.qr(Xs, mode="economic")
     w_scaled = solve_triangular(r_factor, q_factor.T @ Y, lower=False)
     w = w_scaled / safe_norm
@@ -485,25 +459,13 @@ def regress_value_kernel(
             rank=rank, required_rank=p, weak_directions=weak_directions,
         )
     tau = np.sum(r_inverse**2, axis=1) / safe_norm**2  # diag((X^T X)^{-1}), errata E2
-    theta = 1.0 - float(confidence)
-    if joint:
-        theta /= p  # Bonferroni: the whole box covers with probability >= confidence
-    if quantile == "normal":
-        q = float(stats.norm.ppf(1.0 - theta / 2.0))
-    else:
-        q = float(stats.t.ppf(1.0 - theta / 2.0, dof))
+    q = _interval_quantile(confidence, joint, quantile, p, dof)
     w_radius = q * np.sqrt(tau * sigma2)
     P_hat = vech_to_symmetric(w, n)
     D = vech_to_symmetric(w_radius, n)
     pvalue = float("nan")
     if n_holdout:
-        # standardised prediction residuals of the held-out rows ~ t(dof) under the model;
-        # their sum of squares / n_holdout ~ F(n_holdout, dof) (approximately, independent)
-        leverage = np.sum((X_out / safe_norm @ r_inverse) ** 2, axis=1)
-        scaled = (Y_out - X_out @ w) / np.sqrt(sigma2 * (1.0 + leverage)) if sigma2 > 0 else (
-            np.where(np.isclose(Y_out, X_out @ w), 0.0, np.inf))
-        statistic = float(np.mean(scaled**2))
-        pvalue = float(stats.f.sf(statistic, n_holdout, dof)) if np.isfinite(statistic) else 0.0
+        pvalue = _holdout_pvalue(X_out / safe_norm @ r_inverse, Y_out, X_out @ w, sigma2, dof)
     variance_pvalue = float("nan")
     if noise_variance is not None:
         if not noise_variance > 0:
@@ -530,3 +492,67 @@ def regress_value_kernel(
         n_holdout=n_holdout,
         variance_pvalue=variance_pvalue,
     )
+
+
+def _excitation(X: np.ndarray, n: int, *, rank_tol: float | None,
+                max_condition: float | None) -> tuple:
+    """Column scales, singular values, rank, condition number and weakest state pairs of the
+    regressor ``X``, equilibrated so that they do not depend on the states' units.
+
+    Raises :class:`InsufficientExcitationError` when the rank is short or the condition number
+    exceeds ``max_condition``.
+    """
+    N, p = X.shape[0], n * (n + 1) // 2
+    pairs = basis_pairs(n)
+    column_norm = np.linalg.norm(X, axis=0)
+    safe_norm = np.where(column_norm > 0, column_norm, 1.0)
+    singular_values, right_vectors = linalg.svd(X / safe_norm, full_matrices=False)[1:]
+    tol = (rank_tol if rank_tol is not None else max(N, p) * np.finfo(float).eps)
+    rank = int(np.sum(singular_values > tol * singular_values[0])) if singular_values[0] > 0 else 0
+    condition = (
+        float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else np.inf
+    )
+    weakest = np.abs(right_vectors[-1])
+    order = np.argsort(weakest)[::-1]
+    weak_directions = [pairs[k] for k in order if weakest[k] > 0.25]
+    if rank < p or (max_condition is not None and condition > max_condition):
+        reason = (
+            f"rank {rank} of {p} needed" if rank < p
+            else f"condition number {condition:.3g} exceeds max_condition {max_condition:.3g}"
+        )
+        raise InsufficientExcitationError(
+            f"insufficient excitation: the IRL regressor has {reason}; the weakest direction "
+            f"involves the state pairs {weak_directions}. Excite these states, or collect "
+            "intervals from more varied initial states.",
+            rank=rank,
+            required_rank=p,
+            weak_directions=weak_directions,
+        )
+    return safe_norm, singular_values, rank, condition, weak_directions
+
+
+def _interval_quantile(confidence: float, joint: bool, quantile: str, p: int, dof: int) -> float:
+    """The quantile ``q_{1 - theta/2}`` of Eq. (15) (errata E2), Bonferroni-corrected over the
+    ``p`` coefficients when ``joint``."""
+    theta = 1.0 - float(confidence)
+    if joint:
+        theta /= p  # Bonferroni: the whole box covers with probability >= confidence
+    if quantile == "normal":
+        return float(stats.norm.ppf(1.0 - theta / 2.0))
+    return float(stats.t.ppf(1.0 - theta / 2.0, dof))
+
+
+def _holdout_pvalue(scaled_rows: np.ndarray, observed: np.ndarray, predicted: np.ndarray,
+                    sigma2: float, dof: int) -> float:
+    """p-value of the held-out lack-of-fit test: the standardised prediction residuals of the
+    held-out rows are ~ t(dof) under the model, so their mean square is ~ F(n_holdout, dof)
+    (approximately: the rows are independent of the fit). ``scaled_rows`` are the held-out
+    regressor rows times the inverse triangular factor (their squared norms are the
+    leverages)."""
+    leverage = np.sum(scaled_rows**2, axis=1)
+    scaled = (observed - predicted) / np.sqrt(sigma2 * (1.0 + leverage)) if sigma2 > 0 else (
+        np.where(np.isclose(observed, predicted), 0.0, np.inf))
+    statistic = float(np.mean(scaled**2))
+    if not np.isfinite(statistic):
+        return 0.0
+    return float(stats.f.sf(statistic, len(observed), dof))
