@@ -7,6 +7,12 @@ rules, so that robust RL and optimal RL can be compared on the same plant:
 * ``"optimal"``: the Vrabie/Kleinman step :func:`robustlmi.optimal_policy_update`;
 * ``"fixed"``: keep ``K_0`` (the critic still runs, for diagnostics).
 
+The options of the critic, the actor and the data come as three objects of
+:mod:`robustlmi.options` (:class:`~robustlmi.options.CriticOptions`,
+:class:`~robustlmi.options.UpdateOptions`, :class:`~robustlmi.options.DataOptions`); the flat
+keywords of earlier releases (``mode=``, ``confidence=``, ...) still work for one release, with
+a ``DeprecationWarning`` naming the new spelling.
+
 Every iteration is recorded in a :class:`LearningHistory`, including refused updates and why.
 Where the environment knows its true ``A``, each record also carries the true closed-loop
 eigenvalues, whether the box covered the true ``P`` and the certificate residual on the true
@@ -36,8 +42,14 @@ from .critic import fit_value_function
 from .enums import Critic, Method, Mode, Status
 from .exceptions import InvalidInputError, RobustLMIError
 from .intervals import sign_pattern
-from .lmi import MODES
 from .offpolicy import fit_value_function_offpolicy
+from .options import (
+    CriticOptions,
+    DataOptions,
+    UpdateOptions,
+    _deprecated_flat_keywords,
+    options_from_keywords,
+)
 from .simulate import IRLData
 from .solvers import check_solver_options
 from .update import default_gain_bound, optimal_policy_update, robust_policy_update
@@ -82,7 +94,8 @@ class Environment(Protocol):
         Apply ``u = -K x`` for ``n_intervals`` intervals of length ``T`` and return their
         :class:`~robustlmi.simulate.IRLData`.
     reset(x0), optional
-        Restart from ``x0``; needed for episodic learning (``restart=`` of :func:`learn`).
+        Restart from ``x0``; needed for episodic learning (``restart`` of
+        :class:`~robustlmi.options.DataOptions`).
 
     Examples
     --------
@@ -270,6 +283,7 @@ def _progress(iterable, enabled: bool, total: int):
     return tqdm(iterable, total=total, desc="learning", unit="it")
 
 
+@_deprecated_flat_keywords
 def learn(
     env: Environment,
     K0,
@@ -279,30 +293,11 @@ def learn(
     n_iterations: int,
     n_intervals: int,
     T: float,
-    method: str = "robust",
-    mode: str = "general",
-    confidence: float = 0.95,
-    joint: bool = False,
-    quantile: str = "normal",
-    gain_bound: float | None = None,
-    solver: str | None = None,
-    alpha_bound: str = "paper",
-    drop_saturated: bool = True,
-    restart=None,
-    progress: bool = False,
+    critic_options: CriticOptions | None = None,
+    update_options: UpdateOptions | None = None,
+    data_options: DataOptions | None = None,
     callback=None,
     resume: LearningHistory | None = None,
-    critic: str = "on-policy",
-    saturation=None,
-    gain_constraints=None,
-    holdout: float = 0.0,
-    noise_variance: float | None = None,
-    min_fit_pvalue: float = 0.0,
-    max_condition: float | None = None,
-    max_saturated_share: float = 1.0,
-    accumulate: bool = False,
-    max_buffer: int | None = None,
-    solver_options: dict | None = None,
 ) -> LearningHistory:
     r"""Run robust RL, optimal RL or a fixed policy on an environment.
 
@@ -320,58 +315,25 @@ def learn(
         Intervals of length ``T`` per data window; must exceed ``n (n + 1) / 2``.
     T : float
         Interval length.
-    method : {"robust", "optimal", "fixed"}, optional
-    mode : {"general", "frequent", "vertex"}, optional
-        Robust update mode (see :func:`robustlmi.robust_policy_update`).
-    confidence, joint, quantile : optional
-        Passed to :func:`robustlmi.fit_value_function`.
-    gain_bound, solver, alpha_bound : optional
-        Passed to :func:`robustlmi.robust_policy_update`. When ``gain_bound`` is None it is
-        fixed for the whole run at the first critic estimate, to
-        :func:`robustlmi.update.default_gain_bound` of ``K0`` and that estimate, so that the
-        bound does not grow with the gain.
-    drop_saturated : bool, optional
-        Leave out of the critic the intervals in which the applied input differed from
-        ``-K x`` (they do not satisfy the on-policy Bellman equation). Default True.
-    restart : callable, optional
-        Episodic learning: ``restart(iteration)`` returns one initial state ``(n,)`` or several
-        ``(r, n)``; the window then runs ``n_intervals`` intervals from each, after
-        ``env.reset(x0)``. Default None: one continuing trajectory.
-    progress : bool, optional
-        Show a tqdm progress bar.
+    critic_options : CriticOptions, optional
+        The critic (on- or off-policy), its confidence box and its model checks. Default
+        ``CriticOptions()``: the paper's on-policy critic at 95 % confidence.
+    update_options : UpdateOptions, optional
+        The update rule (robust, optimal or fixed), the robust update mode and the options of
+        its LMI. Default ``UpdateOptions()``: robust RL in general mode. When its
+        ``gain_bound`` is None the bound is fixed for the whole run at the first critic
+        estimate, to :func:`robustlmi.update.default_gain_bound` of ``K0`` and that estimate,
+        so that the bound does not grow with the gain.
+    data_options : DataOptions, optional
+        How the windows are collected (one trajectory, or episodes from ``restart``), which
+        intervals reach the critic, the data buffer and the progress bar. Default
+        ``DataOptions()``.
     callback : callable, optional
         Called as ``callback(record)`` after each iteration.
     resume : LearningHistory, optional
         A history returned earlier (for example after an interruption): learning continues
         from its last gain, ``n_iterations`` more iterations are appended to it, and it is
         returned. ``K0`` must then equal ``resume.K0``.
-    critic : {"on-policy", "off-policy"}, optional
-        ``"on-policy"`` (default, the paper's critic, on the intervals whose input was exactly
-        ``-K x``) or ``"off-policy"`` (:func:`robustlmi.offpolicy.fit_value_function_offpolicy`,
-        valid for any applied input: saturated, probed; needs the recorded integrals).
-    saturation, gain_constraints : optional
-        Passed to :func:`robustlmi.robust_policy_update`: the sector certificate for input
-        limits, and linear constraints on the gain.
-    holdout : float, optional
-        Fraction of each window held out for the critic's lack-of-fit test.
-    noise_variance : float, optional
-        Known noise variance of each interval's cost, for the critic's residual-variance test.
-    min_fit_pvalue : float, optional
-        Refuse the update (``status="lack_of_fit"``) when the held-out test's or the
-        residual-variance test's p-value is below this; default 0 (no check).
-    max_condition : float, optional
-        Refuse (``"critic_refused"``) when the regressor's condition number exceeds this.
-    max_saturated_share : float, optional
-        On-policy critic: refuse (``"saturation_share"``) when a larger share of the window's
-        intervals saturated; default 1 (only drop them).
-    accumulate : bool, optional
-        Data buffer: keep the intervals collected under the same gain across windows, and
-        call the critic on all of them, until the gain changes. Default False.
-    max_buffer : int, optional
-        Largest number of buffered intervals (oldest dropped first); default
-        ``10 * n_intervals``.
-    solver_options : dict, optional
-        Passed to the backend of every robust update (``max_iter``, ``tol``, ...).
 
     Returns
     -------
@@ -380,7 +342,17 @@ def learn(
     Raises
     ------
     InvalidInputError
-        For an unknown ``method`` or ``mode``, or bad sizes.
+        For bad sizes, or options out of range (raised by the option classes).
+    InputTypeError
+        A ``TypeError``: for an unknown keyword, an option object of the wrong class, or a
+        deprecated flat keyword given beside the option object that holds it.
+
+    Warns
+    -----
+    DeprecationWarning
+        For a flat keyword of earlier releases (``mode=``, ``confidence=``, ``restart=``,
+        ...; see :data:`robustlmi.options.FLAT_KEYWORDS`): it still works, for one release,
+        and the warning names its new spelling, e.g. ``update_options=UpdateOptions(mode=...)``.
 
     Notes
     -----
@@ -398,25 +370,25 @@ def learn(
     from four initial states and slightly noisy measurements:
 
     >>> import control, numpy as np
+    >>> from robustlmi.options import DataOptions
     >>> from robustlmi.simulate import PlantEnvironment
     >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
     >>> env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0],
     ...                        measurement_noise=0.001, rng=0)
     >>> starts = np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0], [2.0, 2.0]])
     >>> history = learn(env, [[3.0, 2.0]], np.eye(2), np.eye(1), n_iterations=3,
-    ...                 n_intervals=5, T=0.2, restart=lambda iteration: starts)
+    ...                 n_intervals=5, T=0.2,
+    ...                 data_options=DataOptions(restart=lambda iteration: starts))
     >>> len(history.records), history.n_accepted
     (3, 3)
     >>> all(r.status == "certified" and r.true_stable for r in history.records)
     True
     """
-    if method not in METHODS:
-        raise InvalidInputError(f"method must be one of {METHODS}, got {method!r}")
-    if mode not in MODES:
-        raise InvalidInputError(f"mode must be one of {MODES}, got {mode!r}")
-    if critic not in CRITICS:
-        raise InvalidInputError(f"critic must be one of {CRITICS}, got {critic!r}")
-    method, mode, critic = Method(method), Mode(mode), Critic(critic)
+    options = options_from_keywords({}, critic_options=critic_options,
+                                    update_options=update_options, data_options=data_options)
+    critic, update = options["critic_options"], options["update_options"]
+    data = options["data_options"]
+    method, mode = update.method, update.mode
     B = as_matrix("env.B", env.B)
     n, m = B.shape
     K = as_matrix("K0", K0, (m, n))
@@ -424,8 +396,8 @@ def learn(
     R = as_symmetric("R", R, m, psd="pd")
     if int(n_iterations) < 1 or int(n_intervals) < 1:
         raise InvalidInputError("n_iterations and n_intervals must be >= 1")
-    if solver_options:  # a misspelt option fails here, not as a refusal at every update
-        check_solver_options(solver, n, solver_options)
+    if update.solver_options:  # a misspelt option fails here, not as a refusal at every update
+        check_solver_options(update.solver, n, update.solver_options)
     true_A = getattr(env, "true_A", None)
     if resume is not None:
         if not np.allclose(resume.K0, K):
@@ -435,6 +407,7 @@ def learn(
         K = history.K.copy()
     else:
         history = LearningHistory(K0=K.copy(), method=method, mode=mode)
+    gain_bound = update.gain_bound
     if gain_bound is None:
         gain_bound = history.gain_bound  # a resumed run keeps its bound
     history.gain_bound = gain_bound
@@ -446,36 +419,28 @@ def learn(
     buffer: list[IRLData] = []  # intervals under the current gain, when accumulating
     buffer_gain: np.ndarray | None = None
     try:
-        for iteration in _progress(range(first, first + int(n_iterations)), progress,
+        for iteration in _progress(range(first, first + int(n_iterations)), data.progress,
                                    int(n_iterations)):
             try:
-                collected = _collect_window(env, K, n_intervals, T, Q, R, restart, iteration,
-                                            orthant, fallback)
+                collected = _collect_window(env, K, n_intervals, T, Q, R, data.restart,
+                                            iteration, orthant, fallback)
             except Exception as exc:  # noqa: BLE001 - any environment failure ends the run
                 # e.g. the simulated state diverged: keep everything gathered so far
                 history.error = f"iteration {iteration}: {type(exc).__name__}: {exc}"
                 break
-            K_applied, data, orthant_exit = collected
+            K_applied, window_data, orthant_exit = collected
             if orthant_exit:
                 K, orthant, fallback = K_applied, None, None
-            if accumulate and buffer and np.array_equal(buffer_gain, K) and not orthant_exit:
-                window = IRLData.concatenate([*buffer, data])
-                cap = max_buffer if max_buffer is not None else 10 * int(n_intervals)
+            if data.accumulate and buffer and np.array_equal(buffer_gain, K) and not orthant_exit:
+                window = IRLData.concatenate([*buffer, window_data])
+                cap = data.max_buffer if data.max_buffer is not None else 10 * int(n_intervals)
                 if len(window) > cap:
                     window = window.select(np.arange(len(window)) >= len(window) - cap)
             else:
-                window = data
-            options = dict(method=method, mode=mode, confidence=confidence, joint=joint,
-                           quantile=quantile, gain_bound=gain_bound, solver=solver,
-                           alpha_bound=alpha_bound, drop_saturated=drop_saturated,
-                           critic=critic, saturation=saturation,
-                           gain_constraints=gain_constraints, holdout=holdout,
-                           noise_variance=noise_variance, min_fit_pvalue=min_fit_pvalue,
-                           max_condition=max_condition,
-                           max_saturated_share=max_saturated_share,
-                           solver_options=solver_options)
+                window = window_data
             record = _iterate(iteration, env, B, K, Q, R, window, true_A,
-                              orthant_exit=orthant_exit, **options)
+                              orthant_exit=orthant_exit, critic_options=critic,
+                              update_options=update, data_options=data, gain_bound=gain_bound)
             history.records.append(record)
             buffer, buffer_gain = ([window], K.copy()) if not record.accepted else ([], None)
             if gain_bound is None and record.P_hat is not None and method == "robust":
@@ -485,11 +450,8 @@ def learn(
                 history.gain_bound = gain_bound
             if record.accepted and record.mode == "frequent":
                 orthant = record.sign_pattern
-                fallback = _general_fallback(B, K, record, Q, R, gain_bound=gain_bound,
-                                             solver=solver, alpha_bound=alpha_bound,
-                                             saturation=saturation,
-                                             gain_constraints=gain_constraints,
-                                             solver_options=solver_options)
+                fallback = _general_fallback(B, K, record, Q, R,
+                                             **_actor_keywords(update, gain_bound))
             elif record.accepted:
                 orthant, fallback = None, None
             K = record.K_next
@@ -567,10 +529,21 @@ def _record_mode(method: str, mode: str) -> str:
     return Mode(mode) if method == Method.ROBUST else Method(method)
 
 
-def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confidence, joint,
-             quantile, gain_bound, solver, alpha_bound, drop_saturated, orthant_exit, critic,
-             saturation, gain_constraints, holdout, noise_variance, min_fit_pvalue,
-             max_condition, max_saturated_share, solver_options):
+def _actor_keywords(update: UpdateOptions, gain_bound) -> dict:
+    """The keywords of :func:`robust_policy_update` in force: the options, with the run's bound.
+
+    ``gain_bound`` is the loop's bound (the option's, or the one fixed at the first estimate);
+    it is passed as computed, not checked again.
+    """
+    return {**update.actor_keywords(), "gain_bound": gain_bound}
+
+
+def _iterate(iteration, env, B, K, Q, R, data, true_A, *, critic_options: CriticOptions,
+             update_options: UpdateOptions, data_options: DataOptions, gain_bound,
+             orthant_exit):
+    """One critic → actor step on the window ``data`` collected under ``K``."""
+    method, mode, critic = update_options.method, update_options.mode, critic_options.kind
+    max_saturated_share = data_options.max_saturated_share
     now = float(env.time())
     base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit,
                 critic=critic)
@@ -584,7 +557,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
     base["saturated_share"] = saturated_share
     if critic == "on-policy":
         off = ~data.on_policy
-        if drop_saturated and np.any(off):
+        if data_options.drop_saturated and np.any(off):
             dropped = int(np.sum(off))
             usable = data.select(~off)
         if saturated_share > max_saturated_share:
@@ -597,9 +570,11 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
     elif not data.has_integrals:
         raise InvalidInputError("critic='off-policy' needs an environment that records "
                                 "xx_integral and xu_integral")
-    statistics = dict(confidence=confidence, joint=joint, quantile=quantile,
-                      max_condition=max_condition, holdout=holdout,
-                      noise_variance=noise_variance)
+    statistics = dict(confidence=critic_options.confidence, joint=critic_options.joint,
+                      quantile=critic_options.quantile,
+                      max_condition=critic_options.max_condition,
+                      holdout=critic_options.holdout,
+                      noise_variance=critic_options.noise_variance)
     try:
         if critic == "on-policy":
             estimate = fit_value_function(usable.x_start, usable.x_end, usable.cost,
@@ -633,6 +608,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
                                               result.K))
     pvalues = {"held-out": estimate.lack_of_fit_pvalue,
                "residual variance": estimate.variance_pvalue}
+    min_fit_pvalue = critic_options.min_fit_pvalue
     failed = {name: p for name, p in pvalues.items() if np.isfinite(p) and p < min_fit_pvalue}
     if failed:
         detail = ", ".join(f"{name} p = {p:.3g}" for name, p in failed.items())
@@ -644,10 +620,8 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, method, mode, confiden
                     "so nothing is certified.")
     try:
         result = robust_policy_update(B, K, estimate.P_hat, estimate.D, Q, R, mode=mode,
-                                      gain_bound=gain_bound, x=env.state(), solver=solver,
-                                      alpha_bound=alpha_bound, saturation=saturation,
-                                      gain_constraints=gain_constraints,
-                                      solver_options=solver_options)
+                                      x=env.state(),
+                                      **_actor_keywords(update_options, gain_bound))
     except RobustLMIError as exc:  # e.g. P_hat not positive definite
         return IterationRecord(**base, K_next=K.copy(), accepted=False,
                                status=Status.ACTOR_REFUSED,
@@ -703,8 +677,10 @@ def plot_diagnostics(history: LearningHistory, path=None, *, title: str | None =
     ...                                   np.eye(2), 0), [3.0, 0.0], measurement_noise=0.001,
     ...                        rng=0)
     >>> starts = np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0], [2.0, 2.0]])
+    >>> from robustlmi.options import DataOptions
     >>> history = learn(env, [[3.0, 2.0]], np.eye(2), np.eye(1), n_iterations=2,
-    ...                 n_intervals=5, T=0.2, restart=lambda iteration: starts)
+    ...                 n_intervals=5, T=0.2,
+    ...                 data_options=DataOptions(restart=lambda iteration: starts))
     >>> figure = plot_diagnostics(history)
     >>> len(figure.axes)  # condition number on top, margin below
     2
