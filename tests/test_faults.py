@@ -24,6 +24,7 @@ from robustlmi.exceptions import (
     NonFiniteError,
 )
 from robustlmi.learning import learn
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import IRLData, PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -127,8 +128,9 @@ class NaNSamples(Wrapper):
 def test_loop_records_a_nan_batch_and_goes_on(method):
     count = 6  # run calls per window: one per episode
     env = NaNSamples(plant_env(), bad_calls=[count + 2])  # inside the window of iteration 1
-    history = learn(env, K0, Q, R, n_iterations=4, n_intervals=2, T=0.2, method=method,
-                    restart=episodes(count))
+    history = learn(env, K0, Q, R, n_iterations=4, n_intervals=2, T=0.2,
+                    update_options=UpdateOptions(method=method),
+                    data_options=DataOptions(restart=episodes(count)))
     assert len(history.records) == 4 and not history.error and not history.interrupted
     bad = history.records[1]
     assert bad.status == "critic_refused" and not bad.accepted
@@ -155,8 +157,9 @@ class NaNState(Wrapper):
 
 def test_nan_state_in_frequent_mode_is_refused_by_the_actor():
     env = NaNState(plant_env(), after=6)
-    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=2, T=0.2, mode="frequent",
-                    restart=episodes(6))
+    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=2, T=0.2,
+                    update_options=UpdateOptions(mode="frequent"),
+                    data_options=DataOptions(restart=episodes(6)))
     assert len(history.records) == 3
     refused = [r for r in history.records if r.status == "actor_refused"]
     assert len(refused) == 1 and "NaN" in refused[0].message
@@ -189,8 +192,8 @@ def test_sign_change_inside_a_frequent_interval_falls_back():
         if record.accepted and record.mode == "frequent" and env.target is None:
             env.target = record.K_next
 
-    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=8, T=0.1, mode="frequent",
-                    callback=arm)
+    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=8, T=0.1, callback=arm,
+                    update_options=UpdateOptions(mode="frequent"))
     first, second = history.records[0], history.records[1]
     assert first.accepted and first.mode == "frequent" and first.sign_pattern is not None
     assert env.fired and second.orthant_exit
@@ -224,8 +227,9 @@ def test_a_window_is_collected_under_one_gain_when_an_episode_starts_outside_the
             patterns["s"] = record.sign_pattern
             patterns["calls"] = env.calls
 
-    history = learn(env, K0, Q, R, n_iterations=2, n_intervals=2, T=0.2, mode="frequent",
-                    restart=restart, callback=remember)
+    history = learn(env, K0, Q, R, n_iterations=2, n_intervals=2, T=0.2, callback=remember,
+                    update_options=UpdateOptions(mode="frequent"),
+                    data_options=DataOptions(restart=restart))
     assert history.records[0].accepted and history.records[1].orthant_exit
     # the episodes run under the abandoned gain before the switch are discarded: the window
     # the critic saw is the episodes from the switch on (four of six, two intervals each),
@@ -277,7 +281,8 @@ def test_loop_survives_a_solver_that_always_hits_its_limit():
     """With the backend limited to one iteration every update is refused with a reason (and
     the reason names the early stop), and the history is complete."""
     history = learn(plant_env(), K0, Q, R, n_iterations=3, n_intervals=2, T=0.2,
-                    restart=episodes(6), solver="clarabel", solver_options={"max_iter": 1})
+                    update_options=UpdateOptions(solver="clarabel", solver_options={"max_iter": 1}),
+                    data_options=DataOptions(restart=episodes(6)))
     assert len(history.records) == 3 and not history.error
     assert all(not r.accepted and r.status in REFUSALS and r.message for r in history.records)
     assert np.array_equal(history.K, K0)
@@ -292,8 +297,9 @@ def test_a_destabilising_initial_gain_is_never_updated(noise, mode):
     an indefinite estimate and the actor refuses; no certificate is ever claimed."""
     bad = np.array([[0.5, 0.5]])
     assert not analysis.is_stabilizing(A, B, bad)
-    history = learn(plant_env(measurement_noise=noise), bad, Q, R, n_iterations=3,
-                    n_intervals=2, T=0.2, mode=mode, restart=episodes(8))
+    history = learn(plant_env(measurement_noise=noise), bad, Q, R, n_iterations=3, n_intervals=2,
+                    T=0.2, update_options=UpdateOptions(mode=mode),
+                    data_options=DataOptions(restart=episodes(8)))
     assert len(history.records) == 3 and not history.error
     for record in history.records:
         assert not record.accepted and record.status in REFUSALS
@@ -366,7 +372,8 @@ def _same_records(a, b):
 
 @pytest.mark.parametrize("mode", ["general", "frequent"])
 def test_ctrl_c_mid_window_keeps_the_history_and_resume_continues(mode):
-    kwargs = dict(n_intervals=2, T=0.2, mode=mode, restart=episodes(6))
+    kwargs = dict(n_intervals=2, T=0.2, update_options=UpdateOptions(mode=mode),
+                  data_options=DataOptions(restart=episodes(6)))
     reference = learn(ExactLinearEnvironment(A, B, [1.0, 0.0]), K0, Q, R, n_iterations=5,
                       **kwargs)
     env = InterruptLater(ExactLinearEnvironment(A, B, [1.0, 0.0]))
@@ -397,7 +404,7 @@ def test_ctrl_c_inside_the_actor_keeps_the_history(monkeypatch):
 
     monkeypatch.setattr(learning, "robust_policy_update", slow_update)
     history = learn(plant_env(), K0, Q, R, n_iterations=6, n_intervals=2, T=0.2,
-                    restart=episodes(6))
+                    data_options=DataOptions(restart=episodes(6)))
     assert history.interrupted and len(history.records) == 2
     assert all(r.P_hat is not None for r in history.records)
 
@@ -412,7 +419,8 @@ class Broken(Wrapper):
 
 def test_an_unexpected_environment_error_keeps_the_history():
     env = Broken(plant_env())
-    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=2, T=0.2, restart=episodes(6))
+    history = learn(env, K0, Q, R, n_iterations=3, n_intervals=2, T=0.2,
+                    data_options=DataOptions(restart=episodes(6)))
     assert history.error and len(history.records) == 1
 
 

@@ -188,21 +188,14 @@ def test_saturation_and_sign_flags():
 
 def test_environment_protocol_drives_core_learn():
     from robustlmi.learning import Environment, learn
+    from robustlmi.options import DataOptions, UpdateOptions
 
     env = GlucoseEnvironment(P, 2, seed=SEED)
     assert isinstance(env, Environment)
     assert env.true_A is None
-    h = learn(
-        env,
-        K0_STABILISING,
-        Q,
-        R,
-        n_iterations=3,
-        n_intervals=10,
-        T=1.0,
-        method="fixed",
-        drop_saturated=False,
-    )
+    h = learn(env, K0_STABILISING, Q, R, n_iterations=3, n_intervals=10, T=1.0,
+              update_options=UpdateOptions(method="fixed"),
+              data_options=DataOptions(drop_saturated=False))
     assert len(h.records) == 3 and env.time() == pytest.approx(30.0)
 
 

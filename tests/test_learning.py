@@ -12,6 +12,7 @@ import pytest
 from robustlmi.apps import learning_demo
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.learning import learn
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 
@@ -59,8 +60,9 @@ def _restart(seed, count=12, amplitude=3.0):
 
 def test_frequent_mode_falls_back_when_the_orthant_is_left():
     history = learn(_env(1, measurement_noise=0.01), learning_demo.K0, learning_demo.Q,
-                    learning_demo.R, n_iterations=6, n_intervals=6, T=0.2, mode="frequent",
-                    restart=_restart(3))
+                    learning_demo.R, n_iterations=6, n_intervals=6, T=0.2,
+                    update_options=UpdateOptions(mode="frequent"),
+                    data_options=DataOptions(restart=_restart(3)))
     frequent = [r for r in history.records if r.accepted and r.mode == "frequent"]
     assert frequent, "no frequent-mode update was accepted"
     assert all(r.sign_pattern is not None for r in frequent)
@@ -75,14 +77,16 @@ def test_keyboard_interrupt_returns_history():
             raise KeyboardInterrupt
 
     history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=10,
-                    n_intervals=6, T=0.2, restart=_restart(0), callback=stop)
+                    n_intervals=6, T=0.2, callback=stop,
+                    data_options=DataOptions(restart=_restart(0)))
     assert history.interrupted and len(history.records) == 3
 
 
 def test_fixed_policy_and_json_history():
     history = learn(_env(measurement_noise=0.02), learning_demo.K0, learning_demo.Q,
-                    learning_demo.R, n_iterations=2, n_intervals=6, T=0.2, method="fixed",
-                    restart=_restart(0))
+                    learning_demo.R, n_iterations=2, n_intervals=6, T=0.2,
+                    update_options=UpdateOptions(method="fixed"),
+                    data_options=DataOptions(restart=_restart(0)))
     assert history.n_accepted == 0 and np.array_equal(history.K, learning_demo.K0)
     assert all(r.box_covered is not None for r in history.records if r.P_hat is not None)
     text = json.dumps(history.to_dict())
@@ -100,14 +104,14 @@ def test_critic_refusal_is_recorded_not_raised():
 def test_saturated_intervals_are_dropped():
     history = learn(_env(input_bounds=(-2.0, 2.0)), learning_demo.K0, learning_demo.Q,
                     learning_demo.R, n_iterations=1, n_intervals=8, T=0.2,
-                    restart=_restart(0, count=4, amplitude=1.0))
+                    data_options=DataOptions(restart=_restart(0, count=4, amplitude=1.0)))
     assert history.records[0].n_dropped_saturated > 0
 
 
 def test_bad_method_is_rejected():
     with pytest.raises(InvalidInputError, match="method must be"):
         learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
-              n_intervals=6, T=0.1, method="greedy")
+              n_intervals=6, T=0.1, update_options=UpdateOptions(method="greedy"))
 
 
 def test_interrupted_run_can_be_resumed():
@@ -115,7 +119,7 @@ def test_interrupted_run_can_be_resumed():
         if record.iteration == 1:
             raise KeyboardInterrupt
 
-    kwargs = dict(n_intervals=6, T=0.2, restart=_restart(0))
+    kwargs = dict(n_intervals=6, T=0.2, data_options=DataOptions(restart=_restart(0)))
     history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=5,
                     callback=stop, **kwargs)
     assert history.interrupted and len(history.records) == 2
@@ -131,8 +135,8 @@ def test_environment_failure_keeps_the_history():
     the error and keeps what it had."""
     A, B = learning_demo.A, learning_demo.B
     env = PlantEnvironment(lambda t, x, u: A @ x + B @ u + x**3, [3.0, 3.0], B=B)  # blows up
-    history = learn(env, np.array([[0.0, 0.0]]), learning_demo.Q, learning_demo.R,
-                    n_iterations=5, n_intervals=6, T=1.0, method="fixed")
+    history = learn(env, np.array([[0.0, 0.0]]), learning_demo.Q, learning_demo.R, n_iterations=5,
+                    n_intervals=6, T=1.0, update_options=UpdateOptions(method="fixed"))
     assert history.error and "iteration" in history.error
     assert len(history.records) < 5
 
@@ -187,8 +191,8 @@ def test_orthant_fallback_obeys_the_gain_constraints():
     for seed in range(3):
         history = learn(_env(seed, measurement_noise=0.01), learning_demo.K0, learning_demo.Q,
                         learning_demo.R, n_iterations=6, n_intervals=6, T=0.2,
-                        mode="frequent", restart=_exit_restart(seed),
-                        gain_constraints=constraints)
+                        update_options=UpdateOptions(mode="frequent", gain_constraints=constraints),
+                        data_options=DataOptions(restart=_exit_restart(seed)))
         assert sum(r.orthant_exit for r in history.records) >= 2
         applied = [r.K for r in history.records[1:] if not np.array_equal(r.K, learning_demo.K0)]
         assert applied
@@ -216,8 +220,10 @@ def test_orthant_fallback_certifies_the_same_saturated_loop(monkeypatch):
     env = PlantEnvironment(control.ss(A, learning_demo.B, np.eye(2), 0), [3.0, 0.0], rng=0,
                            measurement_noise=0.01)
     history = learn(env, learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=4,
-                    n_intervals=6, T=0.2, mode="frequent", restart=_exit_restart(0),
-                    saturation=(-50.0, 50.0), gain_constraints=constraints, solver="clarabel")
+                    n_intervals=6, T=0.2,
+                    update_options=UpdateOptions(mode="frequent", saturation=(-50.0, 50.0),
+                                                 gain_constraints=constraints, solver="clarabel"),
+                    data_options=DataOptions(restart=_exit_restart(0)))
     assert any(r.accepted and r.mode == "frequent" for r in history.records)
     fallbacks = [c for c in calls if c["mode"] == "general"]
     assert fallbacks
@@ -231,7 +237,7 @@ def test_misspelt_solver_option_fails_before_the_first_update():
 
     with pytest.raises(InputTypeError, match="max_iters"):
         learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
-              n_intervals=6, T=0.2, solver_options={"max_iters": 5})
+              n_intervals=6, T=0.2, update_options=UpdateOptions(solver_options={"max_iters": 5}))
 
 
 def test_refusals_before_the_actor_record_a_documented_mode():
@@ -240,11 +246,12 @@ def test_refusals_before_the_actor_record_a_documented_mode():
     from robustlmi.enums import Method, Mode, Status
 
     history = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
-                    n_intervals=1, T=0.2, mode="frequent")  # 1 interval < 3 unknowns + 1
+                    n_intervals=1, T=0.2,  # 1 interval < 3 unknowns + 1
+                    update_options=UpdateOptions(mode="frequent"))
     record = history.records[0]
     assert record.status is Status.CRITIC_REFUSED and record.status == "critic_refused"
     assert record.mode is Mode.FREQUENT
     fixed = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
-                  n_intervals=1, T=0.2, method="fixed").records[0]
+                  n_intervals=1, T=0.2, update_options=UpdateOptions(method="fixed")).records[0]
     assert fixed.mode is Method.FIXED
     assert json.loads(json.dumps({"status": record.status})) == {"status": "critic_refused"}

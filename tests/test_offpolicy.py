@@ -10,6 +10,7 @@ from robustlmi import analysis, fit_value_function
 from robustlmi.exceptions import InsufficientExcitationError
 from robustlmi.learning import learn, plot_diagnostics
 from robustlmi.offpolicy import fit_value_function_offpolicy
+from robustlmi.options import CriticOptions, DataOptions
 from robustlmi.probing import PRBS, SumOfSinusoids
 from robustlmi.simulate import IRLData, PlantEnvironment, collect_irl_data
 
@@ -136,7 +137,8 @@ def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies
     probing = SumOfSinusoids(2.0, [1.3, 3.7, 7.9], seed=0)
     new = learn(PlantEnvironment(plant, [1.0, -1.0], probing=probing,
                                  measurement_noise=1e-4, rng=0),
-                K0, Q, R, n_iterations=4, n_intervals=10, T=0.3, critic="off-policy")
+                K0, Q, R, n_iterations=4, n_intervals=10, T=0.3,
+                critic_options=CriticOptions(kind="off-policy"))
     accepted = [r for r in new.records if r.accepted]
     assert len(accepted) >= 2
     for r in accepted:
@@ -150,7 +152,8 @@ def test_buffer_accumulates_until_the_critic_can_answer():
     Q, R = np.eye(2), np.eye(1)
     env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5],
                            measurement_noise=0.01, rng=1)
-    history = learn(env, K0, Q, R, n_iterations=5, n_intervals=4, T=0.1, accumulate=True)
+    history = learn(env, K0, Q, R, n_iterations=5, n_intervals=4, T=0.1,
+                    data_options=DataOptions(accumulate=True))
     sizes = [r.n_samples for r in history.records]
     # while updates are refused the window grows: 4, 8, 12, ...
     refused_run = [s for s, r in zip(sizes, history.records, strict=True) if not r.accepted]
@@ -185,7 +188,7 @@ def test_offpolicy_requires_integrals():
 
     with pytest.raises(Exception, match="off-policy"):
         learn(Bare(), K0, np.eye(2), np.eye(1), n_iterations=1, n_intervals=6, T=0.1,
-              critic="off-policy")
+              critic_options=CriticOptions(kind="off-policy"))
     with pytest.raises(InsufficientExcitationError):
         x = np.outer(np.arange(1.0, 9.0), [1.0, -1.0])
         fit_value_function(x, 0.5 * x, np.ones(8))
@@ -200,8 +203,8 @@ def test_learning_refuses_on_failed_model_check(rng):
                            input_bounds=(-0.5, 0.5), rng=0)
     starts = rng.standard_normal((12, 2)) * np.logspace(-1, 0.7, 12)[:, None]
     history = learn(env, K0, np.eye(2), np.eye(1), n_iterations=2, n_intervals=2, T=0.2,
-                    restart=lambda i: starts, drop_saturated=False, noise_variance=1e-6,
-                    min_fit_pvalue=1e-3)
+                    critic_options=CriticOptions(noise_variance=1e-6, min_fit_pvalue=1e-3),
+                    data_options=DataOptions(restart=lambda i: starts, drop_saturated=False))
     assert all(r.status == "lack_of_fit" for r in history.records), [
         (r.status, r.message) for r in history.records]
     assert "residual variance" in history.records[0].message

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import integrate
@@ -188,16 +190,20 @@ def test_saturated_onpolicy_data_break_the_old_certificate_and_the_new_path_hold
     saturation-aware path (off-policy critic, sector LMI) certifies only what holds, at both
     sector vertices."""
     from robustlmi.learning import learn
+    from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 
     A, B, K, starts, env = _saturating_case()
     Q, R = np.eye(2), np.eye(1)
-    kw = dict(n_iterations=3, n_intervals=6, T=0.3, restart=lambda i: starts)
-    old = learn(env(), K, Q, R, drop_saturated=False, **kw)
+    kw = dict(n_iterations=3, n_intervals=6, T=0.3)
+    episodes = DataOptions(restart=lambda i: starts)
+    old = learn(env(), K, Q, R, **kw,
+                data_options=replace(episodes, drop_saturated=False))
     false_certificates = [r for r in old.records
                           if r.accepted and r.certificate_residual > 1e-6]
     assert false_certificates, [(r.status, r.certificate_residual) for r in old.records]
     assert all(r.saturated_share > 0.5 for r in old.records)
-    new = learn(env(), K, Q, R, critic="off-policy", saturation=(0.0, np.inf), **kw)
+    new = learn(env(), K, Q, R, **kw, critic_options=CriticOptions(kind="off-policy"),
+                update_options=UpdateOptions(saturation=(0.0, np.inf)), data_options=episodes)
     accepted = [r for r in new.records if r.accepted]
     assert accepted
     for r in accepted:
@@ -237,6 +243,7 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     import control
 
     from robustlmi.learning import learn
+    from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
     from robustlmi.simulate import PlantEnvironment
 
     rng = np.random.default_rng(1653)
@@ -248,12 +255,14 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     assert np.max(np.linalg.eigvals(A).real) < 0 and analysis.is_stabilizing(A, B, K)
     plant = control.ss(A, B, np.eye(2), 0)
     Q, R = np.eye(2), np.eye(1)
-    kw = dict(n_iterations=3, n_intervals=6, T=0.3, restart=lambda i: starts)
+    kw = dict(n_iterations=3, n_intervals=6, T=0.3)
+    episodes = DataOptions(restart=lambda i: starts)
 
     def env():
         return PlantEnvironment(plant, starts[0], input_bounds=(0.0, np.inf), rng=1653)
 
-    old = learn(env(), K, Q, R, drop_saturated=False, **kw)
+    old = learn(env(), K, Q, R, **kw,
+                data_options=replace(episodes, drop_saturated=False))
     unstable = [r for r in old.records if r.accepted and r.true_stable is False]
     assert unstable, [(r.status, r.true_stable) for r in old.records]
     bad = unstable[0]
@@ -261,7 +270,8 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     assert np.max(np.linalg.eigvals(A - B @ bad.K_next).real) > 0
     assert all(_saturated_final_norm(A, B, bad.K_next, x0) > 100 for x0 in starts)
 
-    new = learn(env(), K, Q, R, critic="off-policy", saturation=(0.0, np.inf), **kw)
+    new = learn(env(), K, Q, R, **kw, critic_options=CriticOptions(kind="off-policy"),
+                update_options=UpdateOptions(saturation=(0.0, np.inf)), data_options=episodes)
     accepted = [r for r in new.records if r.accepted]
     assert accepted  # the new path is not safe by refusing everything
     for r in accepted:

@@ -29,6 +29,7 @@ from robustlmi.apps.glucose_study import SIGN_CONSTRAINTS  # noqa: E402
 from robustlmi.exceptions import InvalidInputError  # noqa: E402
 from robustlmi.learning import learn  # noqa: E402
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters  # noqa: E402
+from robustlmi.options import CriticOptions, UpdateOptions  # noqa: E402
 from robustlmi.probing import SumOfSinusoids  # noqa: E402
 from robustlmi.update import robust_policy_update  # noqa: E402
 
@@ -177,8 +178,9 @@ def test_learn_accepts_only_saturation_certified_gains():
     env = sb.SimglucoseEnvironment("adult#001", seed=0, target_mg_dl="basal",
                                    probing=SumOfSinusoids(2.0, FREQUENCIES, seed=0))
     history = learn(env, K0_STABILISING, Q, R, n_iterations=3, n_intervals=10, T=1.0,
-                    mode="frequent", critic="off-policy", saturation=env.input_limits,
-                    gain_constraints=SIGN_CONSTRAINTS)
+                    critic_options=CriticOptions(kind="off-policy"),
+                    update_options=UpdateOptions(mode="frequent", saturation=env.input_limits,
+                                                 gain_constraints=SIGN_CONSTRAINTS))
     assert history.error == "" and len(history.records) == 3
     accepted = [r for r in history.records if r.accepted]
     assert accepted, [r.status for r in history.records]

@@ -14,6 +14,7 @@ from robustlmi.exceptions import InvalidInputError
 from robustlmi.intervals import MAX_BOX_VERTEX_ENTRIES, box_vertices
 from robustlmi.learning import learn
 from robustlmi.lmi import GainConstraints, VertexLMI
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 from robustlmi.solvers import solve_lmi
 
@@ -325,7 +326,8 @@ def test_learning_in_vertex_mode_keeps_every_certificate():
         return 3.0 * np.c_[np.cos(angle), np.sin(angle)]
 
     history = learn(env, np.array([[3.0, 2.0]]), np.eye(2), np.eye(1), n_iterations=6,
-                    n_intervals=6, T=0.2, mode="vertex", restart=restart)
+                    n_intervals=6, T=0.2, update_options=UpdateOptions(mode="vertex"),
+                    data_options=DataOptions(restart=restart))
     accepted = [r for r in history.records if r.accepted]
     assert accepted and all(r.mode == "vertex" for r in history.records)
     covered = 0

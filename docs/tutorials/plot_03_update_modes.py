@@ -145,6 +145,7 @@ plt.show()
 import control
 
 from robustlmi.learning import learn
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 starts = np.random.default_rng(1)
@@ -158,8 +159,9 @@ def restart(iteration):
 
 env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0], measurement_noise=0.002,
                        rng=0)
-history = learn(env, K0, Q, R, n_iterations=6, n_intervals=3, T=0.1, mode="frequent",
-                restart=restart)
+history = learn(env, K0, Q, R, n_iterations=6, n_intervals=3, T=0.1,
+                update_options=UpdateOptions(mode="frequent"),
+                data_options=DataOptions(restart=restart))
 print("it  status      orthant   left it  K_next            alpha   truly stable")
 for r in history.records:
     orthant = "-" if r.sign_pattern is None else str(r.sign_pattern.astype(int).tolist())

@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from robustlmi.learning import learn
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -49,7 +50,8 @@ def run(method, regime, seed=0, n_iterations=8):
         return regime["amplitude"] * np.c_[np.cos(angle), np.sin(angle)]
 
     return learn(env, K0, Q, R, n_iterations=n_iterations, n_intervals=regime["n_intervals"],
-                 T=regime["T"], method=method, restart=restart)
+                 T=regime["T"], update_options=UpdateOptions(method=method),
+                 data_options=DataOptions(restart=restart))
 
 
 histories = {(name, method): run(method, regime)

@@ -26,6 +26,7 @@ import numpy as np
 
 from robustlmi.apps.reporting import parallel_map
 from robustlmi.learning import learn
+from robustlmi.options import DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -51,7 +52,8 @@ def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8):
         return regime["amplitude"] * np.c_[np.cos(angle), np.sin(angle)]
 
     return learn(env, K0, Q, R, n_iterations=n_iterations, n_intervals=regime["n_intervals"],
-                 T=regime["T"], method=method, restart=restart)
+                 T=regime["T"], update_options=UpdateOptions(method=method),
+                 data_options=DataOptions(restart=restart))
 
 
 def outcome(task) -> dict:

@@ -137,6 +137,7 @@ from robustlmi._validation import as_float_array, as_matrix
 from robustlmi.exceptions import InvalidInputError, ShapeError
 from robustlmi.intervals import sign_pattern
 from robustlmi.learning import learn
+from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 from robustlmi.simulate import IRLData, SimulatedEnvironment
 from robustlmi.update import optimal_policy_update, robust_policy_update
 
@@ -708,10 +709,11 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
 
     marks = [0]  # env.gains_applied index at the end of each iteration's window
     history = learn(env, spec.K0, spec.Q, spec.R, n_iterations=n_iterations,
-                    n_intervals=spec.intervals_per_episode, T=spec.T, method="robust",
-                    mode=spec.mode, confidence=confidence, joint=spec.box == "joint",
-                    solver=solver, restart=restart,
-                    callback=lambda record: marks.append(len(env.gains_applied)))
+                    n_intervals=spec.intervals_per_episode, T=spec.T,
+                    callback=lambda record: marks.append(len(env.gains_applied)),
+                    critic_options=CriticOptions(confidence=confidence, joint=spec.box == "joint"),
+                    update_options=UpdateOptions(method="robust", mode=spec.mode, solver=solver),
+                    data_options=DataOptions(restart=restart))
     A, B, Q, R = spec.A, spec.B, spec.Q, spec.R
     trace_optimal = float(np.trace(linalg.solve_continuous_are(A, B, Q, R)))
     upper = np.triu_indices(spec.n)
