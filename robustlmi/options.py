@@ -136,7 +136,7 @@ class CriticOptions:
     kind: Critic = field(default=Critic.ON_POLICY, metadata={"flat": "critic"})
     confidence: float = 0.95
     joint: bool = False
-    quantile: str = "normal"
+    quantile: str = field(default="normal", metadata={"choices": QUANTILES})
     holdout: float = 0.0
     noise_variance: float | None = None
     min_fit_pvalue: float = 0.0
@@ -199,7 +199,7 @@ class UpdateOptions:
     mode: Mode = Mode.GENERAL
     gain_bound: float | None = None
     solver: str | None = None
-    alpha_bound: str = "paper"
+    alpha_bound: str = field(default="paper", metadata={"choices": ALPHA_BOUNDS})
     saturation: Any = None
     gain_constraints: GainConstraints | Mapping | None = None
     solver_options: Mapping | None = None

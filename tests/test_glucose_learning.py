@@ -32,12 +32,14 @@ from robustlmi.models.glucose import (
     linearized_A,
 )
 from robustlmi.offpolicy import fit_value_function_offpolicy
+from robustlmi.options import CriticOptions
 from robustlmi.probing import PRBS, SumOfSinusoids
 
 Q = np.eye(2)
 R = np.eye(1)
 FREQUENCIES = [0.05, 0.13, 0.31, 0.7, 1.7]
-LEARNING = ControllerSettings(critic="off-policy", probing="sines", probing_amplitude=2.0)
+LEARNING = ControllerSettings(critic_options=CriticOptions(kind="off-policy"), probing="sines",
+                              probing_amplitude=2.0)
 
 
 def _probe(kind: str):
@@ -170,11 +172,64 @@ def test_controller_defaults_certify_saturation_and_impose_the_signs():
     with pytest.raises(InvalidInputError):
         ControllerSettings(probing="sines")  # probing needs the off-policy critic
     with pytest.raises(InvalidInputError):
-        ControllerSettings(critic="off-policy", probing="chirp")
+        LEARNING.with_options(probing="chirp")
     with pytest.raises(InvalidInputError):
-        ControllerSettings(critic="bogus")
+        ControllerSettings().with_options(critic="bogus")
     assert isinstance(LEARNING.probing_signal(0), SumOfSinusoids)
     assert ControllerSettings().probing_signal(0) is None
+
+
+def test_settings_hold_the_core_option_objects():
+    """``ControllerSettings`` holds the core's option objects, routes flat names into them, and
+    sets the controller's own choices per controller in ``learn_options``."""
+    from robustlmi.enums import Method, Mode
+    from robustlmi.options import DataOptions, UpdateOptions
+
+    changed = LEARNING.with_options(holdout=0.3, accumulate=True, solver="clarabel",
+                                    drop_saturated=False, probing="prbs")
+    assert changed.critic_options == CriticOptions(kind="off-policy", holdout=0.3)
+    assert changed.data_options == DataOptions(accumulate=True)
+    assert changed.update_options == UpdateOptions(solver="clarabel")
+    assert changed.drop_saturated is False and changed.probing == "prbs"
+    frequent = changed.learn_options("robust-frequent", (0.0, np.inf))
+    assert set(frequent) == {"n_intervals", "T", "critic_options", "update_options",
+                             "data_options"}
+    update = frequent["update_options"]
+    assert update.method is Method.ROBUST and update.mode is Mode.FREQUENT
+    assert update.saturation == (0.0, np.inf) and update.gain_constraints is SIGN_CONSTRAINTS
+    assert update.solver == "clarabel" and frequent["data_options"].accumulate
+    optimal = ControllerSettings().learn_options("optimal", (0.0, np.inf), progress=True)
+    assert optimal["update_options"].method is Method.OPTIMAL
+    assert optimal["update_options"].saturation is None
+    assert optimal["data_options"].drop_saturated is False and optimal["data_options"].progress
+    for bad in (dict(update_options=UpdateOptions(mode="vertex")),
+                dict(data_options=DataOptions(drop_saturated=False)),
+                dict(data_options=DataOptions(restart=lambda i: [0.0, 0.0]))):
+        with pytest.raises(InvalidInputError, match="ControllerSettings"):
+            ControllerSettings(**bad)
+    with pytest.raises(TypeError, match="coffee"):
+        ControllerSettings().with_options(coffee=True)
+
+
+def test_cli_flags_are_the_fields_of_the_option_objects():
+    """Every flag of the core's options is made from a field, with that field's help."""
+    from robustlmi.apps.glucose_cli import build_parser, option_flags
+    from robustlmi.options import field_help
+
+    parser = build_parser()
+    actions = {action.dest: action for action in parser._actions}
+    for flat, (cls, item) in option_flags().items():
+        action = actions[flat]
+        assert action.option_strings == ["--" + flat.replace("_", "-")]
+        assert action.help.startswith(field_help(cls)[item.name].replace("%", "%%"))
+    for flag in ("critic", "confidence", "joint", "gain_bound", "holdout", "accumulate",
+                 "max_buffer", "noise_variance", "min_fit_pvalue", "max_condition",
+                 "max_saturated_share"):
+        assert flag in option_flags()
+    args = parser.parse_args(["--joint", "--gain-bound", "40", "--critic", "off-policy",
+                              "--alpha-bound", "tight"])
+    assert (args.joint, args.gain_bound, args.critic, args.alpha_bound) == (
+        True, 40.0, "off-policy", "tight")
 
 
 # ---------------------------------------------------------------------------- outcome check

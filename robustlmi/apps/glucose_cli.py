@@ -13,13 +13,75 @@ Examples
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import enum
 import json
 import sys
 import time
+import typing
 
 from robustlmi import __version__
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "option_flags"]
+
+#: Fields of the core's option objects that get no flag: the controller sets them
+#: (``method``, ``mode``, the saturation certificate, the sign constraints, whether saturated
+#: intervals are dropped), they have a flag of their own here (``progress``), or they are not
+#: one value (``restart``, ``solver_options``).
+_NOT_FLAGS = frozenset({"method", "mode", "saturation", "gain_constraints", "solver_options",
+                        "restart", "drop_saturated", "progress"})
+
+
+def option_flags() -> dict[str, tuple[type, dataclasses.Field]]:
+    """The command-line flags made from the fields of the core's option objects.
+
+    Returns
+    -------
+    dict
+        ``{flat name: (option class, field)}`` in the order of the classes and their fields;
+        the flag is ``--`` and the flat name with ``-`` for ``_`` (``--gain-bound``), and its
+        value goes into the field through :meth:`ControllerSettings.with_options`.
+
+    Raises
+    ------
+    None
+
+    Examples
+    --------
+    >>> list(option_flags())[:3]
+    ['critic', 'confidence', 'joint']
+    """
+    from robustlmi.options import OPTION_CLASSES
+
+    return {
+        item.metadata.get("flat", item.name): (cls, item)
+        for cls in OPTION_CLASSES.values()
+        for item in dataclasses.fields(cls)
+        if item.name not in _NOT_FLAGS
+    }
+
+
+def _add_option_flags(group, settings) -> None:
+    """Add one flag per entry of :func:`option_flags`, its help from the field's docstring."""
+    from robustlmi.options import OPTION_CLASSES, field_help
+
+    arguments = {cls: argument for argument, cls in OPTION_CLASSES.items()}
+    for flat, (cls, item) in option_flags().items():
+        default = getattr(getattr(settings, arguments[cls]), item.name)
+        kind = typing.get_type_hints(cls)[item.name]
+        kind = next((k for k in typing.get_args(kind) if k is not type(None)), kind)
+        text = field_help(cls)[item.name].replace("%", "%%")
+        flag = "--" + flat.replace("_", "-")
+        if kind is bool:
+            group.add_argument(flag, dest=flat, action="store_true", default=default, help=text)
+            continue
+        options: dict = dict(type=kind, default=default)
+        if isinstance(kind, type) and issubclass(kind, enum.Enum):
+            options = dict(type=str, default=default.value,
+                           choices=[member.value for member in kind])
+        elif "choices" in item.metadata:
+            options["choices"] = item.metadata["choices"]
+        group.add_argument(flag, dest=flat, help=f"{text} (default %(default)s)", **options)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,19 +134,6 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.n_intervals,
         help=f"intervals per update (default {d.n_intervals})",
     )
-    p.add_argument(
-        "--confidence",
-        type=float,
-        default=d.confidence,
-        help=f"confidence of the critic's intervals (default {d.confidence})",
-    )
-    p.add_argument("--joint", action="store_true", help="joint (Bonferroni) confidence box")
-    p.add_argument(
-        "--gain-bound",
-        type=float,
-        default=None,
-        help="bound on ||K||_2 (default: the core's default)",
-    )
     sat = p.add_mutually_exclusive_group()
     sat.add_argument(
         "--drop-saturated",
@@ -100,13 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="feed saturated intervals to the critic (the paper, as printed)",
     )
     learn = p.add_argument_group("learning options (robust and optimal RL)")
-    learn.add_argument(
-        "--critic",
-        choices=("on-policy", "off-policy"),
-        default=d.critic,
-        help="IRL critic: the paper's on-policy one, or the off-policy one with the known B, "
-        "valid under saturation and probing (default %(default)s)",
-    )
+    _add_option_flags(learn, d)
     learn.add_argument(
         "--no-saturation-certificate",
         dest="saturation_certificate",
@@ -132,39 +175,6 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=d.probing_amplitude,
         help="hard bound on |p(t)|, µIU/mL (default %(default)s)",
-    )
-    learn.add_argument(
-        "--accumulate",
-        action="store_true",
-        help="keep the intervals under the same gain across windows (data buffer)",
-    )
-    learn.add_argument("--max-buffer", type=int, default=None, help="largest buffer, intervals")
-    learn.add_argument(
-        "--holdout", type=float, default=d.holdout, help="share held out for the lack-of-fit test"
-    )
-    learn.add_argument(
-        "--noise-variance",
-        type=float,
-        default=None,
-        help="known noise variance of each interval's Bellman residual (residual-variance test)",
-    )
-    learn.add_argument(
-        "--min-fit-pvalue",
-        type=float,
-        default=d.min_fit_pvalue,
-        help="refuse an update whose model-check p-value is below this (default 0: off)",
-    )
-    learn.add_argument(
-        "--max-condition",
-        type=float,
-        default=None,
-        help="refuse when the regressor's condition number exceeds this",
-    )
-    learn.add_argument(
-        "--max-saturated-share",
-        type=float,
-        default=d.max_saturated_share,
-        help="on-policy critic: refuse a window with a larger share of saturated intervals",
     )
     learn.add_argument(
         "--operating-point",
@@ -252,29 +262,19 @@ def main(argv: list[str] | None = None) -> int:
             hours=args.hours,
             meals=_parse_meals(args.meals) if args.meals is not None else None,
         )
-        settings = ControllerSettings(
+        settings = ControllerSettings().with_options(
             T=args.T,
             n_intervals=args.n_intervals,
-            confidence=args.confidence,
-            joint=args.joint,
-            gain_bound=args.gain_bound,
             drop_saturated=args.drop_saturated,
-            critic=args.critic,
             saturation_certificate=args.saturation_certificate,
             sign_constraints=args.sign_constraints,
             probing=args.probing,
             probing_amplitude=args.probing_amplitude,
-            accumulate=args.accumulate,
-            max_buffer=args.max_buffer,
-            holdout=args.holdout,
-            noise_variance=args.noise_variance,
-            min_fit_pvalue=args.min_fit_pvalue,
-            max_condition=args.max_condition,
-            max_saturated_share=args.max_saturated_share,
             operating_point=(
                 _parse_floats(args.operating_point, 3) if args.operating_point else None
             ),
             chi_scale=args.chi_scale,
+            **{name: getattr(args, name) for name in option_flags()},
         )
         params = GlucoseParameters(insulin_action=args.insulin_action)
         if args.outcome_hours is not None and not args.outcome_hours > 0:

@@ -30,7 +30,6 @@ import json
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +43,13 @@ from robustlmi.apps.glucose_study import (
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters
+from robustlmi.options import CriticOptions
 
 #: The learning configuration of the study: off-policy critic (valid under the saturation and
 #: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
 #: (saturation certificate and sign constraints on).
-LEARNING = ControllerSettings(critic="off-policy", probing="sines", probing_amplitude=2.0)
+LEARNING = ControllerSettings(critic_options=CriticOptions(kind="off-policy"), probing="sines",
+                              probing_amplitude=2.0)
 MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
@@ -80,7 +81,7 @@ def run_one(spec: dict) -> dict:
     dict
         The run's identity, counts, gain trajectory, per-gain outcomes, metrics and timing.
     """
-    settings = replace(LEARNING, **spec["overrides"])
+    settings = LEARNING.with_options(**spec["overrides"])
     params = GlucoseParameters(insulin_action=spec["insulin_action"])
     scenario = get_scenario(spec["scenario"], hours=spec.get("hours"))
     controller = spec["controller"]
@@ -254,7 +255,7 @@ def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
     overrides = VARIANTS[variant][1] if variant in VARIANTS else {}
     action = VARIANTS[variant][2] if variant in VARIANTS else "deviation"
     return (f"`simulate('{bad['scenario']}', {case}, '{controller}', seed={bad['seed']}, "
-            f"settings=replace(LEARNING, **{overrides!r}), "
+            f"settings=LEARNING.with_options(**{overrides!r}), "
             f"params=GlucoseParameters(insulin_action='{action}'), outcome_hours=4)` → gain "
             f"{np.round(bad['K'], 4).tolist()} accepted at {bad['time_min']:g} min")
 
@@ -280,7 +281,8 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         f"{meta['scenarios']}; variants: seeds {meta['variant_seeds']}. Settings: off-policy "
         f"critic, sum-of-sinusoids probing |p| <= {LEARNING.probing_amplitude} µIU/mL, "
         "saturation certificate `saturation=(0, inf)`, sign constraints `K1 <= 0, K2 >= 0`, "
-        f"T = {LEARNING.T} min, N = {LEARNING.n_intervals}, confidence {LEARNING.confidence}, "
+        f"T = {LEARNING.T} min, N = {LEARNING.n_intervals}, "
+        f"confidence {LEARNING.critic_options.confidence}, "
         "deviation reading of the insulin action (docs/glucose.md). Every accepted gain is "
         f"checked on the true nonlinear loop for {OUTCOME_HOURS:g} h from the state of "
         "acceptance (same meals and noise, and at rest).",

@@ -24,7 +24,6 @@ import json
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +43,7 @@ from robustlmi.models.glucose import (
     GlucoseParameters,
     linearized_A,
 )
+from robustlmi.options import CriticOptions
 
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
@@ -67,7 +67,7 @@ def _job(job: tuple[str, int, str, int, ControllerSettings]):
     """One run: ``(scenario, case, label, seed, base settings)`` -> ``(label, GlucoseRun)``."""
     scenario, case, label, seed, base = job
     controller, overrides, K0 = VARIANTS[label]
-    settings = replace(base, **overrides)
+    settings = base.with_options(**overrides)
     run = simulate(scenario, case, controller, seed=seed, settings=settings, K0=K0)
     return label, run
 
@@ -466,7 +466,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib), default 2")
     p.add_argument("--T", type=float, default=ControllerSettings().T)
     p.add_argument("--n-intervals", type=int, default=ControllerSettings().n_intervals)
-    p.add_argument("--confidence", type=float, default=ControllerSettings().confidence)
+    p.add_argument("--confidence", type=float, default=CriticOptions().confidence)
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the Markdown fragments of docs/glucose.md §4 into DIR "
                         "(docs/results for the committed ones)")
@@ -475,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
                         *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    base = ControllerSettings(T=args.T, n_intervals=args.n_intervals, confidence=args.confidence)
+    base = ControllerSettings(T=args.T, n_intervals=args.n_intervals,
+                              critic_options=CriticOptions(confidence=args.confidence))
     jobs = [
         (s, c, label)
         for s in SCENARIOS
@@ -509,7 +510,7 @@ def main(argv: list[str] | None = None) -> int:
         "settings": {
             "T": base.T,
             "n_intervals": base.n_intervals,
-            "confidence": base.confidence,
+            "confidence": base.critic_options.confidence,
             "Q": base.Q,
             "R": base.R,
         },

@@ -32,12 +32,12 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from robustlmi.exceptions import InvalidInputError
-from robustlmi.learning import CRITICS
+from robustlmi.enums import Critic, Method, Mode
+from robustlmi.exceptions import InputTypeError, InvalidInputError
 from robustlmi.lmi import GainConstraints
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -49,6 +49,13 @@ from robustlmi.models.glucose import (
     linearized_A,
     meal_schedule,
     uncertainty_case,
+)
+from robustlmi.options import (
+    OPTION_CLASSES,
+    CriticOptions,
+    DataOptions,
+    UpdateOptions,
+    options_from_keywords,
 )
 from robustlmi.probing import PRBS, SumOfSinusoids
 
@@ -162,34 +169,37 @@ SIGN_CONSTRAINTS = GainConstraints(lower=[[-np.inf, 0.0]], upper=[[0.0, np.inf]]
 class ControllerSettings:
     """Learning parameters of the glucose controllers (documented defaults).
 
+    The options of the core's learning loop are held as its option objects
+    (:mod:`robustlmi.options`); the fields beside them are the glucose study's own. The update
+    rule, the update mode, the saturation certificate, the sign constraints and whether
+    saturated intervals are dropped depend on the controller, so the option objects must leave
+    them at their defaults: :meth:`learn_options` sets them per controller.
+
     Parameters
     ----------
     T : float, default 1.0
         Interval length of the integral-RL Bellman equation, min.
     n_intervals : int, default 10
         Intervals per policy update (an update every ``n_intervals * T`` min).
-    confidence : float, default 0.95
-        Confidence level of the critic's intervals.
-    joint : bool, default False
-        Bonferroni (joint) box instead of the paper's per-coefficient intervals.
     Q : tuple, default identity
         State weight of ``x = [g (mg/dL), chi (1/min)]`` (the paper's units, whatever
         ``chi_scale``).
     R : float, default 1.0
         Input weight of ``u`` (µIU/mL).
-    gain_bound : float or None
-        Bound on ``||K||_2`` (in the controller's units); None uses the core default.
+    critic_options : robustlmi.options.CriticOptions, default ``CriticOptions()``
+        The critic (on- or off-policy, errata E15), its confidence box and its model checks
+        (holdout, noise variance, minimum p-value, maximum condition number; defaults off).
+    update_options : robustlmi.options.UpdateOptions, default ``UpdateOptions()``
+        The LMI options: ``gain_bound`` (in the controller's units; None uses the core
+        default), ``solver``, ``alpha_bound``, ``solver_options``. Its ``method``, ``mode``,
+        ``saturation`` and ``gain_constraints`` are the controller's (see above).
+    data_options : robustlmi.options.DataOptions, default ``DataOptions()``
+        The data buffer (``accumulate``, ``max_buffer``) and ``max_saturated_share``. Its
+        ``drop_saturated`` is set by the field of that name below; ``restart`` must be None
+        (one continuing day) and ``progress`` is an argument of :func:`simulate`.
     drop_saturated : bool or None
         On-policy critic only. None: True for the robust controllers, False for optimal RL
         (see module notes).
-    alpha_bound : str, default "paper"
-        The core's ``alpha dP`` bound option.
-    solver : str or None
-        Backend of the LMI.
-    critic : {"on-policy", "off-policy"}, default "on-policy"
-        The paper's on-policy IRL critic, or the off-policy critic with the known ``B``
-        (:func:`robustlmi.offpolicy.fit_value_function_offpolicy`), whose Bellman equation
-        holds for the saturated and the probed input alike.
     saturation_certificate : bool or None
         Robust controllers: certify the gain for the saturated loop ``u = max(0, -K x)``
         (``saturation=(0, inf)`` of :func:`robustlmi.robust_policy_update`; with an operating
@@ -200,19 +210,13 @@ class ControllerSettings:
     probing : {"none", "sines", "prbs"}, default "none"
         Probing signal added before the saturation, ``u = max(0, -K x + p(t))``: a sum of
         sinusoids (:class:`robustlmi.probing.SumOfSinusoids`) or a PRBS
-        (:class:`robustlmi.probing.PRBS`). Needs ``critic="off-policy"``.
+        (:class:`robustlmi.probing.PRBS`). Needs the off-policy critic.
     probing_amplitude : float, default 2.0
         Hard bound on ``|p(t)|``, µIU/mL.
     probing_frequencies : tuple of float
         Angular frequencies of the sinusoids, rad/min (periods from 4 min to 2 h).
     probing_hold_min : float, default 5.0
         Switching period of the PRBS, min.
-    accumulate : bool, default False
-        Keep the intervals collected under the same gain across windows (core data buffer).
-    max_buffer : int or None
-        Largest buffer (core default ``10 * n_intervals``).
-    holdout, noise_variance, min_fit_pvalue, max_condition, max_saturated_share
-        The core's model checks (see :func:`robustlmi.learning.learn`); defaults off.
     operating_point : (g_op, chi_op, u_op) or None
         Regulate the deviation from this operating point (mg/dL from target, 1/min,
         µIU/mL): the controller's state is ``[g_meas - g_op, chi - chi_op]`` and its input
@@ -222,32 +226,30 @@ class ControllerSettings:
         Unit of ``chi`` in the controller's state (``chi_scale * chi``); the weights are
         converted so that the cost is the same. Changes only the conservatism of the box
         test and of Theorem 1's bounds (see ``docs/glucose.md``).
+
+    Examples
+    --------
+    >>> from robustlmi.options import CriticOptions
+    >>> settings = ControllerSettings(critic_options=CriticOptions(kind="off-policy"),
+    ...                               probing="sines")
+    >>> settings.with_options(holdout=0.3, accumulate=True).critic_options.holdout
+    0.3
     """
 
     T: float = 1.0
     n_intervals: int = 10
-    confidence: float = 0.95
-    joint: bool = False
     Q: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 0.0), (0.0, 1.0))
     R: float = 1.0
-    gain_bound: float | None = None
+    critic_options: CriticOptions = field(default_factory=CriticOptions)
+    update_options: UpdateOptions = field(default_factory=UpdateOptions)
+    data_options: DataOptions = field(default_factory=DataOptions)
     drop_saturated: bool | None = None
-    alpha_bound: str = "paper"
-    solver: str | None = None
-    critic: str = "on-policy"
     saturation_certificate: bool | None = None
     sign_constraints: bool | None = None
     probing: str = "none"
     probing_amplitude: float = 2.0
     probing_frequencies: tuple[float, ...] = (0.05, 0.13, 0.31, 0.7, 1.7)
     probing_hold_min: float = 5.0
-    accumulate: bool = False
-    max_buffer: int | None = None
-    holdout: float = 0.0
-    noise_variance: float | None = None
-    min_fit_pvalue: float = 0.0
-    max_condition: float | None = None
-    max_saturated_share: float = 1.0
     operating_point: tuple[float, float, float] | None = None
     chi_scale: float = 1.0
 
@@ -256,17 +258,30 @@ class ControllerSettings:
             raise InvalidInputError(f"T must be positive, got {self.T!r}")
         if int(self.n_intervals) < 4:
             raise InvalidInputError("n_intervals must be at least 4 (three unknowns plus one)")
-        if not 0 < self.confidence < 1:
-            raise InvalidInputError(f"confidence must lie in (0, 1), got {self.confidence!r}")
         if not self.R > 0:
             raise InvalidInputError("R must be positive")
-        if self.critic not in CRITICS:
-            raise InvalidInputError(f"critic must be one of {CRITICS}, got {self.critic!r}")
+        for name, cls in OPTION_CLASSES.items():
+            if not isinstance(getattr(self, name), cls):
+                raise InputTypeError(f"ControllerSettings.{name} must be a {cls.__name__}, "
+                                     f"got {type(getattr(self, name)).__name__}")
+        defaults = UpdateOptions()
+        for name in _CONTROLLER_DECIDES:
+            value, default = getattr(self.update_options, name), getattr(defaults, name)
+            if value is not default and (default is None or value != default):
+                raise InvalidInputError(
+                    f"ControllerSettings.update_options.{name} is set by the controller; "
+                    "leave it at its default")
+        data = self.data_options
+        if data.restart is not None or data.progress or not data.drop_saturated:
+            raise InvalidInputError(
+                "ControllerSettings.data_options: restart must be None, progress False (an "
+                "argument of simulate) and drop_saturated True (use "
+                "ControllerSettings.drop_saturated, which depends on the controller)")
         if self.probing not in PROBING_KINDS:
             raise InvalidInputError(
                 f"probing must be one of {PROBING_KINDS}, got {self.probing!r}"
             )
-        if self.probing != "none" and self.critic != "off-policy":
+        if self.probing != "none" and self.critic_options.kind != Critic.OFF_POLICY:
             raise InvalidInputError(
                 "probing needs critic='off-policy': probed intervals do not satisfy the "
                 "on-policy Bellman equation"
@@ -279,6 +294,41 @@ class ControllerSettings:
             raise InvalidInputError("chi_scale must be positive")
         if self.operating_point is not None and len(self.operating_point) != 3:
             raise InvalidInputError("operating_point must be (g_op, chi_op, u_op)")
+
+    def with_options(self, **changes) -> ControllerSettings:
+        """These settings with some fields, or some fields of their option objects, changed.
+
+        Parameters
+        ----------
+        **changes
+            Fields of :class:`ControllerSettings` (``probing=``, ``drop_saturated=``, ...) or
+            flat option names of :data:`robustlmi.options.FLAT_KEYWORDS` (``critic=``,
+            ``holdout=``, ``accumulate=``, ...), which go into the option object that holds
+            them. A name that is both (``drop_saturated``) is the field of the settings.
+
+        Returns
+        -------
+        ControllerSettings
+            A new object, validated once with all the changes.
+
+        Raises
+        ------
+        TypeError
+            For a name that is neither.
+        InvalidInputError
+            For a value out of range, or settings the glucose study does not support.
+
+        Examples
+        --------
+        >>> ControllerSettings().with_options(confidence=0.9, R=2.0).critic_options.confidence
+        0.9
+        """
+        own = {name: value for name, value in changes.items() if name in _OWN_FIELDS}
+        flat = {name: value for name, value in changes.items() if name not in _OWN_FIELDS}
+        options = {name: own.pop(name, getattr(self, name)) for name in OPTION_CLASSES}
+        if flat:
+            options = options_from_keywords(flat, **options)
+        return replace(self, **own, **options)
 
     def drop_for(self, controller: str) -> bool:
         """The ``drop_saturated`` value used for ``controller``."""
@@ -298,43 +348,50 @@ class ControllerSettings:
             return False
         return True if self.sign_constraints is None else bool(self.sign_constraints)
 
-    def learn_options(self, controller: str, input_limits) -> dict:
+    def learn_options(self, controller: str, input_limits, *, progress: bool = False) -> dict:
         """Keyword arguments of :func:`robustlmi.learning.learn` set by these settings.
 
         Parameters
         ----------
         controller : str
             One of :data:`CONTROLLERS` (or another robust controller name such as the
-            simglucose bridge's); decides ``drop_saturated``, the saturation certificate and
-            the sign constraints.
+            simglucose bridge's); decides the update rule (``"optimal"``: optimal RL, else
+            robust RL), the update mode (:data:`ROBUST_MODES`, else general),
+            ``drop_saturated``, the saturation certificate and the sign constraints.
         input_limits : tuple
             The environment's ``(lower, upper)`` input limits, used as ``saturation=`` when
             the saturation certificate is on.
+        progress : bool, optional
+            Show the core loop's progress bar.
 
         Returns
         -------
         dict
-            ``n_intervals, T, confidence, joint, gain_bound, solver, alpha_bound,
-            drop_saturated, critic, saturation, gain_constraints, holdout, noise_variance,
-            min_fit_pvalue, max_condition, max_saturated_share, accumulate, max_buffer``.
+            ``n_intervals, T`` and the option objects ``critic_options``, ``update_options``
+            and ``data_options`` for ``controller``.
 
         Raises
         ------
         None
             The settings were validated when they were made.
+
+        Examples
+        --------
+        >>> options = ControllerSettings().learn_options("robust-frequent", (0.0, float("inf")))
+        >>> options["update_options"].mode, options["data_options"].drop_saturated
+        (<Mode.FREQUENT: 'frequent'>, True)
         """
-        return dict(
-            n_intervals=self.n_intervals, T=self.T, confidence=self.confidence,
-            joint=self.joint, gain_bound=self.gain_bound, solver=self.solver,
-            alpha_bound=self.alpha_bound, drop_saturated=self.drop_for(controller),
-            critic=self.critic,
+        update = replace(
+            self.update_options,
+            method=Method.OPTIMAL if controller == "optimal" else Method.ROBUST,
+            mode=ROBUST_MODES.get(controller, Mode.GENERAL),
             saturation=input_limits if self.saturation_for(controller) else None,
             gain_constraints=SIGN_CONSTRAINTS if self.signs_for(controller) else None,
-            holdout=self.holdout, noise_variance=self.noise_variance,
-            min_fit_pvalue=self.min_fit_pvalue, max_condition=self.max_condition,
-            max_saturated_share=self.max_saturated_share, accumulate=self.accumulate,
-            max_buffer=self.max_buffer,
         )
+        data = replace(self.data_options, drop_saturated=self.drop_for(controller),
+                       progress=bool(progress))
+        return dict(n_intervals=self.n_intervals, T=self.T, critic_options=self.critic_options,
+                    update_options=update, data_options=data)
 
     @property
     def scaling(self) -> np.ndarray:
@@ -365,28 +422,35 @@ class ControllerSettings:
         return {
             "T_min": self.T,
             "n_intervals": self.n_intervals,
-            "confidence": self.confidence,
-            "joint": self.joint,
+            "confidence": self.critic_options.confidence,
+            "joint": self.critic_options.joint,
             "Q": [list(r) for r in self.Q],
             "R": self.R,
-            "gain_bound": self.gain_bound,
+            "gain_bound": self.update_options.gain_bound,
             "drop_saturated": self.drop_for(controller),
-            "alpha_bound": self.alpha_bound,
-            "critic": self.critic,
+            "alpha_bound": self.update_options.alpha_bound,
+            "critic": str(self.critic_options.kind),
             "saturation_certificate": self.saturation_for(controller),
             "sign_constraints": self.signs_for(controller),
             "probing": self.probing,
             "probing_amplitude": self.probing_amplitude if self.probing != "none" else 0.0,
-            "accumulate": self.accumulate,
-            "max_buffer": self.max_buffer,
-            "holdout": self.holdout,
-            "noise_variance": self.noise_variance,
-            "min_fit_pvalue": self.min_fit_pvalue,
-            "max_condition": self.max_condition,
-            "max_saturated_share": self.max_saturated_share,
+            "accumulate": self.data_options.accumulate,
+            "max_buffer": self.data_options.max_buffer,
+            "holdout": self.critic_options.holdout,
+            "noise_variance": self.critic_options.noise_variance,
+            "min_fit_pvalue": self.critic_options.min_fit_pvalue,
+            "max_condition": self.critic_options.max_condition,
+            "max_saturated_share": self.data_options.max_saturated_share,
             "operating_point": list(self.operating_point) if self.operating_point else None,
             "chi_scale": self.chi_scale,
         }
+
+
+#: The fields of :class:`ControllerSettings` itself (not of its option objects).
+_OWN_FIELDS = frozenset(item.name for item in fields(ControllerSettings))
+
+#: The fields of :class:`~robustlmi.options.UpdateOptions` that the controller sets.
+_CONTROLLER_DECIDES = ("method", "mode", "saturation", "gain_constraints")
 
 
 @dataclass
@@ -732,19 +796,14 @@ def simulate(
         if controller == "fixed" or n_iter == 0:
             env.run(K0_ctrl, max(1, int(round(sc.minutes / st.T))), st.T, Q, R)
         else:
-            method = "optimal" if controller == "optimal" else "robust"
-            mode = ROBUST_MODES.get(controller, "general")
             history = learn(
                 env,
                 K0_ctrl,
                 Q,
                 R,
                 n_iterations=n_iter,
-                method=method,
-                mode=mode,
-                progress=progress,
                 callback=on_record,
-                **st.learn_options(controller, env.input_limits),
+                **st.learn_options(controller, env.input_limits, progress=progress),
             )
             K_now = history.K
             rest = sc.minutes - env.time()

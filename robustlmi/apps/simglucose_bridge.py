@@ -93,7 +93,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robustlmi.apps.glucose_study import ROBUST_MODES, ControllerSettings, postprandial_peaks
+from robustlmi.apps.glucose_study import ControllerSettings, postprandial_peaks
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -102,6 +102,7 @@ from robustlmi.models.glucose import (
     glucose_metrics,
     meal_schedule,
 )
+from robustlmi.options import CriticOptions
 from robustlmi.probing import probing_bound
 
 __all__ = [
@@ -132,8 +133,8 @@ CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "basal-bol
 #: The learning configuration of the glucose study (``examples/glucose_learning_study.py``):
 #: off-policy critic, sum-of-sinusoids probing bounded by 2 µIU/mL, and the robust controllers'
 #: defaults (saturation certificate ``(0, inf)`` and sign constraints on), ``T = 1``, ``N = 10``.
-LEARNING_SETTINGS = ControllerSettings(critic="off-policy", probing="sines",
-                                       probing_amplitude=2.0)
+LEARNING_SETTINGS = ControllerSettings(critic_options=CriticOptions(kind="off-policy"),
+                                       probing="sines", probing_amplitude=2.0)
 
 _UIU_PER_ML_IN_PMOL_PER_L = 6.0  # 1 µIU/mL = 6 pmol/L (simglucose: 1 U = 6000 pmol)
 
@@ -1204,11 +1205,8 @@ def simulate(
             history = learn(
                 env, K0, Q, R,
                 n_iterations=minutes // window,
-                method="robust",
-                mode=ROBUST_MODES[controller],
-                progress=progress,
                 callback=on_record,
-                **st.learn_options(controller, env.input_limits),
+                **st.learn_options(controller, env.input_limits, progress=progress),
             )
             K_now = history.K
             rest = minutes - int(env.time())

@@ -32,7 +32,6 @@ import platform
 import sys
 import time
 import warnings
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +83,7 @@ def run_one(spec: dict) -> dict:
     """
     warnings.filterwarnings("ignore", category=DeprecationWarning)  # simglucose's pkg_resources
     warnings.filterwarnings("ignore", category=UserWarning)
-    settings = replace(LEARNING_SETTINGS, **spec["overrides"])
+    settings = LEARNING_SETTINGS.with_options(**spec["overrides"])
     controller = spec["controller"]
     learning = controller in LEARNERS
     run = simulate(spec["patient"], controller, seed=spec["seed"], hours=spec["hours"],
@@ -241,7 +240,8 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         f"{LEARNING_SETTINGS.probing_amplitude:g} µIU/mL, saturation certificate "
         "`saturation=(0, inf)`, sign constraints `K1 <= 0, K2 >= 0`, "
         f"T = {LEARNING_SETTINGS.T:g} min, N = {LEARNING_SETTINGS.n_intervals}, confidence "
-        f"{LEARNING_SETTINGS.confidence}, K0 = {K0_STABILISING.ravel().tolist()}. Every "
+        f"{LEARNING_SETTINGS.critic_options.confidence}, "
+        f"K0 = {K0_STABILISING.ravel().tolist()}. Every "
         f"accepted gain is held for {meta['outcome_hours']:g} h from the state of acceptance "
         "(same meals and noise, and at rest).",
         "",
