@@ -22,7 +22,7 @@ import typing
 
 from robustlmi import __version__
 
-__all__ = ["main", "build_parser", "option_flags"]
+__all__ = ["main", "build_parser"]
 
 #: Fields of the core's option objects that get no flag: the controller sets them
 #: (``method``, ``mode``, the saturation certificate, the sign constraints, whether saturated
