@@ -694,7 +694,7 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
     Examples
     --------
     >>> result = run_one(make_run(0, states=(2, 2)), n_iterations=1)
-    >>> [(u["status"], u["violation"] <= 1e-7) for u in result["updates"]]
+    >>> [(str(u["status"]), u["violation"] <= 1e-7) for u in result["updates"]]
     [('certified', True)]
     """
     started = time.perf_counter()
