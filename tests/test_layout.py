@@ -42,3 +42,30 @@ def test_importing_the_whole_core_loads_no_application():
                          check=True, cwd=ROOT).stdout
     assert out.strip() == "[]"
     assert len(core) > 15
+
+
+#: Longest function the core may hold, in lines of code (its docstring not counted).
+MAX_FUNCTION_LINES = 120
+
+
+def test_no_core_function_is_longer_than_the_limit():
+    """Keep each function short enough to read at once: every function of the core (outside
+    ``robustlmi.apps`` and the derivation registry ``robustlmi.derivations``) has at most
+    ``MAX_FUNCTION_LINES`` lines of code."""
+    import ast
+
+    too_long = []
+    for path in (ROOT / "robustlmi").rglob("*.py"):
+        if {"apps", "derivations"} & set(path.relative_to(ROOT).parts):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            lines = node.end_lineno - node.lineno + 1
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                    and isinstance(first.value.value, str):
+                lines -= first.end_lineno - first.lineno + 1
+            if lines > MAX_FUNCTION_LINES:
+                too_long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({lines})")
+    assert not too_long
