@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import control
 import cvxpy as cp
 import numpy as np
@@ -130,10 +132,44 @@ def test_frequent_certificate_holds_on_the_orthant(rng):
 
 
 def test_frequent_mode_can_refuse_what_only_holds_off_orthant(rng):
-    """The frequent certificate is orthant-local: its K need not satisfy the general bound."""
-    A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1, sizes=((2, 1),)))
-    res = robust_policy_update(B, K, P_hat, D, Q, R, mode="frequent", x=np.array([1.0, -1.0]))
-    assert res.mode == "frequent" and res.sign_pattern.tolist() == [1.0, -1.0]
+    """Theorem 2's certificate is local to the orthant of ``x``: frequent mode can refuse at
+    ``x`` an update that it certifies in another orthant, and the ``(K, alpha)`` it certifies
+    in an orthant need not satisfy Theorem 1 (its ``alpha`` can exceed the general optimum).
+    Both are checked against the LMIs written again in cvxpy (:func:`cvxpy_reference_model`):
+    a refusal is right only if the reference's optimum in that orthant is not positive."""
+    refused_here_certified_there = beyond_general = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 6, sizes=((2, 1), (3, 1))):
+        n = A.shape[0]
+        bound = 1.5 * np.linalg.norm(K, 2)
+        general_status, general_alpha = cvxpy_reference_alpha(B, K, P_hat, D, Q, R, bound)
+        assert general_status == "optimal"
+        general = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=bound)
+        if general.success:  # the reference can stop short of the optimum; ours is attained
+            general_alpha = max(general_alpha, general.decay_rate)
+        certified, refused = [], []
+        for signs in itertools.product((1.0, -1.0), repeat=n - 1):
+            x = np.array([1.0, *signs])
+            res = robust_policy_update(B, K, P_hat, D, Q, R, mode="frequent", x=x,
+                                       gain_bound=bound)
+            status, reference = cvxpy_reference_alpha(B, K, P_hat, D, Q, R, bound, "frequent", x)
+            assert status == "optimal"
+            assert res.mode == "frequent" and np.array_equal(res.sign_pattern, sign_pattern(x))
+            if res.success:
+                # ours is optimal (the reference is not above it) and the reference agrees
+                assert reference <= (res.decay_rate + GAP_RTOL * abs(res.decay_rate)
+                                     + REFERENCE_TOL * (1 + abs(reference)))
+                assert reference >= res.decay_rate - 1e-4 * (1 + abs(res.decay_rate))
+                certified.append(res)
+                # no K attains this alpha under Theorem 1 when it exceeds the general optimum
+                # by more than the solvers' accuracy
+                beyond_general += bool(res.decay_rate > general_alpha * (1 + 1e-3) + 1e-5)
+            else:
+                assert res.status == "decay_rate_too_small" and np.array_equal(res.K, K)
+                assert reference <= 1e-6  # Theorem 2 has no positive rate in this orthant
+                refused.append(x)
+        refused_here_certified_there += bool(refused and certified)
+    assert refused_here_certified_there >= 2
+    assert beyond_general >= 2
 
 
 @pytest.mark.parametrize("mode", ["general", "frequent"])
