@@ -88,13 +88,24 @@ def test_orthant_product_bound_on_every_vertex(rng, n):
             assert z @ dP @ dP.T @ z <= z @ CCt @ z + 1e-12
 
 
-def test_orthant_product_bound_is_attained_by_C(rng):
-    D = rng.uniform(0, 1, (3, 3))
-    D = D + D.T
-    x = rng.standard_normal(3)
-    C, CCt = bounds.orthant_product_bound(D, x)
-    assert np.isclose(x @ C @ C.T @ x, x @ CCt @ x)
-    assert np.allclose(np.abs(C), D)
+@pytest.mark.parametrize("n", [2, 3])
+def test_orthant_product_bound_is_attained_by_C(rng, n):
+    """The bound is tight: C is itself a (symmetric) vertex of the box |dP| <= D, and for
+    every z in the orthant of x the maximum of z^T dP dP^T z over all vertices of the box
+    (by enumeration; the function is convex in dP, so this is its maximum over the box)
+    equals z^T C C^T z."""
+    for _ in range(10):
+        D = rng.uniform(0, 1, (n, n))
+        D = D + D.T
+        x = rng.standard_normal(n)
+        C, CCt = bounds.orthant_product_bound(D, x)
+        vertices = list(symmetric_vertices(D))
+        assert any(np.array_equal(C, V) for V in vertices)  # C lies in the box, at a corner
+        assert np.allclose(CCt, C @ C.T)
+        s = intervals.sign_pattern(x)
+        for z in np.vstack([x, s * np.abs(rng.standard_normal((20, n)))]):
+            brute = max(float(np.sum((V.T @ z) ** 2)) for V in vertices)
+            assert np.isclose(z @ CCt @ z, brute, rtol=1e-12, atol=0)
 
 
 @pytest.mark.parametrize("gamma", [0.1, 1.0, 7.5])
