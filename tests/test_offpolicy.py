@@ -148,16 +148,40 @@ def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies
 
 
 def test_buffer_accumulates_until_the_critic_can_answer():
+    """With ``accumulate=True`` the intervals collected under one gain are pooled across
+    windows until an update is accepted, then the pool restarts. By design two intervals per
+    window are fewer than the critic needs (3 unknowns plus one): alone every window is
+    refused by the critic; pooled, from the second window on the critic answers. Reference:
+    the same environment replayed by hand, its windows concatenated and fitted directly."""
     A, B, K0 = _line_plant()
     Q, R = np.eye(2), np.eye(1)
-    env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5],
-                           measurement_noise=0.01, rng=1)
-    history = learn(env, K0, Q, R, n_iterations=5, n_intervals=4, T=0.1,
-                    data_options=DataOptions(accumulate=True))
-    sizes = [r.n_samples for r in history.records]
-    # while updates are refused the window grows: 4, 8, 12, ...
-    refused_run = [s for s, r in zip(sizes, history.records, strict=True) if not r.accepted]
-    assert refused_run[:3] == sorted(refused_run[:3]) and max(sizes) > 4
+    n_intervals, T = 2, 0.1
+    accepted = 0
+    for seed in (1, 2, 3):
+        def env(seed=seed):
+            return PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5],
+                                    measurement_noise=1e-3, rng=seed)
+
+        alone = learn(env(), K0, Q, R, n_iterations=4, n_intervals=n_intervals, T=T)
+        assert all(r.status == "critic_refused" and r.error_type == "InsufficientDataError"
+                   and r.n_samples == n_intervals for r in alone.records)
+        history = learn(env(), K0, Q, R, n_iterations=6, n_intervals=n_intervals, T=T,
+                        data_options=DataOptions(accumulate=True))
+        replay, pool = env(), []
+        for r in history.records:
+            pool.append(replay.run(r.K, n_intervals, T, Q, R))
+            data = IRLData.concatenate(pool)
+            assert r.n_samples == len(data) == n_intervals * len(pool)
+            if len(pool) == 1:  # a fresh pool: too few samples, whatever the gain
+                assert r.status == "critic_refused" and r.error_type == "InsufficientDataError"
+            else:  # the pooled window: the critic answers, with the fit of all of it
+                assert r.status != "critic_refused"
+                direct = fit_value_function(data.x_start, data.x_end, data.cost)
+                assert np.array_equal(r.P_hat, direct.P_hat) and np.array_equal(r.D, direct.D)
+            if r.accepted:
+                accepted += 1
+                pool = []
+    assert accepted >= 3  # the pool restarted after an accepted update, more than once
 
 
 def test_diagnostics_plot_and_refusal_reasons(tmp_path):
