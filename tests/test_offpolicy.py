@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from robustlmi import analysis, fit_value_function
-from robustlmi.exceptions import InsufficientExcitationError
+from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
 from robustlmi.learning import learn, plot_diagnostics
 from robustlmi.offpolicy import fit_value_function_offpolicy
 from robustlmi.options import CriticOptions, DataOptions
@@ -210,10 +210,14 @@ def test_offpolicy_requires_integrals():
             return IRLData(x, 0.5 * x, np.ones(n_intervals), np.zeros(n_intervals), T,
                            np.zeros(n_intervals, bool), np.zeros(n_intervals, bool))
 
-    with pytest.raises(Exception, match="off-policy"):
+    with pytest.raises(InvalidInputError, match="critic='off-policy' needs an environment "
+                       "that records xx_integral and xu_integral"):
         learn(Bare(), K0, np.eye(2), np.eye(1), n_iterations=1, n_intervals=6, T=0.1,
               critic_options=CriticOptions(kind="off-policy"))
-    with pytest.raises(InsufficientExcitationError):
+    # the same environment serves the on-policy critic, which needs no integrals
+    on = learn(Bare(), K0, np.eye(2), np.eye(1), n_iterations=1, n_intervals=6, T=0.1)
+    assert not on.error and on.records[0].P_hat is not None
+    with pytest.raises(InsufficientExcitationError, match="rank 1 of 3"):
         x = np.outer(np.arange(1.0, 9.0), [1.0, -1.0])
         fit_value_function(x, 0.5 * x, np.ones(8))
 
