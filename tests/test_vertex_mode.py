@@ -79,11 +79,39 @@ def test_box_vertices_are_the_corners_of_the_box(rng):
     assert box_vertices(P_hat, np.zeros((n, n))).shape == (1, n, n)
 
 
+def _box_with_uncertain_entries(k, n=5):
+    """A symmetric radius with exactly ``k`` positive entries on and above the diagonal."""
+    rows, cols = np.triu_indices(n)
+    D = np.zeros((n, n))
+    D[rows[:k], cols[:k]] = 0.01 * np.arange(1.0, k + 1)
+    return D + np.triu(D, 1).T
+
+
 def test_box_vertices_refuse_an_exponential_enumeration():
-    n = 5  # 15 uncertain entries
+    """Up to MAX_BOX_VERTEX_ENTRIES uncertain entries every one of the 2^k vertices is
+    enumerated (checked against itertools over the entries); one more is refused with a
+    typed error naming the count and the limit, and only the limit refuses it."""
+    limit = MAX_BOX_VERTEX_ENTRIES
+    n = next(n for n in range(1, 100) if n * (n + 1) // 2 > limit)
+    P_hat = 10 * np.eye(n)
+    at_limit = _box_with_uncertain_entries(limit, n)
+    assert np.count_nonzero(np.triu(at_limit)) == limit
+    V = box_vertices(P_hat, at_limit)
+    rows, cols = np.nonzero(np.triu(at_limit))
+    expected = set()
+    for signs in itertools.product((-1.0, 1.0), repeat=limit):
+        M = P_hat.copy()
+        M[rows, cols] += np.array(signs) * at_limit[rows, cols]
+        M[cols, rows] = M[rows, cols]
+        expected.add(M.tobytes())
+    assert V.shape == (2**limit, n, n) and {v.tobytes() for v in V} == expected
+    above = _box_with_uncertain_entries(limit + 1, n)
+    with pytest.raises(InvalidInputError, match=f"D has {limit + 1} uncertain entries.*"
+                                                f"limited to {limit}"):
+        box_vertices(P_hat, above)
+    assert box_vertices(P_hat, above, max_entries=limit + 1).shape == (2 ** (limit + 1), n, n)
     with pytest.raises(InvalidInputError, match="D has 15 uncertain entries"):
-        box_vertices(np.eye(n), 0.01 * np.ones((n, n)))
-    assert MAX_BOX_VERTEX_ENTRIES == 10
+        box_vertices(np.eye(5), 0.01 * np.ones((5, 5)))
 
 
 def test_affine_function_of_p_is_worst_at_a_vertex(rng):
