@@ -398,5 +398,26 @@ def test_robust_update_refusals_keep_the_gain_and_say_why(problem):
 
 
 def test_the_ci_profile_is_loaded():
+    """The module's promise: the registered ``ci`` profile is the one in force, so every run
+    draws the same examples (two runs of one property see identical draws) and at most
+    ``max_examples`` of them, with no deadline and no example database."""
+    ci = settings.get_profile("ci")
+    for name in ("derandomize", "max_examples", "deadline", "print_blob", "database",
+                 "suppress_health_check"):
+        assert getattr(settings.default, name) == getattr(ci, name), name
     assert settings.default.derandomize and settings.default.deadline is None
-    assert settings.default.database is None
+    assert settings.default.database is None and settings.default.max_examples == 30
+
+    def draws():
+        seen = []
+
+        @given(st.integers(0, 2**32 - 1), hnp.arrays(float, (3,), elements=finite))
+        def record(seed, array):
+            seen.append((seed, array.tobytes()))
+
+        record()
+        return seen
+
+    first, second = draws(), draws()
+    assert first == second and 1 < len(first) <= settings.default.max_examples
+    assert len(set(first)) > 1  # the draws vary within a run, identically across runs
