@@ -185,11 +185,36 @@ def test_buffer_accumulates_until_the_critic_can_answer():
 
 
 def test_diagnostics_plot_and_refusal_reasons(tmp_path):
+    """On the line (a trajectory on an eigenvector of A - B K0) the regressor has rank 1 by
+    construction: every record is a critic refusal saying so, with no condition number or
+    margin to plot. On a history with accepted and refused updates the figure shows the
+    records' condition numbers and margins, and marks exactly the accepted updates."""
     A, B, K0 = _line_plant()
+    Q, R = np.eye(2), np.eye(1)
     history = learn(PlantEnvironment(control.ss(A, B, np.eye(2), 0), [1.0, -1.0]), K0,
-                    np.eye(2), np.eye(1), n_iterations=2, n_intervals=8, T=0.1)
+                    Q, R, n_iterations=2, n_intervals=8, T=0.1)
+    for r in history.records:
+        assert r.status == "critic_refused" and r.rank == 1 and r.weak_directions
+        assert "rank 1 of 3" in r.message and r.error_type == "InsufficientExcitationError"
     figure = plot_diagnostics(history, tmp_path / "diag.png")
-    assert (tmp_path / "diag.png").stat().st_size > 0 and len(figure.axes) == 2
+    assert (tmp_path / "diag.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    top, bottom = figure.axes
+    assert np.all(np.isnan(top.get_lines()[0].get_ydata()))  # missing where the critic refused
+    env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5], measurement_noise=1e-3,
+                           rng=3)
+    mixed = learn(env, K0, Q, R, n_iterations=6, n_intervals=2, T=0.1,
+                  data_options=DataOptions(accumulate=True))
+    accepted = [r for r in mixed.records if r.accepted]
+    assert accepted and len(accepted) < len(mixed.records)
+    top, bottom = plot_diagnostics(mixed).axes
+    times = [r.time for r in mixed.records]
+    condition, margin, marks = top.get_lines()[0], bottom.get_lines()[0], bottom.get_lines()[1]
+    assert np.array_equal(condition.get_xdata(), times)
+    assert np.array_equal(condition.get_ydata(), [r.condition_number for r in mixed.records],
+                          equal_nan=True)
+    assert np.array_equal(margin.get_ydata(), [r.margin for r in mixed.records], equal_nan=True)
+    assert np.array_equal(marks.get_xdata(), [r.time for r in accepted])
+    assert np.array_equal(marks.get_ydata(), [r.margin for r in accepted])
 
 
 def test_offpolicy_requires_integrals():
