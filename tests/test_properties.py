@@ -10,6 +10,8 @@ element by element.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
@@ -385,6 +387,16 @@ def test_robust_update_refusals_keep_the_gain_and_say_why(problem):
     wide = 2.0 * (np.linalg.eigvalsh(P_hat)[0] + 1.0) * np.ones_like(D)  # beta > lambda_min
     res = robust_policy_update(B, K, P_hat, wide, Q, R, mode=mode, x=x)
     assert not res.success and res.status == "box_not_positive_definite"
+    # the reason is true: some vertex of the box (all enumerated) is not positive definite
+    n = P_hat.shape[0]
+    rows, cols = np.triu_indices(n)
+    lowest = np.inf
+    for signs in itertools.product((-1.0, 1.0), repeat=rows.size):
+        member = P_hat.copy()
+        member[rows, cols] += np.array(signs) * wide[rows, cols]
+        member[cols, rows] = member[rows, cols]
+        lowest = min(lowest, np.linalg.eigvalsh(member)[0])
+    assert lowest <= 0 and np.isclose(res.box_min_eigenvalue, lowest)
     assert np.array_equal(res.K, K) and "beta" in res.message
     tiny = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x,
                                 gain_bound=1e-3 * np.linalg.norm(K, 2))
