@@ -5,6 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+from scipy import linalg
 
 from robustlmi import analysis, fit_value_function
 from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
@@ -141,10 +142,21 @@ def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies
                 critic_options=CriticOptions(kind="off-policy"))
     accepted = [r for r in new.records if r.accepted]
     assert len(accepted) >= 2
+    covered = 0
     for r in accepted:
-        assert r.true_stable and r.box_covered is not None
-        if r.box_covered:
-            assert r.certificate_residual <= 1e-7 * np.abs(r.P_hat).max()
+        # the true value kernel of the gain replaced, from scipy's Lyapunov solver
+        closed = A - B @ r.K
+        P = linalg.solve_continuous_lyapunov(closed.T, -(Q + r.K.T @ R @ r.K))
+        assert np.max(np.linalg.eigvals(A - B @ r.K_next).real) < 0 and r.true_stable
+        inside = bool(np.all(np.abs(P - r.P_hat) <= r.D))
+        assert r.box_covered == inside
+        if inside:  # the certificate is proved for the true P inside the box
+            covered += 1
+            new_closed = A - B @ r.K_next
+            W = P @ new_closed + new_closed.T @ P + r.decay_rate * P
+            assert r.decay_rate > 0
+            assert np.linalg.eigvalsh(W)[-1] <= 1e-9 * np.abs(W).max()
+    assert covered >= 2
 
 
 def test_buffer_accumulates_until_the_critic_can_answer():
