@@ -232,10 +232,6 @@ class UpdateOptions:
             ``gain_bound, solver, alpha_bound, saturation, gain_constraints, solver_options``
             (the ``mode`` is left to the caller: a frequent-mode fallback is general).
 
-        Raises
-        ------
-        None
-
         Examples
         --------
         >>> sorted(UpdateOptions().actor_keywords())[:2]
@@ -417,10 +413,6 @@ def field_help(cls: type) -> dict[str, str]:
     dict
         ``{field name: help text}``: plain text (roles and literals unmarked), ending at the
         first full stop.
-
-    Raises
-    ------
-    None
 
     Examples
     --------

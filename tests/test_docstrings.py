@@ -1,22 +1,26 @@
-"""Docstring drift test, and the docs quickstart run as a user would run it.
+"""Docstring drift tests, and the docs quickstart run as a user would run it.
 
 Every public name of the ``robustlmi`` package (the functions and classes in each module's
 ``__all__``) must keep a complete numpydoc docstring:
 
-* a function needs the sections Parameters, Returns, Raises and Examples;
+* a function needs the sections Returns and Examples; Parameters when it takes parameters;
+  Raises when its own body holds a ``raise`` statement (read with :mod:`ast` from its source;
+  a ``raise`` in a nested function does not count). A ``Raises`` section whose only entry is
+  ``None`` is refused: a function that raises nothing has no Raises section;
 * a class needs a summary line and a Parameters or an Attributes section.
 
 The docstrings are parsed with :mod:`numpydoc.docscrape`, as python-control does. Modules are
 found by walking the package, so a module that lands later is checked from then on. A failure
 names the object and the sections it lacks.
 
-The second test copies the first code block of the docs quickstart
+The last test copies the first code block of the docs quickstart
 (``docs/tutorials/plot_01_quickstart.py``) into a fresh Python process and checks that it prints
 a certified gain.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import os
@@ -24,6 +28,7 @@ import pkgutil
 import re
 import subprocess
 import sys
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -135,7 +140,83 @@ def missing_sections(obj) -> set[str]:
                 missing.add("Parameters or Attributes")
             return missing
         doc = docscrape.FunctionDoc(obj)
-        return {section for section in FUNCTION_SECTIONS if not doc[section]}
+        required = set(FUNCTION_SECTIONS)
+        if not _parameters(obj):
+            required.discard("Parameters")
+        if not raises_in_body(obj):
+            required.discard("Raises")
+        missing = {section for section in required if not doc[section]}
+        if any("None" in (entry.name.strip(), entry.type.strip()) for entry in doc["Raises"]):
+            missing.add("Raises (not `None`: drop the section)")
+        return missing
+
+
+def _parameters(obj) -> list[inspect.Parameter]:
+    """The parameters of ``obj``'s signature, ``self`` and ``cls`` left out.
+
+    A class without a signature of its own (an exception that keeps the built-in
+    ``__init__``) has none to check.
+    """
+    try:
+        signature = inspect.signature(obj)
+    except (TypeError, ValueError):
+        return []
+    return [p for p in signature.parameters.values() if p.name not in ("self", "cls")]
+
+
+class _OwnRaise(ast.NodeVisitor):
+    """Finds a ``raise`` that leaves a function body.
+
+    Nested functions, lambdas and classes are not looked into (they raise on their own
+    account), and a ``raise X`` inside a ``try`` whose ``except X`` (or ``except Exception``)
+    catches it in the same body does not leave it.
+    """
+
+    def __init__(self) -> None:
+        self.found = False
+        self.caught: list[set[str]] = []  # the exception names caught around this point
+
+    def visit_Raise(self, node: ast.Raise) -> None:  # noqa: N802 - ast.NodeVisitor API
+        raised = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+        name = raised.id if isinstance(raised, ast.Name) else None
+        if not any(name in names or "*" in names for names in self.caught):
+            self.found = True
+
+    def visit_Try(self, node: ast.Try) -> None:  # noqa: N802 - ast.NodeVisitor API
+        names = set()
+        for handler in node.handlers:
+            types = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+            for kind in types:
+                if kind is None or (isinstance(kind, ast.Name)
+                                    and kind.id in ("Exception", "BaseException")):
+                    names.add("*")
+                elif isinstance(kind, ast.Name):
+                    names.add(kind.id)
+        self.caught.append(names)
+        for statement in node.body:
+            self.visit(statement)
+        self.caught.pop()
+        for statement in [*node.handlers, *node.orelse, *node.finalbody]:
+            self.visit(statement)
+
+    def _skip(self, node: ast.AST) -> None:
+        """A nested function, lambda or class raises on its own account."""
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_Lambda = visit_ClassDef = _skip  # noqa: N815
+
+
+def raises_in_body(func) -> bool:
+    """Whether the body of ``func`` itself (not a nested function) holds a ``raise``."""
+    try:
+        source = textwrap.dedent(inspect.getsource(func))
+    except (OSError, TypeError):
+        return True  # no source to read: keep the section required
+    tree = ast.parse(source)
+    definition = tree.body[0]
+    visitor = _OwnRaise()
+    for statement in definition.body:
+        visitor.visit(statement)
+    return visitor.found
 
 
 PUBLIC = _public_objects()
@@ -157,6 +238,37 @@ def test_docstring_sections(qualname, obj):
     allowed = ALLOWED_MISSING.get(qualname, set())
     unexpected = missing - allowed
     assert not unexpected, f"{qualname} lacks the docstring section(s) {sorted(unexpected)}"
+
+
+def _raises_caught():
+    try:
+        raise KeyError("caught below")
+    except KeyError:
+        return None
+
+
+def _raises_nested():
+    def inner():
+        raise ValueError("nested")
+
+    return inner
+
+
+def _raises_reraised():
+    try:
+        return 1 / 0
+    except ZeroDivisionError as error:
+        raise ValueError("no") from error
+
+
+def test_raise_rule():
+    """The Raises rule reads the function's own body: caught and nested raises do not count."""
+    assert not raises_in_body(_raises_caught)
+    assert not raises_in_body(_raises_nested)
+    assert raises_in_body(_raises_reraised)
+    raise_free = [name for name, obj in PUBLIC if inspect.isfunction(obj)
+                  and not raises_in_body(obj)]
+    assert raise_free, "every public function raises?"
 
 
 def test_allow_list_names_exist():

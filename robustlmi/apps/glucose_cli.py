@@ -42,10 +42,6 @@ def option_flags() -> dict[str, tuple[type, dataclasses.Field]]:
         the flag is ``--`` and the flat name with ``-`` for ``_`` (``--gain-bound``), and its
         value goes into the field through :meth:`ControllerSettings.with_options`.
 
-    Raises
-    ------
-    None
-
     Examples
     --------
     >>> list(option_flags())[:3]

@@ -370,11 +370,6 @@ class ControllerSettings:
             ``n_intervals, T`` and the option objects ``critic_options``, ``update_options``
             and ``data_options`` for ``controller``.
 
-        Raises
-        ------
-        None
-            The settings were validated when they were made.
-
         Examples
         --------
         >>> options = ControllerSettings().learn_options("robust-frequent", (0.0, float("inf")))

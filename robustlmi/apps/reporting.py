@@ -28,12 +28,8 @@ def json_safe(value):
     object
         The same structure with numpy scalars and arrays turned into Python numbers and
         lists, dict keys into strings, and non-finite floats (``nan``, ``inf``) into ``None``
-        (JSON has no representation for them).
-
-    Raises
-    ------
-    None
-        Objects of other types are returned unchanged (``json.dumps`` then decides).
+        (JSON has no representation for them). Objects of other types are returned
+        unchanged (``json.dumps`` then decides).
 
     Examples
     --------
@@ -68,10 +64,6 @@ def format_cell(value, digits: int = 3) -> str:
     Returns
     -------
     str
-
-    Raises
-    ------
-    None
 
     Examples
     --------
@@ -177,10 +169,6 @@ def results_fragment_header(command: str, *, seeds, wall_time_s: float, jobs: in
     -------
     str
         Markdown ending with a blank line.
-
-    Raises
-    ------
-    None
 
     Examples
     --------

@@ -81,12 +81,8 @@ def render_markdown(checks: Sequence[Check] | None = None) -> str:
     Returns
     -------
     str
-        The page: explanation, a table of the checks, then each statement in ``$$``.
-
-    Raises
-    ------
-    None
-        Every registered statement renders; a hand-built check whose statements
+        The page: explanation, a table of the checks, then each statement in ``$$``. Every
+        registered statement renders; a hand-built check whose statements
         :func:`sympy.latex` cannot print raises what sympy raises.
 
     Examples

@@ -138,7 +138,8 @@ def verify_equality(
     -------
     Verdict
         Passed iff every entry of ``lhs - rhs`` reduces to exactly 0. A failing verdict
-        carries the Frobenius norm of ``lhs - rhs`` at a random point as residual.
+        carries the Frobenius norm of ``lhs - rhs`` at a random point as residual. A false
+        statement is a failing verdict, not an exception.
 
     Notes
     -----
@@ -150,11 +151,6 @@ def verify_equality(
     References
     ----------
     Ngo & Godtliebsen, every ``=`` line of the proofs of Lemma 1, Theorem 1 and Theorem 2.
-
-    Raises
-    ------
-    None
-        A false statement is a failing :class:`Verdict`, not an exception.
 
     Examples
     --------
@@ -232,7 +228,8 @@ def verify_psd_certificate(
     -------
     Verdict
         Passed iff the identity ``upper - lower = Σ w G G^T + Σ v S`` holds exactly, every
-        weight is provably non-negative and every Gram factor is real.
+        weight is provably non-negative and every Gram factor is real. A certificate that
+        does not check is a failing verdict, not an exception.
 
     Notes
     -----
@@ -242,11 +239,6 @@ def verify_psd_certificate(
     References
     ----------
     Ngo & Godtliebsen, Lemma 2 and the inequalities (40)-(42), (46)-(47).
-
-    Raises
-    ------
-    None
-        A certificate that does not check is a failing :class:`Verdict`.
 
     Examples
     --------
@@ -297,7 +289,7 @@ def verify_nonnegative(expr: Any) -> Verdict:
     Verdict
         Passed iff every monomial of ``expand(expr)`` is provably non-negative
         (``is_nonnegative``). The residual of a failure is the number of monomials that
-        are not.
+        are not. An unprovable sign is a failing verdict, not an exception.
 
     Notes
     -----
@@ -308,11 +300,6 @@ def verify_nonnegative(expr: Any) -> Verdict:
     References
     ----------
     Ngo & Godtliebsen, proof of Lemma 3, Eq. (44).
-
-    Raises
-    ------
-    None
-        An unprovable sign is a failing :class:`Verdict`.
 
     Examples
     --------
@@ -367,7 +354,8 @@ def verify_schur_complement(
     -------
     Verdict
         Passed iff ``M`` is symmetric, ``W`` is definite and ``T^T M T = diag(expected, W)``
-        for ``T = [[I, 0], [-W^{-1} S, I]]``.
+        for ``T = [[I, 0], [-W^{-1} S, I]]``. A wrong complement is a failing verdict, not
+        an exception.
 
     Notes
     -----
@@ -378,11 +366,6 @@ def verify_schur_complement(
     References
     ----------
     Ngo & Godtliebsen, Eqs. (20), (21), (27), (28) as corrected by errata E5 and E6.
-
-    Raises
-    ------
-    None
-        A wrong complement is a failing :class:`Verdict`.
 
     Examples
     --------

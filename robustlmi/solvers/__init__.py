@@ -181,11 +181,6 @@ def default_solver(n: int) -> str:
     str
         A key of :data:`SOLVERS`.
 
-    Raises
-    ------
-    None
-        It always answers.
-
     Examples
     --------
     >>> default_solver(4) in SOLVERS

@@ -526,11 +526,6 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
         ``status="optimal"`` with ``info["upper_bound"]`` and ``info["gap"]`` when proved;
         ``status="handoff"`` with ``info["reason"]`` otherwise (no point is returned).
 
-    Raises
-    ------
-    None
-        When it cannot prove optimality it returns ``status="handoff"``.
-
     Notes
     -----
     Options meant for the SDP backends (``max_iter``, ``verbose``, ...) are ignored here and
