@@ -54,15 +54,6 @@ ALLOWED_MISSING: dict[str, set[str]] = {
     # robustlmi.apps.glucose_cli
     "robustlmi.apps.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
     "robustlmi.apps.glucose_cli.main": {"Examples", "Raises"},
-    # robustlmi.models.glucose
-    "robustlmi.models.glucose.GlucoseDivergenceError": {"Parameters or Attributes"},
-    "robustlmi.models.glucose.Meal": {"Parameters or Attributes"},
-    "robustlmi.models.glucose.glucose_metrics": {"Examples", "Raises"},
-    "robustlmi.models.glucose.kovatchev_risk": {"Examples", "Raises"},
-    "robustlmi.models.glucose.linearized_A": {"Examples", "Raises"},
-    "robustlmi.models.glucose.meal_schedule": {"Examples", "Parameters", "Returns"},
-    "robustlmi.models.glucose.settling_time": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.models.glucose.uncertainty_case": {"Examples", "Parameters", "Returns"},
     # robustlmi.apps.glucose_plots
     "robustlmi.apps.glucose_plots.plot_bg": {"Examples", "Parameters", "Raises", "Returns"},
     "robustlmi.apps.glucose_plots.plot_carbs": {"Examples", "Parameters", "Raises", "Returns"},

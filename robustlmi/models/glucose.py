@@ -168,9 +168,11 @@ def linearized_A(params: GlucoseParameters, g: float = 0.0, chi: float = 0.0) ->
     Parameters
     ----------
     params : GlucoseParameters
-    g : float
+        The model constants (``p1``, ``p2``, ``target_mg_dl`` and ``insulin_action`` are
+        used).
+    g : float, default 0.0
         Glucose deviation from target, mg/dL.
-    chi : float
+    chi : float, default 0.0
         Insulin activity, 1/min.
 
     Returns
@@ -179,6 +181,22 @@ def linearized_A(params: GlucoseParameters, g: float = 0.0, chi: float = 0.0) ->
         ``[[-p1 - chi, -g_act], [0, -p2]]`` with ``g_act = g`` (deviation reading) or
         ``g + target`` (absolute reading). For analysis and tests only: the learner never
         sees it.
+
+    See Also
+    --------
+    GlucoseEnvironment : the nonlinear plant this Jacobian linearises (Eqs. 25–28).
+
+    Examples
+    --------
+    At the target the insulin input has no effect on ``g`` in the deviation reading
+    (errata E12):
+
+    >>> linearized_A(GlucoseParameters())
+    array([[-0.2  , -0.   ],
+           [ 0.   , -0.028]])
+    >>> linearized_A(GlucoseParameters(), g=20.0, chi=0.01)
+    array([[ -0.21 , -20.   ],
+           [  0.   ,  -0.028]])
     """
     g_act = g if params.insulin_action == "deviation" else g + params.target_mg_dl
     return np.array([[-params.p1 - chi, -g_act], [0.0, -params.p2]])
@@ -215,10 +233,30 @@ UNCERTAINTY_CASES: dict[int, UncertaintyCase] = {
 def uncertainty_case(case: int | UncertaintyCase) -> UncertaintyCase:
     """Return the :class:`UncertaintyCase` for a case number 1–4 (or pass one through).
 
+    Parameters
+    ----------
+    case : int or UncertaintyCase
+        A row number of Table 3 (anything ``int`` accepts, such as ``"3"``), or a case,
+        returned unchanged.
+
+    Returns
+    -------
+    UncertaintyCase
+        The row of :data:`UNCERTAINTY_CASES`, or ``case`` itself.
+
     Raises
     ------
-    ValueError
-        If the number is not 1, 2, 3 or 4.
+    robustlmi.exceptions.InvalidInputError
+        If the number is not 1, 2, 3 or 4 (a ``ValueError``).
+
+    Examples
+    --------
+    >>> uncertainty_case(3)
+    UncertaintyCase(number=3, process_noise_std=0.1, measurement_noise_std=0.1)
+    >>> uncertainty_case(5)
+    Traceback (most recent call last):
+    ...
+    robustlmi.exceptions.InvalidInputError: uncertainty case must be 1, 2, 3 or 4, got 5
     """
     if isinstance(case, UncertaintyCase):
         return case
@@ -230,7 +268,21 @@ def uncertainty_case(case: int | UncertaintyCase) -> UncertaintyCase:
 
 @dataclass(frozen=True)
 class Meal:
-    """One meal: start time (min from the start of the run) and carbohydrate (g)."""
+    """One meal: start time (min from the start of the run) and carbohydrate (g).
+
+    Parameters
+    ----------
+    time_min : float
+        Start of the meal, minutes from the start of the run (time 0 is 06:00 in
+        :data:`DEFAULT_MEALS`).
+    carbs_g : float
+        Carbohydrate eaten, grams; it enters the gut compartment ``D(t)`` of Eq. 25.
+
+    Examples
+    --------
+    >>> Meal(60.0, 50.0)
+    Meal(time_min=60.0, carbs_g=50.0)
+    """
 
     time_min: float
     carbs_g: float
@@ -245,10 +297,31 @@ DEFAULT_MEALS: tuple[tuple[float, float], ...] = ((60.0, 50.0), (360.0, 70.0), (
 def meal_schedule(meals: Iterable[tuple[float, float]] | Iterable[Meal]) -> tuple[Meal, ...]:
     """Normalise a list of ``(time_min, grams)`` pairs (or :class:`Meal`) to sorted meals.
 
+    Parameters
+    ----------
+    meals : iterable of (float, float) or of Meal
+        Meal start times in minutes from the start of the run and carbohydrate in grams,
+        in any order; :class:`Meal` objects and pairs may be mixed.
+
+    Returns
+    -------
+    tuple of Meal
+        The meals sorted by start time.
+
     Raises
     ------
-    ValueError
-        If a time is negative or a carbohydrate amount is negative or not finite.
+    robustlmi.exceptions.InvalidInputError
+        If a time is negative or not finite, or a carbohydrate amount is negative or not
+        finite (a ``ValueError``).
+
+    Examples
+    --------
+    >>> meal_schedule([(360, 70), (60, 50)])
+    (Meal(time_min=60.0, carbs_g=50.0), Meal(time_min=360.0, carbs_g=70.0))
+    >>> meal_schedule([(-5, 50)])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    robustlmi.exceptions.InvalidInputError: meal time must be a finite non-negative number, ...
     """
     out = []
     for item in meals:
@@ -270,6 +343,19 @@ class GlucoseDivergenceError(SimulationError):
     environment's limits; the state and trajectory up to that time are kept. A
     :class:`robustlmi.exceptions.SimulationError` (so also a ``RuntimeError``), which the core
     loop :func:`robustlmi.learning.learn` records in ``history.error``.
+
+    Parameters
+    ----------
+    message : str
+        Which limit was exceeded, and the state at that time.
+    time : float
+        Simulation time of the divergence, min; kept as the attribute ``time``.
+
+    Examples
+    --------
+    >>> error = GlucoseDivergenceError("chi left its range", 12.5)
+    >>> error.time, isinstance(error, RuntimeError)
+    (12.5, True)
     """
 
     def __init__(self, message: str, time: float):
@@ -924,10 +1010,23 @@ def kovatchev_risk(bg_mg_dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ``f = 1.509 (ln(BG)^1.084 - 5.381)``; ``rl = 10 f^2`` where ``f < 0`` (else 0),
         ``rh = 10 f^2`` where ``f > 0`` (else 0).
 
+    See Also
+    --------
+    glucose_metrics : averages these risks into the indices ``lbgi`` and ``hbgi``.
+
     References
     ----------
     .. [1] B. P. Kovatchev et al., "Symmetrization of the blood glucose measurement scale and
        its applications", Diabetes Care 20 (1997) 1655–1658.
+
+    Examples
+    --------
+    Low readings carry a low risk only, high readings a high risk only; 112.5 mg/dL is the
+    centre of the symmetrised scale:
+
+    >>> rl, rh = kovatchev_risk([50.0, 112.5, 250.0])
+    >>> np.round(rl, 2), np.round(rh, 2)
+    (array([22.5,  0. ,  0. ]), array([ 0.  ,  0.  , 22.44]))
     """
     bg = np.maximum(np.asarray(bg_mg_dl, dtype=float), 1.0)
     f = 1.509 * (np.log(bg) ** 1.084 - 5.381)
@@ -948,7 +1047,39 @@ def settling_time(
 ) -> float | None:
     """First time after which ``|bg - target| <= band`` at every later sample up to ``until``.
 
-    Returns ``None`` if the last sample in the window is outside the band.
+    Parameters
+    ----------
+    t : array_like
+        Sample times, min, increasing.
+    bg : array_like
+        Glucose at those times, mg/dL (same length as ``t``).
+    target : float
+        Target glucose, mg/dL.
+    band : float, default 10.0
+        Half-width of the settling band around ``target``, mg/dL.
+    until : float, optional
+        Last time considered, min (samples after it are ignored); the whole record by
+        default.
+
+    Returns
+    -------
+    float or None
+        The first sample time from which every sample up to ``until`` lies in the band (the
+        first sample's time if all do); ``None`` if the last sample in the window is outside
+        the band or the window holds no sample.
+
+    See Also
+    --------
+    glucose_metrics : reports it as ``settling_time_min``, up to the first meal.
+
+    Examples
+    --------
+    >>> t = np.arange(6.0)
+    >>> bg = np.array([130.0, 115.0, 99.0, 95.0, 92.0, 91.0])
+    >>> settling_time(t, bg, target=90.0)
+    2.0
+    >>> settling_time(t, bg, target=90.0, until=1.0) is None  # still outside at t = 1
+    True
     """
     t = np.asarray(t, dtype=float)
     bg = np.asarray(bg, dtype=float)
@@ -982,7 +1113,8 @@ def glucose_metrics(
     ----------
     traj : Trajectory or dict of arrays
         ``t`` (min), ``bg_mg_dl`` (true BG) and ``u`` (insulin above basal).
-    target_mg_dl : float
+    target_mg_dl : float, default 90.0
+        Target glucose, mg/dL (for ``settling_time_min`` and ``stable``).
     insulin_integral : float, optional
         Exact ``∫ u dt``; if omitted, the sample-and-hold sum of ``u`` is used.
     peak_insulin : float, optional
@@ -1006,6 +1138,19 @@ def glucose_metrics(
     Time-based metrics weight each sample by the time to the next one (1-min samples by
     default). ``stable`` means the run did not diverge and the final BG lies within 10 mg/dL of
     target, i.e. the loop has returned to rest.
+
+    See Also
+    --------
+    kovatchev_risk : the risk of each sample behind ``lbgi`` and ``hbgi``.
+    settling_time : the ``settling_time_min`` entry.
+
+    Examples
+    --------
+    >>> t = np.arange(6.0)
+    >>> run = {"t": t, "bg_mg_dl": [130.0, 115.0, 99.0, 95.0, 92.0, 91.0], "u": np.zeros(6)}
+    >>> metrics = glucose_metrics(run)
+    >>> metrics["settling_time_min"], metrics["tir_70_180_pct"], metrics["stable"]
+    (2.0, 100.0, True)
     """
     a = (
         traj.arrays()
