@@ -45,29 +45,6 @@ QUICKSTART = ROOT / "docs" / "tutorials" / "plot_01_quickstart.py"
 
 FUNCTION_SECTIONS = ("Parameters", "Returns", "Raises", "Examples")
 
-# Public names whose docstrings lack sections, in modules the docs work could not edit
-# (robustlmi.update, lmi and solvers are the lead's; derivations, glucose_cli, models,
-# offpolicy and probing were being written by other engineers at the time). Each entry is the
-# exact set of sections missing when the list was made: missing, reported to the lead. Remove
-# a section, or the entry, when the docstring is completed.
-ALLOWED_MISSING: dict[str, set[str]] = {
-    # robustlmi.apps.glucose_cli
-    "robustlmi.apps.glucose_cli.build_parser": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.apps.glucose_cli.main": {"Examples", "Raises"},
-    # robustlmi.apps.glucose_plots
-    "robustlmi.apps.glucose_plots.plot_bg": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.apps.glucose_plots.plot_carbs": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.apps.glucose_plots.plot_gains": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.apps.glucose_plots.plot_insulin": {"Examples", "Parameters", "Raises", "Returns"},
-    "robustlmi.apps.glucose_plots.plot_run": {"Examples", "Parameters", "Raises", "Returns"},
-    # robustlmi.apps.glucose_study
-    "robustlmi.apps.glucose_study.get_scenario": {"Examples", "Parameters", "Returns"},
-    "robustlmi.apps.glucose_study.postprandial_peaks": {
-        "Examples", "Parameters", "Raises", "Returns",
-    },
-    "robustlmi.apps.glucose_study.simulate": {"Examples"},
-}
-
 
 def _public_modules() -> list[str]:
     """Every importable, non-private module of the package (the package itself included)."""
@@ -226,9 +203,7 @@ def test_public_names_were_found():
 @pytest.mark.parametrize(("qualname", "obj"), PUBLIC, ids=[name for name, _ in PUBLIC])
 def test_docstring_sections(qualname, obj):
     missing = missing_sections(obj)
-    allowed = ALLOWED_MISSING.get(qualname, set())
-    unexpected = missing - allowed
-    assert not unexpected, f"{qualname} lacks the docstring section(s) {sorted(unexpected)}"
+    assert not missing, f"{qualname} lacks the docstring section(s) {sorted(missing)}"
 
 
 def _raises_caught():
@@ -260,12 +235,6 @@ def test_raise_rule():
     raise_free = [name for name, obj in PUBLIC if inspect.isfunction(obj)
                   and not raises_in_body(obj)]
     assert raise_free, "every public function raises?"
-
-
-def test_allow_list_names_exist():
-    """The allow-list names real public objects (a renamed object must leave the list)."""
-    names = {name for name, _ in PUBLIC}
-    assert set(ALLOWED_MISSING) <= names, sorted(set(ALLOWED_MISSING) - names)
 
 
 def quickstart_code() -> str:

@@ -81,7 +81,29 @@ def _add_option_flags(group, settings) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``robustlmi-glucose``."""
+    """The argument parser of ``robustlmi-glucose``.
+
+    The flags choose the scenario, the uncertainty case (Table 3), the controller and the run
+    length; every option of the core's option objects has a flag (:func:`option_flags`); the
+    glucose study's own settings (saturation certificate, sign constraints, probing,
+    operating point, ``chi`` scale) and the outputs (``--json``, ``--plot``) follow.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        A new parser, its defaults those of
+        :class:`~robustlmi.apps.glucose_study.ControllerSettings`.
+
+    See Also
+    --------
+    main : parses the arguments with it and runs the simulation.
+
+    Examples
+    --------
+    >>> args = build_parser().parse_args(["--scenario", "meals", "--case", "3"])
+    >>> args.scenario, args.case, args.controller, args.hours
+    ('meals', 3, 'robust', None)
+    """
     from robustlmi.apps.glucose_study import (
         CONTROLLERS,
         PROBING_KINDS,
@@ -240,7 +262,33 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on a usage error.
+        0 on success, 2 on a usage error in a value (printed to ``sys.stderr`` with the usage
+        line).
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`: status 2 for an unknown flag or a malformed value, or when
+        ``--plot`` is asked for without matplotlib; status 0 after ``--help`` or
+        ``--version``.
+
+    See Also
+    --------
+    build_parser : the flags.
+    robustlmi.apps.glucose_study.simulate : the run itself.
+
+    Examples
+    --------
+    One hour of fasting under the fixed initial policy:
+
+    >>> main(["--controller", "fixed", "--hours", "1"])  # doctest: +ELLIPSIS
+    scenario fasting (1 h), case 1, controller fixed, seed 0
+      min_bg_mg_dl             90
+      max_bg_mg_dl             290
+    ...
+      final_gain               [[-0.27, 266.0]]
+    wall time ... s
+    0
     """
     parser = build_parser()
     args = parser.parse_args(argv)

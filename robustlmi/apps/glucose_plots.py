@@ -78,7 +78,45 @@ def _subplots(nrows: int = 1, ncols: int = 1, **kwargs):
 
 
 def plot_bg(runs: Sequence, path, *, title: str, by: str = "case", minutes: bool = False) -> Path:
-    """True plasma glucose (mg/dL) of several runs, with the 70/90/180 mg/dL lines."""
+    """True plasma glucose (mg/dL) of several runs, with the 70/90/180 mg/dL lines.
+
+    The paper's Figs. 1, 3 and 7. A run that diverged ends in a red cross.
+
+    Parameters
+    ----------
+    runs : sequence of GlucoseRun
+        The runs to draw, one line each (the line styles cycle through four).
+    path : str or path-like
+        The PNG file to write; its folder is created if needed.
+    title : str
+        Title of the axes.
+    by : {"case", "controller"}, default "case"
+        Legend label of each run: ``"case N"``, or the controller's name (with the time of
+        divergence, if the run diverged).
+    minutes : bool, default False
+        Time axis in minutes instead of hours.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, written.
+
+    See Also
+    --------
+    plot_insulin : the insulin of the same runs.
+    plot_run : one run in three panels.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustlmi.apps.glucose_study import get_scenario, simulate
+    >>> run = simulate(get_scenario("fasting", hours=1), 1, "fixed")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = plot_bg([run], Path(folder) / "bg.png", title="Fixed K0, case 1")
+    ...     print(path.name, path.stat().st_size > 0)
+    bg.png True
+    """
     fig, ax = _subplots(figsize=(8, 4))
     for k, run in enumerate(runs):
         x = _hours(run) * (60.0 if minutes else 1.0)
@@ -102,7 +140,46 @@ def plot_insulin(
     minutes: bool = False,
     symlog: bool = True,
 ) -> Path:
-    """Plasma insulin ``i = i_b + u`` (µIU/mL) of several runs (symmetric-log axis)."""
+    """Plasma insulin ``i = i_b + u`` (µIU/mL) of several runs (symmetric-log axis).
+
+    The paper's Figs. 2, 4 and 8; ``i_b = 7.326`` µIU/mL is the basal insulin.
+
+    Parameters
+    ----------
+    runs : sequence of GlucoseRun
+        The runs to draw, one line each (the line styles cycle through four).
+    path : str or path-like
+        The PNG file to write; its folder is created if needed.
+    title : str
+        Title of the axes.
+    by : {"case", "controller"}, default "case"
+        Legend label of each run: ``"case N"``, or the controller's name (with the time of
+        divergence, if the run diverged).
+    minutes : bool, default False
+        Time axis in minutes instead of hours.
+    symlog : bool, default True
+        Symmetric-log insulin axis, linear below 10 µIU/mL; a linear axis if False.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, written.
+
+    See Also
+    --------
+    plot_bg : the glucose of the same runs.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustlmi.apps.glucose_study import get_scenario, simulate
+    >>> run = simulate(get_scenario("fasting", hours=1), 1, "fixed")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = plot_insulin([run], Path(folder) / "insulin.png", title="Insulin")
+    ...     print(path.name, path.stat().st_size > 0)
+    insulin.png True
+    """
     fig, ax = _subplots(figsize=(8, 4))
     for k, run in enumerate(runs):
         x = _hours(run) * (60.0 if minutes else 1.0)
@@ -121,7 +198,41 @@ def plot_insulin(
 def plot_gains(
     runs: Sequence, path, *, title: str, by: str = "case", labels: Sequence[str] | None = None
 ) -> Path:
-    """Gains ``K1`` and ``K2`` in force over time (step plots), one line per run."""
+    """Gains ``K1`` and ``K2`` in force over time (step plots), one line per run.
+
+    The paper's Fig. 5, in two panels; each legend entry counts the run's accepted updates.
+
+    Parameters
+    ----------
+    runs : sequence of GlucoseRun
+        The runs to draw, one line each (the line styles cycle through four).
+    path : str or path-like
+        The PNG file to write; its folder is created if needed.
+    title : str
+        Title of the axes.
+    by : {"case", "controller"}, default "case"
+        Legend label of each run: ``"case N"``, or the controller's name (with the time of
+        divergence, if the run diverged).
+    labels : sequence of str, optional
+        Legend labels, one per run, used instead of ``by``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustlmi.apps.glucose_study import get_scenario, simulate
+    >>> run = simulate(get_scenario("fasting", hours=1), 1, "fixed")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = plot_gains([run], Path(folder) / "gains.png", title="Gains",
+    ...                       labels=["fixed K0"])
+    ...     print(path.name, path.stat().st_size > 0)
+    gains.png True
+    """
     fig, axes = _subplots(2, 1, figsize=(8, 5), sharex=True)
     for k, run in enumerate(runs):
         t = np.asarray(run.trajectory["t"]) / 60.0
@@ -148,7 +259,37 @@ def plot_carbs(
     clock_start_h: float = 6.0,
     title: str = "Carbohydrate intake per meal",
 ) -> Path:
-    """Bar chart of carbohydrate (g) per meal at its clock time."""
+    """Bar chart of carbohydrate (g) per meal at its clock time.
+
+    The paper's Fig. 6, which the paper lacks: drawn for the meals this study uses.
+
+    Parameters
+    ----------
+    meals : sequence of (float, float)
+        ``(time_min, grams)`` of each meal, time from the start of the run (as
+        :data:`robustlmi.models.glucose.DEFAULT_MEALS`).
+    path : str or path-like
+        The PNG file to write; its folder is created if needed.
+    clock_start_h : float, default 6.0
+        Wall-clock hour at the start of the run; the axis spans the 24 hours from it.
+    title : str, default "Carbohydrate intake per meal"
+        Title of the axes.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustlmi.models.glucose import DEFAULT_MEALS
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = plot_carbs(DEFAULT_MEALS, Path(folder) / "carbs.png")
+    ...     print(path.name, path.stat().st_size > 0)
+    carbs.png True
+    """
     fig, ax = _subplots(figsize=(8, 3.5))
     hours = [clock_start_h + t / 60.0 for t, _ in meals]
     grams = [g for _, g in meals]
@@ -165,7 +306,39 @@ def plot_carbs(
 
 
 def plot_run(run, path) -> Path:
-    """One run: BG, insulin and gains in three panels."""
+    """One run: BG, insulin and gains in three panels.
+
+    The top panel shows the true and the measured glucose, the middle one the insulin
+    (symmetric-log axis), the bottom one ``K1`` and, on a second axis, ``K2``; the title names
+    the scenario, the case, the controller and how many updates were accepted.
+
+    Parameters
+    ----------
+    run : GlucoseRun
+        The run to draw.
+    path : str or path-like
+        The PNG file to write; its folder is created if needed.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, written.
+
+    See Also
+    --------
+    plot_bg, plot_insulin, plot_gains : the same curves for several runs.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from robustlmi.apps.glucose_study import get_scenario, simulate
+    >>> run = simulate(get_scenario("fasting", hours=1), 1, "fixed")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = plot_run(run, Path(folder) / "run.png")
+    ...     print(path.name, path.stat().st_size > 0)
+    run.png True
+    """
     t = np.asarray(run.trajectory["t"]) / 60.0
     fig, axes = _subplots(3, 1, figsize=(8, 8), sharex=True)
     axes[0].plot(t, run.trajectory["bg_mg_dl"], label="true BG")

@@ -130,10 +130,37 @@ def get_scenario(
 ) -> Scenario:
     """The named scenario (``"fasting"`` or ``"meals"``), optionally modified.
 
+    Parameters
+    ----------
+    name : {"fasting", "meals"} or Scenario
+        A key of :data:`SCENARIOS` (:data:`FASTING`, Section 3.1; :data:`MEAL_DAY`,
+        Section 3.2), or a scenario to modify.
+    hours : float, optional
+        New length of the run, hours (positive).
+    meals : sequence of (float, float), optional
+        New meals, ``(time_min, grams)`` from the start of the run, normalised and sorted by
+        :func:`~robustlmi.models.glucose.meal_schedule`.
+    initial_bg_mg_dl : float, optional
+        New plasma glucose at ``t = 0``, mg/dL.
+
+    Returns
+    -------
+    Scenario
+        The scenario itself when nothing is changed, else a copy with the changes.
+
     Raises
     ------
-    ValueError
-        For an unknown name or a non-positive ``hours``.
+    robustlmi.exceptions.InvalidInputError
+        For an unknown name, a non-positive or non-finite ``hours``, or an invalid meal (a
+        ``ValueError``).
+
+    Examples
+    --------
+    >>> get_scenario("fasting") is FASTING
+    True
+    >>> short = get_scenario("meals", hours=2, meals=[(30, 40)])
+    >>> short.hours, short.meals, short.initial_bg_mg_dl
+    (2.0, ((30.0, 40.0),), 290.0)
     """
     if isinstance(name, Scenario):
         base = name
@@ -526,7 +553,32 @@ class GlucoseRun:
 def postprandial_peaks(
     t: np.ndarray, bg: np.ndarray, meals: Sequence[tuple[float, float]], window_min: float = 180.0
 ) -> list[float]:
-    """Peak BG (mg/dL) within ``window_min`` after the start of each meal."""
+    """Peak BG (mg/dL) within ``window_min`` after the start of each meal.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, min.
+    bg : array_like
+        Plasma glucose at those times, mg/dL.
+    meals : sequence of (float, float)
+        ``(time_min, grams)`` of each meal; only the start times are used.
+    window_min : float, default 180.0
+        Length of the window after each meal start, min (both ends included).
+
+    Returns
+    -------
+    list of float
+        One peak per meal, in the order of ``meals``; ``nan`` for a meal whose window holds
+        no sample.
+
+    Examples
+    --------
+    >>> t = [0.0, 30.0, 60.0, 90.0, 200.0]
+    >>> bg = [100.0, 150.0, 170.0, 120.0, 300.0]
+    >>> postprandial_peaks(t, bg, [(0.0, 50.0), (100.0, 10.0), (400.0, 20.0)], window_min=120)
+    [170.0, 300.0, nan]
+    """
     t = np.asarray(t, dtype=float)
     bg = np.asarray(bg, dtype=float)
     out = []
