@@ -402,7 +402,7 @@ def regress_value_kernel(
         Right-hand side (for on-policy IRL, the cost integrals).
     n : int
         Number of states.
-    confidence, joint, quantile, rank_tol, max_condition, holdout : optional
+    confidence, joint, quantile, rank_tol, max_condition, holdout, noise_variance : optional
         As in :func:`fit_value_function`.
 
     Returns

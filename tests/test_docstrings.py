@@ -9,6 +9,14 @@ Every public name of the ``robustlmi`` package (the functions and classes in eac
   ``None`` is refused: a function that raises nothing has no Raises section;
 * a class needs a summary line and a Parameters or an Attributes section.
 
+The per-parameter test, in the style of python-control's ``control/tests/docstrings_test.py``,
+reads :func:`inspect.signature` of each public function, and of each public class whose
+docstring has a Parameters section (its ``__init__``, or the fields of a dataclass), and fails
+when a parameter is not documented in the Parameters (or Other Parameters) section. A line
+``a, b : type`` documents both ``a`` and ``b``; ``*args`` and ``**kwargs`` are documented under
+their own name with their stars (``*args``, ``**options``); ``self`` and ``cls`` are skipped.
+A failure names the object and the parameters it does not document.
+
 The docstrings are parsed with :mod:`numpydoc.docscrape`, as python-control does. Modules are
 found by walking the package, so a module that lands later is checked from then on. A failure
 names the object and the sections it lacks.
@@ -187,6 +195,37 @@ def raises_in_body(func) -> bool:
     return visitor.found
 
 
+def _documented_names(doc) -> set[str]:
+    """The names of the Parameters and Other Parameters sections (``a, b`` gives both)."""
+    names = set()
+    for section in ("Parameters", "Other Parameters"):
+        for entry in doc[section]:
+            names |= {part.strip() for part in entry.name.split(",") if part.strip()}
+    return names
+
+
+_STARS = {inspect.Parameter.VAR_POSITIONAL: "*", inspect.Parameter.VAR_KEYWORD: "**"}
+
+
+def undocumented_parameters(obj) -> list[str] | None:
+    """The parameters of ``obj`` its docstring does not document, in signature order.
+
+    ``*args`` and ``**kwargs`` are looked up with their stars. ``None`` for a class whose
+    docstring has no Parameters section (it documents Attributes, and is not checked here).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if inspect.isclass(obj):
+            doc = docscrape.ClassDoc(obj, config={"show_class_members": False})
+            if not doc["Parameters"]:
+                return None
+        else:
+            doc = docscrape.FunctionDoc(obj)
+    documented = _documented_names(doc)
+    names = [_STARS.get(p.kind, "") + p.name for p in _parameters(obj)]
+    return [name for name in names if name not in documented]
+
+
 PUBLIC = _public_objects()
 
 
@@ -235,6 +274,14 @@ def test_raise_rule():
     raise_free = [name for name, obj in PUBLIC if inspect.isfunction(obj)
                   and not raises_in_body(obj)]
     assert raise_free, "every public function raises?"
+
+
+@pytest.mark.parametrize(("qualname", "obj"), PUBLIC, ids=[name for name, _ in PUBLIC])
+def test_every_parameter_documented(qualname, obj):
+    missing = undocumented_parameters(obj)
+    if missing is None:
+        pytest.skip(f"{qualname} documents Attributes, not Parameters")
+    assert not missing, f"{qualname} does not document the parameter(s) {missing}"
 
 
 def quickstart_code() -> str:

@@ -504,7 +504,7 @@ def _solve_reduced(reduced, gain_bound, lmi):
 
 
 def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = None,
-          **_ignored) -> SolverOutcome:
+          **options) -> SolverOutcome:
     """Solve a :class:`~robustlmi.lmi.PolicyLMI` by the exact reduction, or hand off.
 
     Parameters
@@ -519,17 +519,15 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
     gap_rtol : float, optional
         Largest relative duality gap accepted as proof (default
         ``robustlmi.config.defaults["structured.gap_rtol"]``, 1e-7).
+    **options
+        Options meant for the SDP backends (``max_iter``, ``verbose``, ...): accepted and
+        ignored here; they apply to the backend handed off to.
 
     Returns
     -------
     SolverOutcome
         ``status="optimal"`` with ``info["upper_bound"]`` and ``info["gap"]`` when proved;
         ``status="handoff"`` with ``info["reason"]`` otherwise (no point is returned).
-
-    Notes
-    -----
-    Options meant for the SDP backends (``max_iter``, ``verbose``, ...) are ignored here and
-    apply to the backend handed off to.
 
     Examples
     --------
