@@ -56,6 +56,10 @@ extensions = [
     "myst_parser",
     "sphinx_gallery.gen_gallery",
 ]
+# No sphinx.ext.intersphinx: the docs are built offline (the CI machine has no network), so
+# the numpy, scipy, python-control and Python inventories (objects.inv) cannot be downloaded,
+# and no copy of them ships with the installed packages. Names of those libraries are written
+# as literals or plain roles, which render without a link and without a warning.
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"

@@ -114,6 +114,12 @@ def value_kernel(A, B, K, Q, R) -> np.ndarray:
     ShapeError
         If the shapes of the inputs disagree.
 
+    See Also
+    --------
+    certificate_residual : checks a Lyapunov decrease certificate on the true plant.
+    is_stabilizing : whether ``A - B K`` is Hurwitz.
+    robustlmi.critic.fit_value_function : estimates the kernel from data.
+
     Examples
     --------
     >>> import numpy as np
@@ -171,6 +177,12 @@ def certificate_residual(A, B, K, P, alpha: float) -> float:
         If a matrix holds NaN or infinity.
     ValueError
         If ``alpha`` is not a number.
+
+    See Also
+    --------
+    value_kernel : the true value kernel, a natural ``P`` to check.
+    is_stabilizing : whether ``A - B K`` is Hurwitz.
+    robustlmi.update.robust_policy_update : the update whose certificate it checks.
 
     Examples
     --------

@@ -94,6 +94,12 @@ def quadratic_basis(x) -> np.ndarray:
     ValueError
         If ``x`` cannot be converted to a float array (ragged or non-numeric input).
 
+    See Also
+    --------
+    basis_pairs : the state-index pairs of its entries, in order.
+    symmetric_to_vech, vech_to_symmetric : between ``P`` and its coefficient vector.
+    fit_value_function : regresses the cost integrals on differences of this basis.
+
     Examples
     --------
     >>> import numpy as np
@@ -332,6 +338,16 @@ def fit_value_function(
         message gives the rank found, the rank needed and the weakest state pairs.
     InvalidInputError
         If ``confidence`` is not in (0, 1) or ``quantile`` is unknown.
+
+    See Also
+    --------
+    robustlmi.offpolicy.fit_value_function_offpolicy
+        The same estimate from data taken under any input.
+    regress_value_kernel : the least-squares engine behind both critics.
+    quadratic_basis : the regressor ``phi(x)`` of the IRL Bellman equation (Eq. 7).
+    robustlmi.simulate.collect_irl_data : simulates the data it takes.
+    robustlmi.update.robust_policy_update : the update that uses the estimate and its box.
+    robustlmi.analysis.value_kernel : the true kernel, when the plant is known.
 
     Notes
     -----

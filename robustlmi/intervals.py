@@ -166,6 +166,13 @@ def maximize(lower, upper, x) -> np.ndarray:
     InvalidInputError
         If ``lower > upper`` anywhere, or an entry is not finite.
 
+    See Also
+    --------
+    sign_pattern : the orthant of ``x``, with ``sign(0) = +1``.
+    IntervalMatrix : the interval matrices it bounds.
+    robustlmi.bounds.lemma3_bound : Lemma 3's bound, built on it.
+    robustlmi.bounds.theorem2_bounds : the frequent-mode bounds of Theorem 2.
+
     Notes
     -----
     Lemma 3 of the paper: for every ``M`` with ``lower <= M <= upper``,
@@ -335,6 +342,12 @@ def worst_case_norm(D) -> float:
     InvalidInputError
         If ``D`` is not symmetric or has a negative entry.
 
+    See Also
+    --------
+    box_min_eigenvalue : the exact smallest eigenvalue over the same box.
+    box_vertices : the vertices of the box.
+    robustlmi.bounds.theorem1_bounds : the Theorem 1 bounds that take ``beta``.
+
     Notes
     -----
     Errata E7. For unit ``z``,
@@ -401,6 +414,12 @@ def box_min_eigenvalue(P_hat, D, *, max_states: int = MAX_EXACT_BOX_STATES) -> f
         If ``D`` is not symmetric or has a negative entry.
     NonFiniteError
         For non-finite entries.
+
+    See Also
+    --------
+    worst_case_norm : the exact ``beta`` over the same box.
+    box_vertices : the vertices of the box.
+    robustlmi.lmi.VertexLMI : the vertex-mode LMI over the box.
 
     Notes
     -----
@@ -471,6 +490,12 @@ def box_vertices(P_hat, D, *, max_entries: int = MAX_BOX_VERTEX_ENTRIES) -> np.n
         uncertain entries (the enumeration is exponential in ``k``).
     NonFiniteError
         For non-finite entries.
+
+    See Also
+    --------
+    box_min_eigenvalue : the exact smallest eigenvalue over the box.
+    worst_case_norm : the exact ``beta`` over the box.
+    robustlmi.lmi.VertexLMI : one LMI per vertex of the box.
 
     Notes
     -----

@@ -354,6 +354,15 @@ def learn(
         ...; see :data:`robustlmi.options.FLAT_KEYWORDS`): it still works, for one release,
         and the warning names its new spelling, e.g. ``update_options=UpdateOptions(mode=...)``.
 
+    See Also
+    --------
+    robustlmi.critic.fit_value_function : the on-policy critic.
+    robustlmi.offpolicy.fit_value_function_offpolicy : the off-policy critic.
+    robustlmi.update.robust_policy_update : the certified update.
+    robustlmi.update.optimal_policy_update : the optimal-RL update.
+    robustlmi.simulate.PlantEnvironment : an environment for a simulated linear plant.
+    plot_diagnostics : why the updates of a run were accepted or refused.
+
     Notes
     -----
     Iteration ``i`` applies ``K_i`` for ``n_intervals`` intervals, fits ``P_hat ± D`` by IRL

@@ -136,6 +136,13 @@ def fit_value_function_offpolicy(
     ShapeError, NonFiniteError, InsufficientDataError, InsufficientExcitationError
         As :func:`robustlmi.fit_value_function`.
 
+    See Also
+    --------
+    offpolicy_regressor : the regression ``X w = Y`` it solves.
+    robustlmi.critic.fit_value_function : the on-policy critic.
+    robustlmi.critic.regress_value_kernel : the least-squares engine behind both critics.
+    robustlmi.update.robust_policy_update : the update that uses the estimate and its box.
+
     Notes
     -----
     Row ``k`` of the regression (module notes) is

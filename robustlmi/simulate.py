@@ -567,6 +567,13 @@ def collect_irl_data(
     ShapeError, NonFiniteError, InvalidInputError, InputTypeError
         For bad shapes, non-finite values or unsupported plants.
 
+    See Also
+    --------
+    PlantEnvironment : the environment it simulates, interval by interval.
+    IRLData : the samples it returns.
+    robustlmi.critic.fit_value_function : the critic that takes them.
+    robustlmi.learning.learn : collects data and updates the gain in a loop.
+
     Notes
     -----
     Each row satisfies, without noise, the IRL Bellman equation (paper Eq. 7)

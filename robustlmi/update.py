@@ -153,6 +153,11 @@ def default_gain_bound(K, P_hat, B, R) -> float:
     numpy.linalg.LinAlgError
         If ``R`` is singular.
 
+    See Also
+    --------
+    robust_policy_update : bounds the new gain by it when ``gain_bound`` is None.
+    robustlmi.lmi.PolicyLMI : the LMI that carries the gain bound.
+
     Examples
     --------
     >>> import numpy as np
@@ -368,6 +373,16 @@ def robust_policy_update(
         If ``P_hat`` is not positive definite: it cannot be the value kernel of a stabilising
         gain.
 
+    See Also
+    --------
+    optimal_policy_update : the optimal-RL baseline, without a certificate.
+    default_gain_bound : the bound on ``||K_{i+1}||_2`` used when ``gain_bound`` is None.
+    robustlmi.critic.fit_value_function : the on-policy critic that gives ``P_hat`` and its box.
+    robustlmi.offpolicy.fit_value_function_offpolicy : the off-policy critic (errata E15).
+    robustlmi.solvers.solve_lmi : solves the update's LMI with a named backend.
+    robustlmi.learning.learn : alternates critic and update over a run.
+    robustlmi.analysis.certificate_residual : checks a certificate on the true plant.
+
     Notes
     -----
     General mode maximises ``alpha`` subject to (errata E4-E6)
@@ -459,6 +474,12 @@ def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
     ShapeError, NonFiniteError, InvalidInputError
         For bad shapes, non-finite entries, an asymmetric ``P_hat`` or a ``R`` that is not
         positive definite.
+
+    See Also
+    --------
+    robust_policy_update : the certified update of Theorems 1 and 2.
+    robustlmi.critic.fit_value_function : estimates the ``P_hat`` it takes.
+    robustlmi.learning.learn : runs either update over a run.
 
     Notes
     -----

@@ -213,6 +213,14 @@ def solve_lmi(lmi: UpdateLMI, solver: str | None = None, **options) -> SolverOut
     InputTypeError
         For an option the backend does not accept (named in the message).
 
+    See Also
+    --------
+    default_solver : the backend ``solver=None`` picks.
+    sdp_solver : the SDP backend for ``n`` states.
+    backend_options, check_solver_options : the ``solver_options`` a backend accepts.
+    robustlmi.update.robust_policy_update : builds the LMI and verifies the answer.
+    robustlmi.lmi.PolicyLMI : the LMI of one policy update.
+
     Examples
     --------
     >>> import numpy as np
