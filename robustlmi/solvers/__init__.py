@@ -181,11 +181,6 @@ def default_solver(n: int) -> str:
     str
         A key of :data:`SOLVERS`.
 
-    Raises
-    ------
-    None
-        It always answers.
-
     Examples
     --------
     >>> default_solver(4) in SOLVERS
@@ -217,6 +212,14 @@ def solve_lmi(lmi: UpdateLMI, solver: str | None = None, **options) -> SolverOut
         For an unknown solver name.
     InputTypeError
         For an option the backend does not accept (named in the message).
+
+    See Also
+    --------
+    default_solver : the backend ``solver=None`` picks.
+    sdp_solver : the SDP backend for ``n`` states.
+    backend_options, check_solver_options : the ``solver_options`` a backend accepts.
+    robustlmi.update.robust_policy_update : builds the LMI and verifies the answer.
+    robustlmi.lmi.PolicyLMI : the LMI of one policy update.
 
     Examples
     --------
