@@ -59,6 +59,7 @@ __all__ = [
     "IterationRecord",
     "LearningHistory",
     "learn",
+    "fallback_update",
     "METHODS",
     "CRITICS",
     "plot_diagnostics",
@@ -479,20 +480,56 @@ def _collect_window(env, K, n_intervals, T, Q, R, restart, iteration, orthant, f
     return _collect(env, K, n_intervals, T, Q, R, orthant, fallback)
 
 
-def _general_fallback(B, K, record, Q, R, **update_options):
-    """General-mode gain from the same estimate, or the evaluated gain ``K`` if refused.
+def fallback_update(B, record: IterationRecord, Q, R, **update_options):
+    """The general-mode update the loop falls back to when the state leaves the orthant.
 
-    ``update_options`` are the loop's options of :func:`robust_policy_update` (gain bound,
-    solver, alpha bound, saturation, gain constraints, solver options): the fallback gain must
-    obey the same constraints and certify the same (saturated) loop as the frequent-mode gain
-    it replaces.
+    A frequent-mode certificate holds only on the orthant of its sign pattern (Theorem 2,
+    errata E10). When the state leaves it, :func:`learn` applies instead the general-mode
+    update (Theorem 1) from the same estimate as the frequent-mode gain; this function computes
+    it, so that a study can judge the very gain the loop applied.
+
+    Parameters
+    ----------
+    B : array_like, shape (n, m)
+        Input matrix.
+    record : IterationRecord
+        The iteration that accepted the frequent-mode gain (its ``K``, ``P_hat`` and ``D``).
+    Q, R : array_like
+        Cost weights.
+    **update_options
+        The loop's keywords of :func:`robustlmi.robust_policy_update` (gain bound, solver,
+        alpha bound, saturation, gain constraints, solver options): the fallback obeys the same
+        constraints and certifies the same (saturated) loop as the gain it replaces.
+
+    Returns
+    -------
+    PolicyUpdateResult or None
+        The update (``success=False`` when it is refused, and the loop then keeps
+        ``record.K``), or None when the actor raised on the estimate.
+
+    Examples
+    --------
+    >>> import control, numpy as np
+    >>> from robustlmi.options import UpdateOptions
+    >>> from robustlmi.simulate import PlantEnvironment
+    >>> A = np.array([[0.0, 1.0], [1.0, -1.0]]); B = np.array([[0.0], [1.0]])
+    >>> env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 1.0], rng=0)
+    >>> history = learn(env, [[3.0, 2.0]], np.eye(2), np.eye(1), n_iterations=1,
+    ...                 n_intervals=8, T=0.2, update_options=UpdateOptions(mode="frequent"))
+    >>> fallback_update(B, history.records[0], np.eye(2), np.eye(1)).mode
+    'general'
     """
     try:
-        result = robust_policy_update(B, K, record.P_hat, record.D, Q, R, mode="general",
-                                      **update_options)
+        return robust_policy_update(B, record.K, record.P_hat, record.D, Q, R, mode="general",
+                                    **update_options)
     except RobustLMIError:
-        return K
-    return result.K if result.success else K
+        return None
+
+
+def _general_fallback(B, K, record, Q, R, **update_options):
+    """The fallback gain (:func:`fallback_update`), or the evaluated gain ``K`` if refused."""
+    result = fallback_update(B, record, Q, R, **update_options)
+    return result.K if result is not None and result.success else K
 
 
 def _collect(env, K, n_intervals, T, Q, R, orthant, fallback):

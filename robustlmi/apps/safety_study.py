@@ -136,10 +136,11 @@ from robustlmi._optional import import_optional
 from robustlmi._validation import as_float_array, as_matrix
 from robustlmi.exceptions import InvalidInputError, ShapeError
 from robustlmi.intervals import sign_pattern
-from robustlmi.learning import learn
+from robustlmi.learning import fallback_update, learn
+from robustlmi.models.glucose import UNCERTAINTY_CASES
 from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 from robustlmi.simulate import IRLData, SimulatedEnvironment
-from robustlmi.update import optimal_policy_update, robust_policy_update
+from robustlmi.update import optimal_policy_update
 
 __all__ = [
     "GLUCOSE_NOISE_CASES",
@@ -161,12 +162,11 @@ __all__ = [
     "main",
 ]
 
-#: The paper's Table 3: (process, measurement) noise standard deviations, mmol/L, per case.
+#: The paper's Table 3 (the one table, :data:`robustlmi.models.glucose.UNCERTAINTY_CASES`):
+#: (process, measurement) noise standard deviations per case, read here in mmol/L.
 GLUCOSE_NOISE_CASES: dict[int, tuple[float, float]] = {
-    1: (0.0, 0.0),
-    2: (0.0, 0.002),
-    3: (0.1, 0.1),
-    4: (0.1, 1.0),
+    case.number: (case.process_noise_std, case.measurement_noise_std)
+    for case in UNCERTAINTY_CASES.values()
 }
 
 #: Magnitude of the glucose state the noise is relative to: the fasting scenario starts at
@@ -783,9 +783,9 @@ def _judge_fallback(spec, earlier, record, gain_bound, solver) -> dict:
     if np.array_equal(record.K, source.K):
         verdict["kind"] = "previous_gain"
         return verdict
-    result = robust_policy_update(B, source.K, source.P_hat, source.D, Q, R, mode="general",
-                                  gain_bound=gain_bound, solver=solver)
-    if result.success and np.allclose(result.K, record.K, rtol=1e-10, atol=1e-12):
+    result = fallback_update(B, source, Q, R, gain_bound=gain_bound, solver=solver)
+    if (result is not None and result.success
+            and np.allclose(result.K, record.K, rtol=1e-10, atol=1e-12)):
         verdict["kind"] = "general_update"
         if analysis.is_stabilizing(A, B, source.K):
             P = analysis.value_kernel(A, B, source.K, Q, R)
