@@ -41,6 +41,8 @@ __all__ = [
     "ValueFunctionEstimate",
     "fit_value_function",
     "regress_value_kernel",
+    "chained_episodes",
+    "COVARIANCES",
     "quadratic_basis",
     "basis_pairs",
     "vech_to_symmetric",
@@ -224,6 +226,8 @@ class ValueFunctionEstimate:
     variance_pvalue : float
         p-value of the residual variance against a known noise level (``nan`` when none was
         given); small values mean the residuals are larger than the noise explains.
+    covariance : str
+        The coefficient covariance behind ``w_radius`` (``"ols"``, ``"cluster"``, ``"hac"``).
     """
 
     P_hat: np.ndarray
@@ -245,6 +249,7 @@ class ValueFunctionEstimate:
     lack_of_fit_pvalue: float = float("nan")
     n_holdout: int = 0
     variance_pvalue: float = float("nan")
+    covariance: str = "ols"
 
     @property
     def interval(self) -> IntervalMatrix:
@@ -287,6 +292,9 @@ def fit_value_function(
     max_condition: float | None = None,
     holdout: float = 0.0,
     noise_variance: float | None = None,
+    covariance: str = "ols",
+    episodes=None,
+    hac_lags: int | None = None,
 ) -> ValueFunctionEstimate:
     r"""Estimate the value kernel ``P`` of the current gain from IRL data, with intervals.
 
@@ -319,6 +327,18 @@ def fit_value_function(
         ``(N - p) sigma2 / noise_variance`` under chi-square with ``N - p`` degrees of
         freedom. A misspecified model (saturated on-policy data, a nonlinear plant) inflates
         ``sigma2`` however consistent it looks within the sample.
+    covariance : {"ols", "cluster", "hac"}, optional
+        Covariance of the coefficients behind the interval radii. ``"ols"`` (default) is the
+        paper's ``tau_j sigma2``, which assumes independent, equal-variance rows. Chained
+        intervals share an endpoint measurement, so their residuals are correlated, and the
+        noise grows with the state: ``"cluster"`` is the cluster-robust (sandwich) covariance
+        by episode, ``"hac"`` the Newey-West covariance with a Bartlett kernel (see Notes).
+    episodes : array_like of shape (N,), optional
+        Episode label of each row, for ``covariance="cluster"``. Default: rows ``k`` and
+        ``k + 1`` are one episode when they are chained, ``x_end[k] == x_start[k + 1]``.
+    hac_lags : int, optional
+        Bandwidth of ``covariance="hac"``. Default ``floor(4 (N / 100)^(2/9))`` (Newey and
+        West's rule).
 
     Returns
     -------
@@ -361,7 +381,14 @@ def fit_value_function(
     :math:`(X X^T) X Y` is a typo, errata E1), computed by QR. The interval of
     coefficient :math:`j` is :math:`\hat w_j \pm q_{1-\theta/2}\sqrt{\tau_j \hat\sigma^2}` with
     :math:`\tau_j = [(X^T X)^{-1}]_{jj}`, :math:`\hat\sigma^2 = e^T e / (N - p)` (errata
-    E2; the printed ``[-q s, -q s]`` is a sign typo).
+    E2; the printed ``[-q s, -q s]`` is a sign typo). With ``covariance="cluster"`` or
+    ``"hac"``, :math:`\tau_j \hat\sigma^2` is replaced by the diagonal of the sandwich
+    :math:`(X^T X)^{-1} S (X^T X)^{-1}`: :math:`S = c \sum_g X_g^T e_g e_g^T X_g` over the
+    :math:`G` episodes with :math:`c = \frac{G}{G-1}\frac{N-1}{N-p}`, or
+    :math:`S = \frac{N}{N-p}(\Gamma_0 + \sum_{l=1}^{L} (1 - \frac{l}{L+1})
+    (\Gamma_l + \Gamma_l^T))` with :math:`\Gamma_l = \sum_t x_t e_t e_{t-l} x_{t-l}^T`
+    (the conventions of statsmodels' ``cov_type="cluster"`` and ``cov_type="HAC"`` with
+    ``use_correction=True``, which the tests check to rounding).
 
     References
     ----------
@@ -382,10 +409,41 @@ def fit_value_function(
     x_start, x_end, cost = _check_inputs(x_start, x_end, cost)
     n = x_start.shape[1]
     X = quadratic_basis(x_start) - quadratic_basis(x_end)
+    if covariance == "cluster" and episodes is None:
+        episodes = chained_episodes(x_start, x_end)
     return regress_value_kernel(X, cost, n, confidence=confidence, joint=joint,
                                 quantile=quantile, rank_tol=rank_tol,
                                 max_condition=max_condition, holdout=holdout,
-                                noise_variance=noise_variance)
+                                noise_variance=noise_variance, covariance=covariance,
+                                groups=episodes, hac_lags=hac_lags)
+
+
+def chained_episodes(x_start, x_end) -> np.ndarray:
+    """Episode labels of IRL rows: a new episode starts where a row is not chained to the last.
+
+    Parameters
+    ----------
+    x_start, x_end : array_like, shape (N, n)
+        States at the start and the end of each interval, in the order collected.
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        ``0, 0, ..., 1, 1, ...``: rows ``k`` and ``k + 1`` share a label when
+        ``x_end[k] == x_start[k + 1]`` exactly (one trajectory, with the measurement at their
+        common endpoint shared).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.array([[1.0, 0.0], [0.5, 0.1], [0.2, 0.1], [3.0, 1.0], [1.0, 0.5]])
+    >>> chained_episodes(x[[0, 1, 3]], x[[1, 2, 4]]).tolist()
+    [0, 0, 1]
+    """
+    x_start = np.asarray(x_start, dtype=float)
+    x_end = np.asarray(x_end, dtype=float)
+    breaks = ~np.all(x_end[:-1] == x_start[1:], axis=1)
+    return np.concatenate([[0], np.cumsum(breaks)]).astype(int)
 
 
 def regress_value_kernel(
@@ -400,6 +458,9 @@ def regress_value_kernel(
     max_condition: float | None = None,
     holdout: float = 0.0,
     noise_variance: float | None = None,
+    covariance: str = "ols",
+    groups=None,
+    hac_lags: int | None = None,
 ) -> ValueFunctionEstimate:
     """Least squares ``X w ≈ Y`` for the weighted-vech coefficients of a value kernel.
 
@@ -420,6 +481,11 @@ def regress_value_kernel(
         Number of states.
     confidence, joint, quantile, rank_tol, max_condition, holdout, noise_variance : optional
         As in :func:`fit_value_function`.
+    covariance, hac_lags : optional
+        As in :func:`fit_value_function`.
+    groups : array_like of shape (N,), optional
+        Cluster label of each row (before the holdout split), required by
+        ``covariance="cluster"``.
 
     Returns
     -------
@@ -448,6 +514,7 @@ def regress_value_kernel(
         raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
     if not 0.0 <= float(holdout) < 0.5:
         raise InvalidInputError(f"holdout must lie in [0, 0.5), got {holdout}")
+    groups = _check_covariance(covariance, groups, hac_lags, X.shape[0])
     p = n * (n + 1) // 2
     n_holdout = int(round(float(holdout) * X.shape[0]))
     X_out, Y_out = X[X.shape[0] - n_holdout :], Y[Y.shape[0] - n_holdout :]
@@ -474,9 +541,14 @@ def regress_value_kernel(
             "insufficient excitation: the triangular factor of the regressor is singular",
             rank=rank, required_rank=p, weak_directions=weak_directions,
         )
-    tau = np.sum(r_inverse**2, axis=1) / safe_norm**2  # diag((X^T X)^{-1}), errata E2
+    if covariance == "ols":
+        variance = np.sum(r_inverse**2, axis=1) / safe_norm**2 * sigma2  # tau_j sigma2, E2
+    else:
+        variance = _robust_variance(X / safe_norm, residuals, r_inverse, covariance,
+                                    None if groups is None else groups[:N], hac_lags)
+        variance = variance / safe_norm**2
     q = _interval_quantile(confidence, joint, quantile, p, dof)
-    w_radius = q * np.sqrt(tau * sigma2)
+    w_radius = q * np.sqrt(variance)
     P_hat = vech_to_symmetric(w, n)
     D = vech_to_symmetric(w_radius, n)
     pvalue = float("nan")
@@ -507,6 +579,7 @@ def regress_value_kernel(
         lack_of_fit_pvalue=pvalue,
         n_holdout=n_holdout,
         variance_pvalue=variance_pvalue,
+        covariance=covariance,
     )
 
 
@@ -545,6 +618,57 @@ def _excitation(X: np.ndarray, n: int, *, rank_tol: float | None,
             weak_directions=weak_directions,
         )
     return safe_norm, singular_values, rank, condition, weak_directions
+
+
+#: The coefficient covariances of the critic: the paper's, by episode, and Newey-West.
+COVARIANCES = ("ols", "cluster", "hac")
+
+
+def _check_covariance(covariance: str, groups, hac_lags, n_rows: int):
+    """Validate the covariance options; ``groups`` as an array (or None)."""
+    if covariance not in COVARIANCES:
+        raise InvalidInputError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+    if hac_lags is not None and (isinstance(hac_lags, bool) or not isinstance(
+            hac_lags, (int, np.integer)) or hac_lags < 0):
+        raise InvalidInputError(f"hac_lags must be a non-negative integer, got {hac_lags!r}")
+    if covariance != "cluster":
+        return None
+    if groups is None:
+        raise InvalidInputError("covariance='cluster' needs groups (one label per row)")
+    groups = np.asarray(groups)
+    if groups.shape != (n_rows,):
+        raise InvalidInputError(f"groups must have one label per row ({n_rows}), got shape "
+                                f"{groups.shape}")
+    return groups
+
+
+def _robust_variance(Xs: np.ndarray, residuals: np.ndarray, r_inverse: np.ndarray,
+                     covariance: str, groups, hac_lags: int | None) -> np.ndarray:
+    """Diagonal of the sandwich covariance of the equilibrated coefficients (Notes of
+    :func:`fit_value_function`): bread ``(Xs^T Xs)^{-1} = R^{-1} R^{-T}`` from the QR factor,
+    meat from the per-row scores ``x_t e_t``, summed by cluster or over Bartlett-weighted
+    lags."""
+    N, p = Xs.shape
+    bread = r_inverse @ r_inverse.T
+    scores = Xs * residuals[:, None]
+    if covariance == "cluster":
+        index = np.unique(groups, return_inverse=True)[1].ravel()
+        G = int(index.max()) + 1
+        if G < 2:
+            raise InvalidInputError(
+                "covariance='cluster' needs at least 2 episodes; with one trajectory use "
+                "covariance='hac'")
+        sums = np.zeros((G, p))
+        np.add.at(sums, index, scores)
+        meat = sums.T @ sums * (G / (G - 1)) * ((N - 1) / (N - p))
+    else:
+        lags = int(np.floor(4.0 * (N / 100.0) ** (2.0 / 9.0))) if hac_lags is None else hac_lags
+        meat = scores.T @ scores
+        for lag in range(1, min(lags, N - 1) + 1):
+            gamma = scores[lag:].T @ scores[:-lag]
+            meat += (1.0 - lag / (lags + 1.0)) * (gamma + gamma.T)
+        meat *= N / (N - p)
+    return np.einsum("ij,jk,ik->i", bread, meat, bread)
 
 
 def _interval_quantile(confidence: float, joint: bool, quantile: str, p: int, dof: int) -> float:
