@@ -93,6 +93,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robustlmi._optional import import_optional, install_hint
 from robustlmi.apps.glucose_study import ControllerSettings, postprandial_peaks
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.models.glucose import (
@@ -122,7 +123,7 @@ __all__ = [
 ]
 
 #: What to install when simglucose is missing.
-INSTALL_HINT = 'pip install "robustlmi[simglucose]"'
+INSTALL_HINT = install_hint("simglucose")
 
 #: The ten adult virtual patients of simglucose.
 ADULT_PATIENTS: tuple[str, ...] = tuple(f"adult#{k:03d}" for k in range(1, 11))
@@ -141,13 +142,7 @@ _UIU_PER_ML_IN_PMOL_PER_L = 6.0  # 1 µIU/mL = 6 pmol/L (simglucose: 1 U = 6000 
 
 def _simglucose():
     """Import simglucose's patient module, or raise an ImportError that says what to install."""
-    try:
-        from simglucose.patient import t1dpatient
-    except ImportError as exc:  # pragma: no cover - exercised only without simglucose
-        raise ImportError(
-            f"the simglucose bridge needs the optional package simglucose: {INSTALL_HINT}"
-        ) from exc
-    return t1dpatient
+    return import_optional("simglucose.patient.t1dpatient", "the simglucose bridge")
 
 
 def _patient_table():
@@ -1084,11 +1079,8 @@ def _basal_bolus(env: SimglucoseEnvironment, minutes: int) -> None:
     """simglucose's own ``BBController`` (basal, plus a bolus with a correction at meals)."""
     from collections import namedtuple
 
-    try:
-        from simglucose.controller.basal_bolus_ctrller import BBController
-    except ImportError as exc:  # pragma: no cover - simglucose present but incomplete
-        raise ImportError(f"the basal-bolus controller needs simglucose: {INSTALL_HINT}") from exc
-    controller = BBController()
+    controller = import_optional("simglucose.controller.basal_bolus_ctrller",
+                                 "the basal-bolus controller").BBController()
     observation = namedtuple("Observation", ["CGM"])
     for _ in range(minutes):
         k = int(env.time())
