@@ -19,6 +19,7 @@ answers instead.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -282,12 +283,14 @@ def check_solver_options(solver: str | None, n: int, options) -> None:
             f"{sorted(accepted)}")
 
 
-def _keyword_options(function) -> set[str]:
-    """Names of the keyword-only parameters of a backend's ``solve``."""
+@functools.cache
+def _keyword_options(function) -> frozenset[str]:
+    """Names of the keyword-only parameters of a backend's ``solve`` (read once per backend:
+    every update checks its options against them)."""
     import inspect
 
-    return {p.name for p in inspect.signature(function).parameters.values()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    return frozenset(p.name for p in inspect.signature(function).parameters.values()
+                     if p.kind is inspect.Parameter.KEYWORD_ONLY)
 
 
 def backend_options(solver: str, n: int) -> set[str]:
