@@ -6,8 +6,11 @@ Along the closed loop ``u = -K x`` the IRL Bellman equation (paper Eq. 7, Lemma 
     x(t)^T P x(t) - x(t+T)^T P x(t+T) = \\int_t^{t+T} (x^T Q x + u^T R u)\\, d\\tau ,
 
 which is linear in the ``n (n + 1) / 2`` independent entries of the symmetric ``P``. Each
-interval gives one row of a regression; ordinary least squares gives ``P_hat`` and the usual
-standard errors give an elementwise interval ``P_hat ± D``.
+interval gives one row of a regression. The paper fits it by ordinary least squares, with the
+usual standard errors for an elementwise interval ``P_hat ± D`` (:data:`PAPER_CRITIC`). With
+measured states, least squares is biased (errors in variables) and chained rows are
+correlated, so the default estimate is instrumental variables with a jackknife covariance and
+a joint box (errata E20), widened by a rounding floor (errata E21).
 
 Conventions (errata E1-E3):
 
@@ -20,12 +23,21 @@ Conventions (errata E1-E3):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg, stats
 
-from ._linalg import solve_triangular
+from ._critic_stats import (
+    ROUNDING_PRECISION,
+    block_labels,
+    coefficient_covariance,
+    jackknife_feasible,
+    lagged_instruments,
+    rounding_floor,
+    solve_equilibrated,
+)
 from ._validation import as_float_array
 from ._vectorize import quadratic_basis as _quadratic_basis
 from ._vectorize import unvech, vech
@@ -41,8 +53,12 @@ __all__ = [
     "ValueFunctionEstimate",
     "fit_value_function",
     "regress_value_kernel",
+    "fit_chained_rows",
     "chained_episodes",
     "COVARIANCES",
+    "ESTIMATORS",
+    "PAPER_CRITIC",
+    "ROUNDING_PRECISION",
     "quadratic_basis",
     "basis_pairs",
     "vech_to_symmetric",
@@ -227,7 +243,20 @@ class ValueFunctionEstimate:
         p-value of the residual variance against a known noise level (``nan`` when none was
         given); small values mean the residuals are larger than the noise explains.
     covariance : str
-        The coefficient covariance behind ``w_radius`` (``"ols"``, ``"cluster"``, ``"hac"``).
+        The coefficient covariance behind ``w_radius`` (``"ols"``, ``"cluster"``, ``"hac"``,
+        ``"jackknife"``, ``"bootstrap"``).
+    estimator : str
+        ``"iv"`` (instrumental variables with an intercept, errata E20) or ``"ols"``.
+    offset : float
+        The fitted intercept ``c`` of ``"iv"`` (0 for ``"ols"``, or where the instruments do
+        not identify it): the constant that process noise adds to each interval's Bellman
+        equation.
+    intercept : bool
+        Whether ``offset`` was fitted.
+    floor : ndarray, shape (n, n)
+        The rounding floor included in ``D`` (errata E21).
+    n_groups : int
+        Clusters or blocks behind the cluster, jackknife or bootstrap covariance (else 0).
     """
 
     P_hat: np.ndarray
@@ -250,6 +279,11 @@ class ValueFunctionEstimate:
     n_holdout: int = 0
     variance_pvalue: float = float("nan")
     covariance: str = "ols"
+    estimator: str = "ols"
+    offset: float = 0.0
+    intercept: bool = False
+    floor: np.ndarray = field(default=None, repr=False)
+    n_groups: int = 0
 
     @property
     def interval(self) -> IntervalMatrix:
@@ -280,46 +314,101 @@ def _check_inputs(x_start, x_end, cost):
     return x_start, x_end, cost
 
 
+#: The estimators of the critic: instrumental variables (errata E20) and least squares.
+ESTIMATORS = ("auto", "iv", "ols")
+
+#: The coefficient covariances of the critic.
+COVARIANCES = ("auto", "ols", "cluster", "hac", "jackknife", "bootstrap")
+
+#: The paper's critic (Eqs. 10-16): least squares, ``tau_j sigma2`` standard errors,
+#: per-coefficient intervals, no rounding floor. ``fit_value_function(..., **PAPER_CRITIC)``.
+PAPER_CRITIC = {"estimator": "ols", "covariance": "ols", "joint": False, "rounding": 0.0}
+
+
 def fit_value_function(
     x_start,
     x_end,
     cost,
     *,
     confidence: float = 0.95,
-    joint: bool = False,
+    joint: bool = True,
     quantile: str = "normal",
+    estimator: str = "auto",
+    covariance: str = "auto",
+    episodes=None,
+    block_length: int | None = None,
+    hac_lags: int | None = None,
+    n_bootstrap: int = 999,
+    random_state=None,
+    rounding: float = ROUNDING_PRECISION,
     rank_tol: float | None = None,
     max_condition: float | None = None,
     holdout: float = 0.0,
     noise_variance: float | None = None,
-    covariance: str = "ols",
-    episodes=None,
-    hac_lags: int | None = None,
 ) -> ValueFunctionEstimate:
-    r"""Estimate the value kernel ``P`` of the current gain from IRL data, with intervals.
+    r"""Estimate the value kernel ``P`` of the current gain from IRL data, with a confidence box.
 
     Parameters
     ----------
     x_start, x_end : array_like, shape (N, n)
-        States at the start and the end of each interval of length ``T``.
+        Measured states at the start and the end of each interval of length ``T``, in the
+        order collected.
     cost : array_like, shape (N,)
         Integral of ``x^T Q x + u^T R u`` over each interval (errata E3).
     confidence : float, optional
         Confidence level ``1 - theta`` in (0, 1); default 0.95.
     joint : bool, optional
-        If True, widen the intervals by Bonferroni (``theta / p`` each) so that the whole box
-        covers the true coefficients with probability at least ``confidence``. Default False:
-        per-coefficient intervals as in the paper.
+        If True (default), widen the intervals by Bonferroni (``theta / p`` each) so that the
+        whole box covers the true coefficients with probability ``confidence``: the premise of
+        every certificate is that the *box* holds ``P``. False gives the paper's
+        per-coefficient intervals, each of which covers its own coefficient.
     quantile : {"normal", "t"}, optional
         Standard-normal quantile as in the paper (default), or Student's t with ``N - p``
-        degrees of freedom, exact for Gaussian residuals.
+        degrees of freedom (``G - 1`` for the cluster, jackknife and bootstrap covariances
+        over ``G`` groups).
+    estimator : {"auto", "iv", "ols"}, optional
+        ``"iv"``: instrumental variables with an intercept (errata E20). Each row with a
+        chained predecessor is instrumented by the quadratic basis of the state measured one
+        interval before it starts; the intercept absorbs the constant that process noise adds
+        to the Bellman equation (left out when the instruments cannot identify it, as when
+        every lagged state has the same norm). Consistent under measurement and process
+        noise, where least squares is not. ``"ols"``: the paper's least squares. ``"auto"``
+        (default) uses ``"iv"`` when at least ``p + 2`` rows have a chained predecessor, else
+        ``"ols"``.
+    covariance : {"auto", "ols", "cluster", "hac", "jackknife", "bootstrap"}, optional
+        Covariance of the coefficients behind the radii. ``"ols"`` is the paper's
+        ``tau_j sigma2`` (independent, equal-variance rows). Chained rows share an endpoint
+        measurement and the noise grows with the state, so the others are robust to both:
+        ``"cluster"`` (sandwich by episode), ``"hac"`` (Newey-West, Bartlett kernel),
+        ``"jackknife"`` (delete one block, refit) and ``"bootstrap"`` (resample blocks with
+        replacement, refit). ``"auto"`` (default): ``"jackknife"`` when there are at least two
+        blocks and every fit without one of them keeps more rows than coefficients, else
+        ``"hac"``.
+    episodes : array_like of shape (N,), optional
+        Episode label of each row. Default: rows ``k`` and ``k + 1`` are one episode when they
+        are chained, ``x_end[k] == x_start[k + 1]`` (:func:`chained_episodes`). Only rows of
+        one episode instrument each other.
+    block_length : int, optional
+        Rows per block of the jackknife and the bootstrap; blocks never cross episodes.
+        Default ``max(3, ceil(N^(1/3)))``.
+    hac_lags : int, optional
+        Bandwidth of ``covariance="hac"``. Default ``floor(4 (N / 100)^(2/9))`` (Newey and
+        West's rule).
+    n_bootstrap : int, optional
+        Replicates of ``covariance="bootstrap"`` (default 999).
+    random_state : int or numpy.random.Generator, optional
+        Seed of the bootstrap's resampling.
+    rounding : float, optional
+        Relative precision of the data behind the rounding floor added to every radius
+        (errata E21); default :data:`ROUNDING_PRECISION` (64 units of roundoff); 0 switches
+        the floor off.
     rank_tol : float, optional
         Relative singular-value threshold for the rank; default ``max(N, p) * eps``.
     max_condition : float, optional
         If given, a condition number above it is treated as insufficient excitation.
     holdout : float, optional
-        Fraction of the intervals (the last ones) held out of the fit for a lack-of-fit test:
-        their standardised prediction residuals ``e / sqrt(sigma2 (1 + x^T (X^T X)^{-1} x))``
+        Fraction of the rows (the last ones) held out of the fit for a lack-of-fit test:
+        their standardised prediction residuals ``e / sqrt(sigma2 (1 + h^T (H^T H)^{-1} h))``
         are compared with the t distribution (``lack_of_fit_pvalue``). Default 0: no test.
     noise_variance : float, optional
         Known variance of the noise on each row's cost. The residual variance must agree
@@ -327,23 +416,12 @@ def fit_value_function(
         ``(N - p) sigma2 / noise_variance`` under chi-square with ``N - p`` degrees of
         freedom. A misspecified model (saturated on-policy data, a nonlinear plant) inflates
         ``sigma2`` however consistent it looks within the sample.
-    covariance : {"ols", "cluster", "hac"}, optional
-        Covariance of the coefficients behind the interval radii. ``"ols"`` (default) is the
-        paper's ``tau_j sigma2``, which assumes independent, equal-variance rows. Chained
-        intervals share an endpoint measurement, so their residuals are correlated, and the
-        noise grows with the state: ``"cluster"`` is the cluster-robust (sandwich) covariance
-        by episode, ``"hac"`` the Newey-West covariance with a Bartlett kernel (see Notes).
-    episodes : array_like of shape (N,), optional
-        Episode label of each row, for ``covariance="cluster"``. Default: rows ``k`` and
-        ``k + 1`` are one episode when they are chained, ``x_end[k] == x_start[k + 1]``.
-    hac_lags : int, optional
-        Bandwidth of ``covariance="hac"``. Default ``floor(4 (N / 100)^(2/9))`` (Newey and
-        West's rule).
 
     Returns
     -------
     ValueFunctionEstimate
-        ``P_hat``, ``D``, ``beta``, the residual variance, rank, condition number, ``N``.
+        ``P_hat``, ``D``, ``beta``, the estimator and covariance used, the intercept, the
+        rounding floor, the residual variance, rank, condition number, ``N``.
 
     Raises
     ------
@@ -352,18 +430,23 @@ def fit_value_function(
     NonFiniteError
         If any input holds NaN or infinity.
     InsufficientDataError
-        If ``N <= n (n + 1) / 2``: the residual variance needs ``N - p >= 1``.
+        If too few rows remain for the estimator (``N <= n (n + 1) / 2`` for least squares,
+        fewer than ``p + 2`` chained rows for ``estimator="iv"``), or a jackknife or
+        bootstrap refit is rank deficient.
     InsufficientExcitationError
-        If the regressor is rank deficient, or worse conditioned than ``max_condition``. The
-        message gives the rank found, the rank needed and the weakest state pairs.
+        If the regressor is rank deficient, worse conditioned than ``max_condition``, or
+        (for ``"iv"``) not determined by the instruments. The message gives the rank found,
+        the rank needed and the weakest state pairs.
     InvalidInputError
-        If ``confidence`` is not in (0, 1) or ``quantile`` is unknown.
+        If ``confidence`` is not in (0, 1), or an option is unknown or out of range.
 
     See Also
     --------
     robustlmi.offpolicy.fit_value_function_offpolicy
         The same estimate from data taken under any input.
-    regress_value_kernel : the least-squares engine behind both critics.
+    regress_value_kernel : the estimation engine behind both critics.
+    chained_episodes : the default episode labels.
+    robustlmi.measurements.irl_data_from_samples : interval data from sampled measurements.
     quadratic_basis : the regressor ``phi(x)`` of the IRL Bellman equation (Eq. 7).
     robustlmi.simulate.collect_irl_data : simulates the data it takes.
     robustlmi.update.robust_policy_update : the update that uses the estimate and its box.
@@ -374,48 +457,148 @@ def fit_value_function(
     Row ``k`` of the regression is
 
     .. math::
-        (\phi(x_k(t)) - \phi(x_k(t+T)))^T w = d_k, \qquad
+        (\phi(x_k(t)) - \phi(x_k(t+T)))^T w + c = d_k, \qquad
         d_k = \int_t^{t+T} x^T Q x + u^T R u \, d\tau ,
 
-    with the OLS estimate :math:`\hat w = (X^T X)^{-1} X^T Y` (the printed
-    :math:`(X X^T) X Y` is a typo, errata E1), computed by QR. The interval of
-    coefficient :math:`j` is :math:`\hat w_j \pm q_{1-\theta/2}\sqrt{\tau_j \hat\sigma^2}` with
-    :math:`\tau_j = [(X^T X)^{-1}]_{jj}`, :math:`\hat\sigma^2 = e^T e / (N - p)` (errata
-    E2; the printed ``[-q s, -q s]`` is a sign typo). With ``covariance="cluster"`` or
-    ``"hac"``, :math:`\tau_j \hat\sigma^2` is replaced by the diagonal of the sandwich
-    :math:`(X^T X)^{-1} S (X^T X)^{-1}`: :math:`S = c \sum_g X_g^T e_g e_g^T X_g` over the
-    :math:`G` episodes with :math:`c = \frac{G}{G-1}\frac{N-1}{N-p}`, or
+    with ``c = 0`` for least squares. The paper's estimate is
+    :math:`\hat w = (X^T X)^{-1} X^T Y` (the printed :math:`(X X^T) X Y` is a typo, errata
+    E1), computed here by QR. The instrumental-variable estimate is
+    :math:`\hat w = (Z^T X)^{-1} Z^T Y` with :math:`z_k = (\phi(y_{k-1}), 1)`, the measured
+    state one interval earlier: it is consistent because
+    :math:`E[z_k \varepsilon_k] = 0` when the noise after :math:`t_{k-1}`'s measurement is
+    independent of it (errata E20 proves it; its sympy check is ``erratum20_iv_moment``).
+    The interval of coefficient :math:`j` is :math:`\hat w_j \pm (q\,s_j + f_j)`: :math:`q`
+    the quantile (:math:`q_{1-\theta/2}` per coefficient, :math:`q_{1-\theta/(2p)}` for the
+    joint box; errata E2 fixes the printed sign), :math:`s_j` the standard error from the
+    chosen covariance and :math:`f_j` the rounding floor. The paper's covariance is
+    :math:`\tau_j \hat\sigma^2` with :math:`\tau_j = [(X^T X)^{-1}]_{jj}` and
+    :math:`\hat\sigma^2 = e^T e / (N - p)`. The sandwiches are
+    :math:`(H^T H)^{-1} S (H^T H)^{-1}` with the scores :math:`h_t e_t` (:math:`H = X` for
+    least squares, the projection of :math:`X` on the instruments for IV):
+    :math:`S = c \sum_g H_g^T e_g e_g^T H_g` over the :math:`G` episodes with
+    :math:`c = \frac{G}{G-1}\frac{N-1}{N-p}`, or
     :math:`S = \frac{N}{N-p}(\Gamma_0 + \sum_{l=1}^{L} (1 - \frac{l}{L+1})
-    (\Gamma_l + \Gamma_l^T))` with :math:`\Gamma_l = \sum_t x_t e_t e_{t-l} x_{t-l}^T`
+    (\Gamma_l + \Gamma_l^T))` with :math:`\Gamma_l = \sum_t h_t e_t e_{t-l} h_{t-l}^T`
     (the conventions of statsmodels' ``cov_type="cluster"`` and ``cov_type="HAC"`` with
-    ``use_correction=True``, which the tests check to rounding).
+    ``use_correction=True``). The jackknife is
+    :math:`\frac{G-1}{G}\sum_g (\hat w_{(g)} - \bar w)(\hat w_{(g)} - \bar w)^T` over the
+    fits without block :math:`g`; the bootstrap is the covariance of the fits on blocks
+    drawn with replacement. The rounding floor is
+    :math:`f = \rho\,|M|(|Y| + |X||\hat w|)` with :math:`\hat w = M Y`, the first-order
+    bound of the change of :math:`\hat w` when every datum moves by :math:`\rho` of itself
+    (errata E21).
 
     References
     ----------
-    Ngo & Godtliebsen, Section 2.1, Eqs. (7)-(14); Vrabie et al., *Optimal Adaptive Control
-    and Differential Games by Reinforcement Learning Principles*, 2013.
+    Ngo & Godtliebsen, Section 2.1, Eqs. (7)-(16); Vrabie et al., *Optimal Adaptive Control
+    and Differential Games by Reinforcement Learning Principles*, 2013; Wooldridge,
+    *Econometric Analysis of Cross Section and Panel Data*, 2nd ed., 2010, Ch. 5 (IV) and
+    Ch. 4.3 (errors in variables); Künsch, "The jackknife and the bootstrap for general
+    stationary observations", *Ann. Statist.* 17(3), 1989.
 
     Examples
     --------
     >>> import numpy as np
     >>> P = np.array([[2.0, 0.3], [0.3, 1.0]])
-    >>> rng = np.random.default_rng(0)
-    >>> x0 = rng.standard_normal((10, 2)); x1 = 0.5 * x0
-    >>> d = np.einsum("ki,ij,kj->k", x0, P, x0) - np.einsum("ki,ij,kj->k", x1, P, x1)
-    >>> est = fit_value_function(x0, x1, d)
-    >>> bool(np.allclose(est.P_hat, P))
-    True
+    >>> Phi = np.array([[0.6, 0.1], [-0.2, 0.5]])    # two chained trajectories of 8 steps
+    >>> x = np.empty((2, 9, 2))                          # (episode, time, state)
+    >>> x[:, 0] = [[1.0, -2.0], [1.5, 1.0]]
+    >>> for k in range(8):
+    ...     x[:, k + 1] = x[:, k] @ Phi.T
+    >>> x_start, x_end = x[:, :-1].reshape(-1, 2), x[:, 1:].reshape(-1, 2)
+    >>> V = lambda z: np.einsum("ki,ij,kj->k", z, P, z)
+    >>> est = fit_value_function(x_start, x_end, V(x_start) - V(x_end))
+    >>> bool(np.allclose(est.P_hat, P)), est.estimator, est.covariance, est.n_groups
+    (True, 'iv', 'jackknife', 4)
+    >>> fit_value_function(x_start, x_end, V(x_start) - V(x_end), **PAPER_CRITIC).estimator
+    'ols'
     """
     x_start, x_end, cost = _check_inputs(x_start, x_end, cost)
-    n = x_start.shape[1]
     X = quadratic_basis(x_start) - quadratic_basis(x_end)
-    if covariance == "cluster" and episodes is None:
-        episodes = chained_episodes(x_start, x_end)
-    return regress_value_kernel(X, cost, n, confidence=confidence, joint=joint,
-                                quantile=quantile, rank_tol=rank_tol,
-                                max_condition=max_condition, holdout=holdout,
-                                noise_variance=noise_variance, covariance=covariance,
-                                groups=episodes, hac_lags=hac_lags)
+    return fit_chained_rows(X, cost, x_start, x_end, estimator=estimator, episodes=episodes,
+                            confidence=confidence, joint=joint, quantile=quantile,
+                            covariance=covariance, block_length=block_length,
+                            hac_lags=hac_lags, n_bootstrap=n_bootstrap,
+                            random_state=random_state, rounding=rounding, rank_tol=rank_tol,
+                            max_condition=max_condition, holdout=holdout,
+                            noise_variance=noise_variance)
+
+
+def fit_chained_rows(X, Y, x_start, x_end, *, estimator: str = "auto", episodes=None,
+                     **options) -> ValueFunctionEstimate:
+    """Fit the rows ``X w + c = Y`` of IRL data by the chosen estimator (both critics).
+
+    Chooses the estimator (``"auto"``: instrumental variables when at least ``p + 2`` rows
+    have a chained predecessor), builds the lagged instruments and the episode labels, and
+    calls :func:`regress_value_kernel`.
+
+    Parameters
+    ----------
+    X : ndarray, shape (N, n (n + 1) / 2)
+        Regressor rows.
+    Y : ndarray, shape (N,)
+        Right-hand sides.
+    x_start, x_end : ndarray, shape (N, n)
+        The measured states of each row, which define the chaining and the instruments.
+    estimator, episodes : optional
+        As in :func:`fit_value_function`.
+    **options
+        The other keywords of :func:`regress_value_kernel`.
+
+    Returns
+    -------
+    ValueFunctionEstimate
+
+    Raises
+    ------
+    InsufficientDataError, InsufficientExcitationError, InvalidInputError
+        As :func:`fit_value_function`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.array([[1.0, 0.0], [0.5, 0.4], [0.1, 0.3], [2.0, 1.0], [1.0, 1.0], [0.2, 0.6],
+    ...               [0.0, 0.2]])
+    >>> x_start, x_end = x[[0, 1, 3, 4, 5]], x[[1, 2, 4, 5, 6]]   # two episodes
+    >>> X = quadratic_basis(x_start) - quadratic_basis(x_end)
+    >>> fit_chained_rows(X, X @ [2.0, 0.1, 1.0], x_start, x_end, covariance="ols").estimator
+    'ols'
+    """
+    n = x_start.shape[1]
+    p = n * (n + 1) // 2
+    if estimator not in ESTIMATORS:
+        raise InvalidInputError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    episodes = (chained_episodes(x_start, x_end) if episodes is None
+                else _check_labels("episodes", episodes, x_start.shape[0]))
+    rows, lagged = lagged_instruments(x_start, episodes)
+    if estimator == "auto":
+        estimator = "iv" if rows.size >= p + 2 else "ols"
+    if estimator == "ols":
+        return regress_value_kernel(X, Y, n, groups=episodes, **options)
+    if rows.size < p + 2:
+        raise InsufficientDataError(
+            f"estimator='iv' needs at least p + 2 = {p + 2} intervals whose predecessor is "
+            f"chained to them (x_end[k-1] == x_start[k]), got {rows.size}; record episodes of "
+            "two or more consecutive intervals, or pass estimator='ols'")
+    instruments = quadratic_basis(lagged)
+    return regress_value_kernel(X[rows], Y[rows], n, instruments=instruments,
+                                intercept=_intercept_identified(instruments),
+                                groups=episodes[rows], **options)
+
+
+#: Relative singular value below which the instruments do not identify the intercept.
+_INTERCEPT_RANK_TOL = 1e-10
+
+
+def _intercept_identified(instruments: np.ndarray) -> bool:
+    """Whether the constant is outside the span of the instruments' columns.
+
+    It is not when every lagged state has the same norm (starts on a sphere: the diagonal
+    terms of the basis sum to a constant). The intercept is then left out (errata E20).
+    """
+    stacked = _with_ones(instruments)
+    singular_values = linalg.svd(stacked / _column_scale(stacked), compute_uv=False)
+    return bool(singular_values[-1] > _INTERCEPT_RANK_TOL * singular_values[0])
 
 
 def chained_episodes(x_start, x_end) -> np.ndarray:
@@ -446,29 +629,63 @@ def chained_episodes(x_start, x_end) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(breaks)]).astype(int)
 
 
+def _check_labels(name: str, labels, n_rows: int) -> np.ndarray:
+    labels = np.asarray(labels)
+    if labels.shape != (n_rows,):
+        raise InvalidInputError(f"{name} must have one label per row ({n_rows}), got shape "
+                                f"{labels.shape}")
+    return labels
+
+
+def _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
+                   quantile, holdout) -> None:
+    if not 0.0 < float(confidence) < 1.0:
+        raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
+    if quantile not in ("normal", "t"):
+        raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
+    if not 0.0 <= float(holdout) < 0.5:
+        raise InvalidInputError(f"holdout must lie in [0, 0.5), got {holdout}")
+    if covariance not in COVARIANCES:
+        raise InvalidInputError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+    for name, value, low in (("hac_lags", hac_lags, 0), ("block_length", block_length, 1),
+                             ("n_bootstrap", n_bootstrap, 2)):
+        if value is not None and (isinstance(value, bool) or not isinstance(
+                value, (int, np.integer)) or value < low):
+            raise InvalidInputError(f"{name} must be an integer >= {low}, got {value!r}")
+    if not (np.isfinite(rounding) and 0.0 <= rounding < 1.0):
+        raise InvalidInputError(f"rounding must lie in [0, 1), got {rounding!r}")
+
+
 def regress_value_kernel(
     X,
     Y,
     n: int,
     *,
+    instruments=None,
+    intercept: bool = False,
+    groups=None,
     confidence: float = 0.95,
-    joint: bool = False,
+    joint: bool = True,
     quantile: str = "normal",
+    covariance: str = "auto",
+    block_length: int | None = None,
+    hac_lags: int | None = None,
+    n_bootstrap: int = 999,
+    random_state=None,
+    rounding: float = ROUNDING_PRECISION,
     rank_tol: float | None = None,
     max_condition: float | None = None,
     holdout: float = 0.0,
     noise_variance: float | None = None,
-    covariance: str = "ols",
-    groups=None,
-    hac_lags: int | None = None,
 ) -> ValueFunctionEstimate:
-    """Least squares ``X w ≈ Y`` for the weighted-vech coefficients of a value kernel.
+    """Estimate ``X w + c ≈ Y`` for the weighted-vech coefficients of a value kernel.
 
     The engine behind :func:`fit_value_function` and
     :func:`robustlmi.offpolicy.fit_value_function_offpolicy`: column equilibration, rank and
-    conditioning checks, QR solve, per-coefficient or joint intervals, and the optional
-    held-out lack-of-fit test. Parameters are those of :func:`fit_value_function`; ``X`` has
-    ``n (n + 1) / 2`` columns in the order of :func:`basis_pairs`.
+    conditioning checks, least squares or instrumental variables by QR, the coefficient
+    covariance, the rounding floor, per-coefficient or joint intervals, and the optional
+    held-out lack-of-fit test. ``X`` has ``n (n + 1) / 2`` columns in the order of
+    :func:`basis_pairs`.
 
     Parameters
     ----------
@@ -479,13 +696,19 @@ def regress_value_kernel(
         Right-hand side (for on-policy IRL, the cost integrals).
     n : int
         Number of states.
-    confidence, joint, quantile, rank_tol, max_condition, holdout, noise_variance : optional
-        As in :func:`fit_value_function`.
-    covariance, hac_lags : optional
-        As in :func:`fit_value_function`.
+    instruments : array_like, shape (N, n (n + 1) / 2), optional
+        Instruments of the rows, one per coefficient (just identified); None (default) for
+        least squares.
+    intercept : bool, optional
+        Fit a constant ``c`` too (reported as ``offset``); default False.
     groups : array_like of shape (N,), optional
-        Cluster label of each row (before the holdout split), required by
-        ``covariance="cluster"``.
+        Episode label of each row (before the holdout split): the clusters of
+        ``covariance="cluster"``, split into blocks for the jackknife and the bootstrap.
+        Default: one episode.
+    confidence, joint, quantile, covariance, block_length, hac_lags, n_bootstrap : optional
+        As in :func:`fit_value_function`.
+    random_state, rounding, rank_tol, max_condition, holdout, noise_variance : optional
+        As in :func:`fit_value_function`.
 
     Returns
     -------
@@ -502,58 +725,67 @@ def regress_value_kernel(
     >>> P = np.array([[2.0, 0.3], [0.3, 1.0]])
     >>> x0 = np.random.default_rng(0).standard_normal((10, 2)); x1 = 0.5 * x0
     >>> X = quadratic_basis(x0) - quadratic_basis(x1)
-    >>> est = regress_value_kernel(X, X @ symmetric_to_vech(P), 2)
+    >>> est = regress_value_kernel(X, X @ symmetric_to_vech(P), 2, covariance="ols")
     >>> bool(np.allclose(est.P_hat, P))
     True
     """
     X = np.asarray(X, dtype=float)
     Y = np.asarray(Y, dtype=float)
-    if not 0.0 < float(confidence) < 1.0:
-        raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
-    if quantile not in ("normal", "t"):
-        raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
-    if not 0.0 <= float(holdout) < 0.5:
-        raise InvalidInputError(f"holdout must lie in [0, 0.5), got {holdout}")
-    groups = _check_covariance(covariance, groups, hac_lags, X.shape[0])
+    _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
+                   quantile, holdout)
     p = n * (n + 1) // 2
+    groups = (np.zeros(X.shape[0], dtype=int) if groups is None
+              else _check_labels("groups", groups, X.shape[0]))
+    Z = None if instruments is None else np.asarray(instruments, dtype=float)
+    if Z is not None and Z.shape != X.shape:
+        raise ShapeError(f"instruments must have the shape of X {X.shape}, got {Z.shape}")
     n_holdout = int(round(float(holdout) * X.shape[0]))
-    X_out, Y_out = X[X.shape[0] - n_holdout :], Y[Y.shape[0] - n_holdout :]
-    X, Y = X[: X.shape[0] - n_holdout], Y[: Y.shape[0] - n_holdout]
-    N = X.shape[0]
-    if N <= p:
+    keep = X.shape[0] - n_holdout
+    X_out, Y_out = X[keep:], Y[keep:]
+    X, Y, groups = X[:keep], Y[:keep], groups[:keep]
+    Z = None if Z is None else Z[:keep]  # held-out rows are judged by the fit's prediction
+    N, k = X.shape[0], p + bool(intercept)
+    if N <= k:
         raise InsufficientDataError(
-            f"need more than n(n+1)/2 = {p} intervals for n = {n} states, got N = {N}"
-            + (f" after holding out {n_holdout}" if n_holdout else "")
-        )
+            f"need more than n(n+1)/2{' + 1 (the intercept)' if intercept else ''} = {k} "
+            f"intervals for n = {n} states, got N = {N}"
+            + (f" after holding out {n_holdout}" if n_holdout else ""))
     safe_norm, singular_values, rank, condition, weak_directions = _excitation(
         X, n, rank_tol=rank_tol, max_condition=max_condition)
+    if intercept:
+        X, X_out = _with_ones(X), _with_ones(X_out)
+        Z = _with_ones(Z) if Z is not None else None
+        safe_norm = np.r_[safe_norm, math.sqrt(N)]
     Xs = X / safe_norm
-    q_factor, r_factor = linalg.qr(Xs, mode="economic")
-    w_scaled = solve_triangular(r_factor, q_factor.T @ Y, lower=False)
-    w = w_scaled / safe_norm
-    residuals = Y - X @ w
-    dof = N - p
+    Zs = None if Z is None else Z / _column_scale(Z)
+    w_scaled, H, r_factor, solution = solve_equilibrated(Xs, Y, Zs)
+    w_all = w_scaled / safe_norm
+    residuals = Y - X @ w_all
+    dof = N - k
     sigma2 = float(residuals @ residuals / dof)
-    # R^{-1} of the triangular factor (LAPACK trtri): diag((X^T X)^{-1}) = row norms of R^{-1}
-    r_inverse, info = linalg.lapack.dtrtri(r_factor, lower=0)
-    if info != 0:  # pragma: no cover - excluded by the rank check above
-        raise InsufficientExcitationError(
-            "insufficient excitation: the triangular factor of the regressor is singular",
-            rank=rank, required_rank=p, weak_directions=weak_directions,
-        )
-    if covariance == "ols":
-        variance = np.sum(r_inverse**2, axis=1) / safe_norm**2 * sigma2  # tau_j sigma2, E2
-    else:
-        variance = _robust_variance(X / safe_norm, residuals, r_inverse, covariance,
-                                    None if groups is None else groups[:N], hac_lags)
-        variance = variance / safe_norm**2
-    q = _interval_quantile(confidence, joint, quantile, p, dof)
-    w_radius = q * np.sqrt(variance)
+    blocks = block_labels(groups, block_length)
+    if covariance == "auto":
+        covariance = "jackknife" if jackknife_feasible(blocks, k) else "hac"
+    cov_groups = groups if covariance == "cluster" else blocks
+    scaled_covariance = coefficient_covariance(
+        covariance, Xs=Xs, Y=Y, Zs=Zs, H=H, r_factor=r_factor,
+        residuals=residuals, dof=dof, groups=cov_groups, hac_lags=hac_lags,
+        n_bootstrap=n_bootstrap, rng=random_state)
+    variance = np.clip(np.diag(scaled_covariance), 0.0, None)[:p] / safe_norm[:p] ** 2
+    n_groups = int(np.unique(cov_groups).size) if covariance in (
+        "cluster", "jackknife", "bootstrap") else 0
+    q = _interval_quantile(confidence, joint, quantile, p, n_groups - 1 if n_groups else dof)
+    floor = (rounding_floor(Xs, Y, solution, w_scaled, rounding)[:p] / safe_norm[:p] if rounding
+             else np.zeros(p))
+    w = w_all[:p]
+    w_radius = q * np.sqrt(variance) + floor
     P_hat = vech_to_symmetric(w, n)
     D = vech_to_symmetric(w_radius, n)
     pvalue = float("nan")
     if n_holdout:
-        pvalue = _holdout_pvalue(X_out / safe_norm @ r_inverse, Y_out, X_out @ w, sigma2, dof)
+        r_inverse = linalg.solve_triangular(r_factor, np.eye(k))
+        pvalue = _holdout_pvalue(X_out / safe_norm @ r_inverse, Y_out, X_out @ w_all, sigma2,
+                                 dof)
     variance_pvalue = float("nan")
     if noise_variance is not None:
         if not noise_variance > 0:
@@ -580,7 +812,21 @@ def regress_value_kernel(
         n_holdout=n_holdout,
         variance_pvalue=variance_pvalue,
         covariance=covariance,
+        estimator="ols" if Z is None else "iv",
+        offset=float(w_all[p]) if intercept else 0.0,
+        intercept=bool(intercept),
+        floor=vech_to_symmetric(floor, n),
+        n_groups=n_groups,
     )
+
+
+def _with_ones(M: np.ndarray) -> np.ndarray:
+    return np.c_[M, np.ones(M.shape[0])]
+
+
+def _column_scale(M: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(M, axis=0)
+    return np.where(norm > 0, norm, 1.0)
 
 
 def _excitation(X: np.ndarray, n: int, *, rank_tol: float | None,
@@ -618,57 +864,6 @@ def _excitation(X: np.ndarray, n: int, *, rank_tol: float | None,
             weak_directions=weak_directions,
         )
     return safe_norm, singular_values, rank, condition, weak_directions
-
-
-#: The coefficient covariances of the critic: the paper's, by episode, and Newey-West.
-COVARIANCES = ("ols", "cluster", "hac")
-
-
-def _check_covariance(covariance: str, groups, hac_lags, n_rows: int):
-    """Validate the covariance options; ``groups`` as an array (or None)."""
-    if covariance not in COVARIANCES:
-        raise InvalidInputError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
-    if hac_lags is not None and (isinstance(hac_lags, bool) or not isinstance(
-            hac_lags, (int, np.integer)) or hac_lags < 0):
-        raise InvalidInputError(f"hac_lags must be a non-negative integer, got {hac_lags!r}")
-    if covariance != "cluster":
-        return None
-    if groups is None:
-        raise InvalidInputError("covariance='cluster' needs groups (one label per row)")
-    groups = np.asarray(groups)
-    if groups.shape != (n_rows,):
-        raise InvalidInputError(f"groups must have one label per row ({n_rows}), got shape "
-                                f"{groups.shape}")
-    return groups
-
-
-def _robust_variance(Xs: np.ndarray, residuals: np.ndarray, r_inverse: np.ndarray,
-                     covariance: str, groups, hac_lags: int | None) -> np.ndarray:
-    """Diagonal of the sandwich covariance of the equilibrated coefficients (Notes of
-    :func:`fit_value_function`): bread ``(Xs^T Xs)^{-1} = R^{-1} R^{-T}`` from the QR factor,
-    meat from the per-row scores ``x_t e_t``, summed by cluster or over Bartlett-weighted
-    lags."""
-    N, p = Xs.shape
-    bread = r_inverse @ r_inverse.T
-    scores = Xs * residuals[:, None]
-    if covariance == "cluster":
-        index = np.unique(groups, return_inverse=True)[1].ravel()
-        G = int(index.max()) + 1
-        if G < 2:
-            raise InvalidInputError(
-                "covariance='cluster' needs at least 2 episodes; with one trajectory use "
-                "covariance='hac'")
-        sums = np.zeros((G, p))
-        np.add.at(sums, index, scores)
-        meat = sums.T @ sums * (G / (G - 1)) * ((N - 1) / (N - p))
-    else:
-        lags = int(np.floor(4.0 * (N / 100.0) ** (2.0 / 9.0))) if hac_lags is None else hac_lags
-        meat = scores.T @ scores
-        for lag in range(1, min(lags, N - 1) + 1):
-            gamma = scores[lag:].T @ scores[:-lag]
-            meat += (1.0 - lag / (lags + 1.0)) * (gamma + gamma.T)
-        meat *= N / (N - p)
-    return np.einsum("ij,jk,ik->i", bread, meat, bread)
 
 
 def _interval_quantile(confidence: float, joint: bool, quantile: str, p: int, dof: int) -> float:

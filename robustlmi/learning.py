@@ -318,7 +318,8 @@ def learn(
         Interval length.
     critic_options : CriticOptions, optional
         The critic (on- or off-policy), its confidence box and its model checks. Default
-        ``CriticOptions()``: the paper's on-policy critic at 95 % confidence.
+        ``CriticOptions()``: the on-policy critic with the library's default joint box at
+        95 % confidence (errata E20); ``CriticOptions.paper()`` is the paper's box.
     update_options : UpdateOptions, optional
         The update rule (robust, optimal or fixed), the robust update mode and the options of
         its LMI. Default ``UpdateOptions()``: robust RL in general mode. When its
@@ -616,11 +617,7 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, critic_options: Critic
     elif not data.has_integrals:
         raise InvalidInputError("critic='off-policy' needs an environment that records "
                                 "xx_integral and xu_integral")
-    statistics = dict(confidence=critic_options.confidence, joint=critic_options.joint,
-                      quantile=critic_options.quantile,
-                      max_condition=critic_options.max_condition,
-                      holdout=critic_options.holdout,
-                      noise_variance=critic_options.noise_variance)
+    statistics = critic_options.fit_keywords()
     try:
         if critic == "on-policy":
             estimate = fit_value_function(usable.x_start, usable.x_end, usable.cost,

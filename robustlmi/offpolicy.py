@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._critic_stats import ROUNDING_PRECISION
 from ._validation import as_float_array, as_matrix, as_symmetric
 from ._vectorize import weighted_vech
-from .critic import ValueFunctionEstimate, quadratic_basis, regress_value_kernel
+from .critic import ValueFunctionEstimate, fit_chained_rows, quadratic_basis
 from .exceptions import ShapeError
 
 __all__ = ["fit_value_function_offpolicy", "offpolicy_regressor"]
@@ -101,8 +102,16 @@ def fit_value_function_offpolicy(
     B,
     *,
     confidence: float = 0.95,
-    joint: bool = False,
+    joint: bool = True,
     quantile: str = "normal",
+    estimator: str = "auto",
+    covariance: str = "auto",
+    episodes=None,
+    block_length: int | None = None,
+    hac_lags: int | None = None,
+    n_bootstrap: int = 999,
+    random_state=None,
+    rounding: float = ROUNDING_PRECISION,
     rank_tol: float | None = None,
     max_condition: float | None = None,
     holdout: float = 0.0,
@@ -124,7 +133,11 @@ def fit_value_function_offpolicy(
         Cost weights.
     B : array_like, shape (n, m)
         The known input matrix.
-    confidence, joint, quantile, rank_tol, max_condition, holdout, noise_variance
+    confidence, joint, quantile, estimator, covariance, episodes, block_length : optional
+        As in :func:`robustlmi.fit_value_function`.
+    hac_lags, n_bootstrap, random_state, rounding, rank_tol, max_condition : optional
+        As in :func:`robustlmi.fit_value_function`.
+    holdout, noise_variance : optional
         As in :func:`robustlmi.fit_value_function`.
 
     Returns
@@ -140,7 +153,7 @@ def fit_value_function_offpolicy(
     --------
     offpolicy_regressor : the regression ``X w = Y`` it solves.
     robustlmi.critic.fit_value_function : the on-policy critic.
-    robustlmi.critic.regress_value_kernel : the least-squares engine behind both critics.
+    robustlmi.critic.fit_chained_rows : the estimation behind both critics.
     robustlmi.update.robust_policy_update : the update that uses the estimate and its box.
 
     Notes
@@ -177,7 +190,11 @@ def fit_value_function_offpolicy(
     True
     """
     X, Y = offpolicy_regressor(x_start, x_end, xx_integral, xu_integral, K, Q, R, B)
-    n = np.asarray(x_start).shape[1]
-    return regress_value_kernel(X, Y, n, confidence=confidence, joint=joint, quantile=quantile,
-                                rank_tol=rank_tol, max_condition=max_condition, holdout=holdout,
-                                noise_variance=noise_variance)
+    return fit_chained_rows(X, Y, np.asarray(x_start, dtype=float),
+                            np.asarray(x_end, dtype=float), estimator=estimator,
+                            episodes=episodes, confidence=confidence, joint=joint,
+                            quantile=quantile, covariance=covariance,
+                            block_length=block_length, hac_lags=hac_lags,
+                            n_bootstrap=n_bootstrap, random_state=random_state,
+                            rounding=rounding, rank_tol=rank_tol, max_condition=max_condition,
+                            holdout=holdout, noise_variance=noise_variance)

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, fields, replace
 from numbers import Integral, Real
 from typing import Any
 
+from .critic import COVARIANCES, ESTIMATORS, PAPER_CRITIC, ROUNDING_PRECISION
 from .enums import Critic, Method, Mode
 from .exceptions import InputTypeError, InvalidInputError
 from .lmi import ALPHA_BOUNDS, GainConstraints
@@ -107,11 +108,21 @@ class CriticOptions:
         (:func:`robustlmi.offpolicy.fit_value_function_offpolicy`). Its flat keyword is
         ``critic``.
     confidence : float, default 0.95
-        Confidence level of the intervals ``P_hat ± D`` (errata E2).
-    joint : bool, default False
-        Bonferroni (joint) box instead of the paper's per-coefficient intervals.
+        Confidence level of the box ``P_hat ± D`` (errata E2).
+    joint : bool, default True
+        Bonferroni (joint) box, which covers the whole kernel at ``confidence``; False gives
+        the paper's per-coefficient intervals.
     quantile : {"normal", "t"}, default "normal"
         Quantile of the intervals: the paper's normal one, or Student's t.
+    estimator : {"auto", "iv", "ols"}, default "auto"
+        Instrumental variables on chained rows (errata E20), or the paper's least squares
+        (:func:`robustlmi.critic.fit_value_function`).
+    covariance : {"auto", "ols", "cluster", "hac", "jackknife", "bootstrap"}, default "auto"
+        Covariance of the coefficients behind the radii; ``"auto"`` is the delete-one-block
+        jackknife.
+    rounding : float, default ``ROUNDING_PRECISION``
+        Relative precision of the data behind the rounding floor (errata E21); 0 switches
+        it off.
     holdout : float, default 0.0
         Share of each window held out for the lack-of-fit test, in ``[0, 0.5)``.
     noise_variance : float or None, default None
@@ -127,6 +138,8 @@ class CriticOptions:
     --------
     >>> CriticOptions(kind="off-policy", holdout=0.3).kind
     <Critic.OFF_POLICY: 'off-policy'>
+    >>> CriticOptions.paper().estimator, CriticOptions.paper().joint
+    ('ols', False)
     >>> CriticOptions(confidence=1.5)
     Traceback (most recent call last):
     ...
@@ -135,8 +148,11 @@ class CriticOptions:
 
     kind: Critic = field(default=Critic.ON_POLICY, metadata={"flat": "critic"})
     confidence: float = 0.95
-    joint: bool = False
+    joint: bool = True
     quantile: str = field(default="normal", metadata={"choices": QUANTILES})
+    estimator: str = field(default="auto", metadata={"choices": ESTIMATORS})
+    covariance: str = field(default="auto", metadata={"choices": COVARIANCES})
+    rounding: float = ROUNDING_PRECISION
     holdout: float = 0.0
     noise_variance: float | None = None
     min_fit_pvalue: float = 0.0
@@ -146,13 +162,30 @@ class CriticOptions:
         _enum(self, "kind", Critic)
         _number(self, "confidence", low=0.0, high=1.0, closed="()")
         _flag(self, "joint")
-        if self.quantile not in QUANTILES:
-            raise InvalidInputError(
-                f"CriticOptions.quantile must be one of {QUANTILES}, got {self.quantile!r}")
+        for name, choices in (("quantile", QUANTILES), ("estimator", ESTIMATORS),
+                              ("covariance", COVARIANCES)):
+            if getattr(self, name) not in choices:
+                raise InvalidInputError(f"CriticOptions.{name} must be one of {choices}, got "
+                                        f"{getattr(self, name)!r}")
+        _number(self, "rounding", low=0.0, high=1.0, closed="[)")
         _number(self, "holdout", low=0.0, high=0.5, closed="[)")
         _number(self, "noise_variance", optional=True, low=0.0, closed="(]")
         _number(self, "min_fit_pvalue", low=0.0, high=1.0)
         _number(self, "max_condition", optional=True, low=0.0, closed="(]")
+
+    @classmethod
+    def paper(cls, **overrides) -> CriticOptions:
+        """The paper's critic: least squares, ``tau_j sigma2`` errors, per-coefficient
+        intervals, no rounding floor (:data:`robustlmi.critic.PAPER_CRITIC`); ``overrides``
+        set other fields."""
+        return cls(**{**PAPER_CRITIC, **overrides})
+
+    def fit_keywords(self) -> dict:
+        """The keywords of :func:`robustlmi.critic.fit_value_function` these options set."""
+        return dict(confidence=self.confidence, joint=self.joint, quantile=self.quantile,
+                    estimator=self.estimator, covariance=self.covariance,
+                    rounding=self.rounding, max_condition=self.max_condition,
+                    holdout=self.holdout, noise_variance=self.noise_variance)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,12 @@ import pytest
 from scipy import stats
 
 from robustlmi import analysis, fit_value_function
-from robustlmi.critic import quadratic_basis, symmetric_to_vech, vech_to_symmetric
+from robustlmi.critic import (
+    PAPER_CRITIC,
+    quadratic_basis,
+    symmetric_to_vech,
+    vech_to_symmetric,
+)
 from robustlmi.exceptions import (
     InsufficientDataError,
     InsufficientExcitationError,
@@ -71,6 +76,8 @@ def _fixed_design(rng, n=2, N=150):
 
 
 def _coverage(rng, P, data, noise, reps, **options):
+    """Coverage of the paper's box (least squares, tau_j sigma2) unless ``options`` say other."""
+    options = {**PAPER_CRITIC, **options}
     w_true = symmetric_to_vech(P)
     per_coefficient = np.zeros(w_true.size)
     joint = 0
@@ -120,7 +127,7 @@ def test_radius_formula_matches_textbook_ols(rng):
     """Cross-check against the explicit normal-equation formulas on a well-conditioned case."""
     P, data = _fixed_design(rng, n=2, N=60)
     cost = data.cost + 0.1 * rng.standard_normal(data.cost.shape)
-    est = fit_value_function(data.x_start, data.x_end, cost, confidence=0.8)
+    est = fit_value_function(data.x_start, data.x_end, cost, confidence=0.8, **PAPER_CRITIC)
     X = quadratic_basis(data.x_start) - quadratic_basis(data.x_end)
     w, *_ = np.linalg.lstsq(X, cost, rcond=None)
     e = cost - X @ w

@@ -8,6 +8,7 @@ import pytest
 from scipy import linalg
 
 from robustlmi import analysis, fit_value_function
+from robustlmi.critic import PAPER_CRITIC
 from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
 from robustlmi.learning import learn, plot_diagnostics
 from robustlmi.offpolicy import fit_value_function_offpolicy
@@ -76,7 +77,8 @@ def test_model_checks_flag_saturated_onpolicy_data_and_not_correct_models(rng):
     clean = collect_irl_data(plant, K, Q, R, **kw)
     good = fit_value_function(clean.x_start, clean.x_end, clean.cost, holdout=0.3,
                               noise_variance=1e-6)
-    assert good.n_holdout == 18 and good.lack_of_fit_pvalue > 1e-3
+    # instrumental variables: the 30 second intervals are fitted, 9 of them held out
+    assert (good.estimator, good.n_holdout) == ("iv", 9) and good.lack_of_fit_pvalue > 1e-3
     assert good.variance_pvalue > 1e-3
     limit = 0.5 * np.abs(K @ np.ones(2)).max()
     clipped = collect_irl_data(plant, K, Q, R, input_bounds=(-limit, limit), **kw)
@@ -177,19 +179,24 @@ def test_buffer_accumulates_until_the_critic_can_answer():
         alone = learn(env(), K0, Q, R, n_iterations=4, n_intervals=n_intervals, T=T)
         assert all(r.status == "critic_refused" and r.error_type == "InsufficientDataError"
                    and r.n_samples == n_intervals for r in alone.records)
+        # the paper's critic: the buffer's mechanics, not the box, are under test (the
+        # default box on one decaying trajectory stays too wide to certify, errata E20)
         history = learn(env(), K0, Q, R, n_iterations=6, n_intervals=n_intervals, T=T,
+                        critic_options=CriticOptions.paper(),
                         data_options=DataOptions(accumulate=True))
         replay, pool = env(), []
         for r in history.records:
             pool.append(replay.run(r.K, n_intervals, T, Q, R))
             data = IRLData.concatenate(pool)
-            assert r.n_samples == len(data) == n_intervals * len(pool)
+            assert len(data) == n_intervals * len(pool)
             if len(pool) == 1:  # a fresh pool: too few samples, whatever the gain
                 assert r.status == "critic_refused" and r.error_type == "InsufficientDataError"
             else:  # the pooled window: the critic answers, with the fit of all of it
                 assert r.status != "critic_refused"
-                direct = fit_value_function(data.x_start, data.x_end, data.cost)
+                direct = fit_value_function(data.x_start, data.x_end, data.cost,
+                                            **PAPER_CRITIC)
                 assert np.array_equal(r.P_hat, direct.P_hat) and np.array_equal(r.D, direct.D)
+                assert r.n_samples == direct.n_samples == len(data)
             if r.accepted:
                 accepted += 1
                 pool = []
@@ -215,6 +222,7 @@ def test_diagnostics_plot_and_refusal_reasons(tmp_path):
     env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5], measurement_noise=1e-3,
                            rng=3)
     mixed = learn(env, K0, Q, R, n_iterations=6, n_intervals=2, T=0.1,
+                  critic_options=CriticOptions.paper(),
                   data_options=DataOptions(accumulate=True))
     accepted = [r for r in mixed.records if r.accepted]
     assert accepted and len(accepted) < len(mixed.records)

@@ -10,6 +10,7 @@ import control
 import numpy as np
 import pytest
 
+from robustlmi.critic import ROUNDING_PRECISION
 from robustlmi.enums import Critic, Method, Mode
 from robustlmi.exceptions import InputTypeError, InvalidInputError
 from robustlmi.learning import learn
@@ -31,7 +32,8 @@ STARTS = np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0], [2.0, 2.0]])
 
 #: The defaults of the flat keywords of ``learn`` before the options became objects.
 FLAT_DEFAULTS = dict(
-    method="robust", mode="general", confidence=0.95, joint=False, quantile="normal",
+    method="robust", mode="general", confidence=0.95, joint=True, quantile="normal",
+    estimator="auto", covariance="auto", rounding=ROUNDING_PRECISION,
     gain_bound=None, solver=None, alpha_bound="paper", drop_saturated=True, restart=None,
     progress=False, critic="on-policy", saturation=None, gain_constraints=None, holdout=0.0,
     noise_variance=None, min_fit_pvalue=0.0, max_condition=None, max_saturated_share=1.0,

@@ -196,7 +196,7 @@ def test_saturated_onpolicy_data_break_the_old_certificate_and_the_new_path_hold
     Q, R = np.eye(2), np.eye(1)
     kw = dict(n_iterations=3, n_intervals=6, T=0.3)
     episodes = DataOptions(restart=lambda i: starts)
-    old = learn(env(), K, Q, R, **kw,
+    old = learn(env(), K, Q, R, **kw, critic_options=CriticOptions.paper(),
                 data_options=replace(episodes, drop_saturated=False))
     false_certificates = [r for r in old.records
                           if r.accepted and r.certificate_residual > 1e-6]
@@ -261,7 +261,7 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     def env():
         return PlantEnvironment(plant, starts[0], input_bounds=(0.0, np.inf), rng=1653)
 
-    old = learn(env(), K, Q, R, **kw,
+    old = learn(env(), K, Q, R, **kw, critic_options=CriticOptions.paper(),
                 data_options=replace(episodes, drop_saturated=False))
     unstable = [r for r in old.records if r.accepted and r.true_stable is False]
     assert unstable, [(r.status, r.true_stable) for r in old.records]

@@ -215,3 +215,75 @@ def _v_ci() -> Verdict:
             ("corrected [-r, r]", verify_equality(sp.Matrix([lo, hi]), sp.Matrix([-r, r]))),
         ]
     )
+
+
+def _iv_model() -> dict[str, Any]:
+    """The scalar IRL interval of errata E20: closed loop ``dx = a x dt + s dW`` (``a < 0``),
+    cost ``q x^2``, measurements ``y = x + v`` with ``E v^2 = r^2``."""
+    a = sp.Symbol("a", negative=True)
+    s, q, r, T, t = sp.symbols("s q r T t", positive=True)
+    xk, v_k, v_k1, eta = sp.symbols("x_k v_k v_k1 eta", real=True)
+    phi = sp.exp(a * T)
+    var_eta = s**2 * (phi**2 - 1) / (2 * a)  # Itô isometry: Var of x(t+T) given x(t)
+    second_moment = sp.exp(2 * a * t) * xk**2 + s**2 * (sp.exp(2 * a * t) - 1) / (2 * a)
+    cost_mean = q * sp.integrate(second_moment, (t, 0, T))  # E[d_k | F_k]
+    P = -q / (2 * a)  # Lyapunov: 2 a P + q = 0
+    c = sp.simplify(cost_mean.subs(xk, 0) + P * var_eta)  # the intercept of errata E20
+    return dict(a=a, s=s, q=q, r=r, T=T, xk=xk, v_k=v_k, v_k1=v_k1, eta=eta, phi=phi,
+                var_eta=var_eta, cost_mean=cost_mean, P=P, c=c)
+
+
+def _gaussian_mean(expr: Any, variances: dict[Any, Any]) -> Any:
+    """``E[expr]`` over independent zero-mean Gaussians (polynomial ``expr``): every monomial
+    ``z^k`` becomes its moment ``(k - 1)!! sigma^k`` for even ``k``, 0 for odd ``k``."""
+    poly = sp.Poly(sp.expand(expr), *variances)
+    total = sp.Integer(0)
+    for powers, coeff in poly.terms():
+        term = coeff
+        for z, k in zip(variances, powers, strict=True):
+            term *= 0 if k % 2 else sp.factorial2(k - 1) * variances[z] ** sp.Rational(k, 2)
+        total += term
+    return sp.simplify(total)
+
+
+def _st_iv() -> tuple[Statement, ...]:
+    return (
+        Statement(r"E[z_k \varepsilon_k]", "=", 0,
+                  r"$z_k = (\phi(y_{k-1}), 1)$, $\varepsilon_k = d_k - (\phi(y_k) - "
+                  r"\phi(y_{k+1}))^T w - c$"),
+        Statement(r"E[(\phi(y_k) - \phi(y_{k+1})) \varepsilon_k]", "≠", 0,
+                  "least squares: errors in variables"),
+        Statement("c", "=", r"E[d_k \mid x_k = 0] + \mathrm{tr}(P \Sigma_\eta)",
+                  "the intercept process noise adds"),
+    )
+
+
+@_register(
+    "erratum20_iv_moment",
+    "Erratum E20; Eqs. (7) and (11) with measurement and process noise",
+    KIND_ERRATUM,
+    "Given everything measured up to the start of interval k, the IRL residual with the "
+    "intercept c has conditional mean 0, so any function of the earlier measurement y_{k-1} "
+    "is a valid instrument; the least-squares moment E[X_k eps_k] is not 0.",
+    _st_iv,
+)
+def _v_iv() -> Verdict:
+    m = _iv_model()
+    P, xk, v_k, v_k1, eta = m["P"], m["xk"], m["v_k"], m["v_k1"], m["eta"]
+    x_next = m["phi"] * xk + eta
+    y_k, y_next = xk + v_k, x_next + v_k1
+    regressor = y_k**2 - y_next**2
+    noise = {v_k: m["r"] ** 2, v_k1: m["r"] ** 2, eta: m["var_eta"]}
+    # E[eps_k | F_k]: the cost's conditional mean, the measurement noise and the state's
+    # step are independent of F_k, which holds x_k and every earlier measurement
+    conditional = _gaussian_mean(m["cost_mean"] - P * regressor - m["c"], noise)
+    # least squares: the measured regressor against the measurement part of the residual
+    ols_moment = _gaussian_mean(regressor * (-P) * ((y_k**2 - xk**2) - (y_next**2 - x_next**2)),
+                                noise)
+    lyapunov = m["q"] * (m["phi"] ** 2 - 1) / (2 * m["a"]) - P * (1 - m["phi"] ** 2)
+    return _combine([
+        ("E[eps_k | F_k] = 0 for every x_k, so E[z_k eps_k] = 0",
+         verify_equality(conditional, 0)),
+        ("discrete Lyapunov step P - phi^2 P = int e^{2at} q dt", verify_equality(lyapunov, 0)),
+        _expect_failure("E[X_k eps_k] = 0 (least squares)", verify_equality(ols_moment, 0)),
+    ], "scalar loop dx = a x dt + s dW, y = x + v")

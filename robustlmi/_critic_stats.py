@@ -1,0 +1,211 @@
+"""Estimators and coefficient covariances of the critic's regression (private).
+
+The public entry points are :func:`robustlmi.critic.fit_value_function` and
+:func:`robustlmi.critic.regress_value_kernel`; this module holds their numerical parts:
+
+* :func:`lagged_instruments`: the rows of chained IRL data that have a predecessor, and the
+  instrument of each (the quadratic basis of the measurement one interval earlier);
+* :func:`solve_equilibrated`: least squares, or instrumental variables, by QR on
+  column-equilibrated matrices;
+* :func:`coefficient_covariance`: the paper's covariance, cluster-robust, Newey-West, the
+  delete-one-block jackknife and the moving-block bootstrap;
+* :func:`rounding_floor`: the componentwise first-order bound of rounding errors in the data;
+* :func:`block_labels`: episodes split into contiguous blocks for the jackknife and the
+  bootstrap.
+
+Errata E20 (errors in variables and dependent intervals) and E21 (the rounding floor) give the
+reasons and the derivations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import linalg
+
+from .exceptions import InsufficientDataError, InsufficientExcitationError, InvalidInputError
+
+__all__ = [
+    "lagged_instruments",
+    "solve_equilibrated",
+    "coefficient_covariance",
+    "rounding_floor",
+    "block_labels",
+    "jackknife_feasible",
+    "ROUNDING_PRECISION",
+]
+
+#: Default relative precision of the data behind :func:`rounding_floor`: 64 units of
+#: roundoff. Measured on noise-free simulated data (errata E21), the error of the estimate
+#: stays below the floor this gives in every fit of the safety study's case 1.
+ROUNDING_PRECISION = 64.0 * np.finfo(float).eps
+
+
+def lagged_instruments(x_start: np.ndarray, episodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows with a chained predecessor and, for each, the state one interval before its start.
+
+    Parameters
+    ----------
+    x_start : ndarray, shape (N, n)
+        Measured start states, in the order collected.
+    episodes : ndarray, shape (N,)
+        Episode labels; rows ``k - 1`` and ``k`` are chained when their labels agree.
+
+    Returns
+    -------
+    rows : ndarray of int
+        Indices ``k`` whose predecessor ``k - 1`` is in the same episode.
+    lagged : ndarray, shape (len(rows), n)
+        ``x_start[k - 1]`` for each of them: measured before row ``k`` starts, so independent
+        of the measurement noise at both ends of row ``k`` and of the process noise within it.
+    """
+    same = np.r_[False, episodes[1:] == episodes[:-1]]
+    rows = np.nonzero(same)[0]
+    return rows, x_start[rows - 1]
+
+
+def block_labels(episodes: np.ndarray, block_length: int | None) -> np.ndarray:
+    """Split each episode into contiguous blocks of at least ``block_length`` rows.
+
+    ``None`` chooses ``max(3, ceil(N^(1/3)))``: the scores of the instrumental-variable fit are
+    uncorrelated beyond lag 2 (errata E20), so blocks of three or more rows leave only the
+    correlation across block boundaries out, and the number of blocks grows with ``N``. An
+    episode of ``L`` rows becomes ``max(1, L // block_length)`` blocks of nearly equal length
+    (so no block is shorter than ``block_length`` unless its episode is). Blocks never cross
+    episodes.
+    """
+    N = episodes.shape[0]
+    if block_length is None:
+        block_length = max(3, math.ceil(N ** (1.0 / 3.0)))
+    index = np.unique(episodes, return_inverse=True)[1].ravel()
+    keys = np.zeros(N, dtype=int)
+    for label in np.unique(index):
+        where = np.nonzero(index == label)[0]
+        n_blocks = max(1, where.size // int(block_length))
+        keys[where] = label * (N + 1) + (np.arange(where.size) * n_blocks) // where.size
+    return np.unique(keys, return_inverse=True)[1].ravel()
+
+
+def solve_equilibrated(Xs: np.ndarray, Y: np.ndarray, Zs: np.ndarray | None):
+    """Least squares (``Zs is None``) or just-identified instrumental variables, by QR.
+
+    Returns ``(w, H, r_factor, M)``: the coefficients ``w = M Y`` of the equilibrated problem,
+    the rows ``H`` whose Gram matrix is ``R^T R`` (``Xs`` itself for least squares, the
+    projection of ``Xs`` on the instruments' column space for IV), the triangular factor
+    ``R`` and the solution operator ``M`` (``X^+``, or ``(Z^T X)^{-1} Z^T``).
+
+    Raises
+    ------
+    InsufficientExcitationError
+        If there are no more rows than coefficients, or the instruments do not determine the
+        coefficients (``Q_Z^T X`` singular).
+    """
+    if Xs.shape[0] <= Xs.shape[1]:
+        raise InsufficientExcitationError(
+            f"insufficient data: {Xs.shape[0]} rows for {Xs.shape[1]} coefficients",
+            rank=Xs.shape[0], required_rank=Xs.shape[1], weak_directions=[])
+    if Zs is None:
+        q_factor, r_factor = linalg.qr(Xs, mode="economic")
+        M = linalg.solve_triangular(r_factor, q_factor.T)
+        return M @ Y, Xs, r_factor, M
+    qz = linalg.qr(Zs, mode="economic")[0]
+    projected = qz.T @ Xs  # square: as many instruments as coefficients
+    qb, r_factor = linalg.qr(projected)
+    diagonal = np.abs(np.diag(r_factor))
+    if diagonal.min() <= Xs.shape[0] * np.finfo(float).eps * diagonal.max():
+        raise InsufficientExcitationError(
+            "insufficient excitation: the lagged states do not determine the value kernel "
+            "(weak instruments); collect longer chained episodes or more varied initial states",
+            rank=int(np.sum(diagonal > Xs.shape[0] * np.finfo(float).eps * diagonal.max())),
+            required_rank=Xs.shape[1], weak_directions=[])
+    M = linalg.solve_triangular(r_factor, (qz @ qb).T)
+    return M @ Y, qz @ projected, r_factor, M
+
+
+def jackknife_feasible(groups: np.ndarray, n_coefficients: int) -> bool:
+    """Whether there are at least 2 groups and every fit without one group keeps more rows
+    than coefficients."""
+    counts = np.unique(groups, return_counts=True)[1]
+    return counts.size >= 2 and groups.size - counts.max() > n_coefficients
+
+
+def _refit(Xs, Y, Zs, keep):
+    return solve_equilibrated(Xs[keep], Y[keep], None if Zs is None else Zs[keep])[0]
+
+
+def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof: int,
+                           groups=None, hac_lags: int | None = None, n_bootstrap: int = 999,
+                           rng=None) -> np.ndarray:
+    """Covariance of the equilibrated coefficients ``w`` (see ``fit_value_function``, Notes).
+
+    ``kind`` is ``"ols"`` (``sigma2 (H^T H)^{-1}``), ``"cluster"``, ``"hac"`` (sandwiches with
+    the scores ``h_t e_t``), ``"jackknife"`` (delete one group, refit) or ``"bootstrap"``
+    (resample groups with replacement, refit).
+
+    Raises
+    ------
+    InvalidInputError
+        For the cluster, jackknife or bootstrap covariance with fewer than 2 groups.
+    InsufficientDataError
+        If a jackknife refit, or more than a tenth of the bootstrap refits, is rank deficient.
+    """
+    N, p = H.shape
+    r_inverse = linalg.solve_triangular(r_factor, np.eye(p))
+    bread = r_inverse @ r_inverse.T
+    if kind == "ols":
+        return bread * float(residuals @ residuals / dof)
+    if kind == "hac":
+        scores = H * residuals[:, None]
+        lags = int(np.floor(4.0 * (N / 100.0) ** (2.0 / 9.0))) if hac_lags is None else hac_lags
+        meat = scores.T @ scores
+        for lag in range(1, min(lags, N - 1) + 1):
+            gamma = scores[lag:].T @ scores[:-lag]
+            meat += (1.0 - lag / (lags + 1.0)) * (gamma + gamma.T)
+        return bread @ (meat * (N / (N - p))) @ bread
+    index = np.unique(groups, return_inverse=True)[1].ravel()
+    G = int(index.max()) + 1
+    if G < 2:
+        raise InvalidInputError(
+            f"covariance={kind!r} needs at least 2 episodes or blocks; with one short "
+            "trajectory use covariance='hac'")
+    if kind == "cluster":
+        sums = np.zeros((G, p))
+        np.add.at(sums, index, H * residuals[:, None])
+        meat = sums.T @ sums * (G / (G - 1)) * ((N - 1) / (N - p))
+        return bread @ meat @ bread
+    try:
+        if kind == "jackknife":
+            replicates = np.array([_refit(Xs, Y, Zs, index != g) for g in range(G)])
+            centred = replicates - replicates.mean(axis=0)
+            return centred.T @ centred * ((G - 1) / G)
+        rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        members = [np.nonzero(index == g)[0] for g in range(G)]
+        replicates = []
+        for _ in range(int(n_bootstrap)):
+            rows = np.concatenate([members[g] for g in rng.integers(0, G, G)])
+            try:
+                replicates.append(_refit(Xs, Y, Zs, rows))
+            except (InsufficientExcitationError, linalg.LinAlgError):
+                continue  # a draw without enough distinct blocks; it is counted below
+        if len(replicates) < 0.9 * int(n_bootstrap):
+            raise InsufficientExcitationError(
+                f"{int(n_bootstrap) - len(replicates)} of {int(n_bootstrap)} resamples are "
+                "rank deficient", rank=0, required_rank=p, weak_directions=[])
+        return np.cov(np.array(replicates), rowvar=False)
+    except (InsufficientExcitationError, linalg.LinAlgError) as exc:
+        raise InsufficientDataError(
+            f"covariance={kind!r}: a fit without some of the {G} blocks is rank deficient, so "
+            "the spread of the estimate cannot be measured; collect more episodes") from exc
+
+
+def rounding_floor(Xs: np.ndarray, Y: np.ndarray, M: np.ndarray, w: np.ndarray,
+                   precision: float) -> np.ndarray:
+    """Componentwise bound on the change of ``w = M Y`` when every entry of ``X`` and ``Y``
+    moves by ``precision`` of its magnitude (first order; errata E21).
+
+    For ``M = (Z^T X)^{-1} Z^T`` (``X^+`` for least squares) and perturbations
+    ``|dX| <= rho |X|``, ``|dY| <= rho |Y|``, ``|dw| <= rho |M| (|Y| + |X| |w|)`` to first
+    order.
+    """
+    return precision * (np.abs(M) @ (np.abs(Y) + np.abs(Xs) @ np.abs(w)))
