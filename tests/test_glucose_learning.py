@@ -38,8 +38,10 @@ from robustlmi.probing import PRBS, SumOfSinusoids
 Q = np.eye(2)
 R = np.eye(1)
 FREQUENCIES = [0.05, 0.13, 0.31, 0.7, 1.7]
-LEARNING = ControllerSettings(critic_options=CriticOptions(kind="off-policy"), probing="sines",
-                              probing_amplitude=2.0)
+#: The glucose learning study's configuration: the off-policy critic with the paper's box
+#: (what the study reproduces), sum-of-sinusoids probing of 2 µIU/mL.
+LEARNING = ControllerSettings(critic_options=CriticOptions.paper(kind="off-policy"),
+                              probing="sines", probing_amplitude=2.0)
 
 
 def _probe(kind: str):
@@ -187,7 +189,7 @@ def test_settings_hold_the_core_option_objects():
 
     changed = LEARNING.with_options(holdout=0.3, accumulate=True, solver="clarabel",
                                     drop_saturated=False, probing="prbs")
-    assert changed.critic_options == CriticOptions(kind="off-policy", holdout=0.3)
+    assert changed.critic_options == CriticOptions.paper(kind="off-policy", holdout=0.3)
     assert changed.data_options == DataOptions(accumulate=True)
     assert changed.update_options == UpdateOptions(solver="clarabel")
     assert changed.drop_saturated is False and changed.probing == "prbs"

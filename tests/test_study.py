@@ -130,6 +130,30 @@ def test_vertex_mode_study_keeps_every_covered_certificate(tmp_path):
     assert "vertex" in saved["by_mode"]
 
 
+def test_the_paper_critic_and_the_docs_fragment(tmp_path):
+    """Both critics run the same design on the same runs; the paper's box is narrower (its
+    radius has no jackknife, Bonferroni or floor); the CLI writes the docs fragment with a
+    row per noise case and box kind, and a failure rate against the allowed one."""
+    from robustlmi.apps.safety_study import main
+
+    default = safety_study(8, seed=2, n_jobs=1, **TINY)
+    paper = safety_study(8, seed=2, n_jobs=1, critic="paper", **TINY)
+    assert default["updates_attempted"] == paper["updates_attempted"]
+    radius = {name: report["by_noise_case"]["2"]["robust_by_box"]["joint"][
+        "median_relative_radius"] for name, report in (("default", default), ("paper", paper))}
+    assert radius["paper"] < radius["default"]
+    assert default["allowed_failure_rate"] == pytest.approx(0.05)
+    status = main(["--runs", "16", "--jobs", "1", "--out", str(tmp_path / "run"),
+                   "--iterations", "1", "--no-progress", "--max-states", "3",
+                   "--confidence", "0.9", "--docs", str(tmp_path / "docs")])
+    assert status == 0
+    text = (tmp_path / "docs" / "safety-default-90.md").read_text()
+    assert text.startswith("<!-- written by: python -m robustlmi.apps.safety_study")
+    assert text.count("| joint |") == 4 and "(allowed: 0.100)" in text
+    with pytest.raises(InvalidInputError, match="critic must be one of"):
+        safety_study(1, critic="oracle", progress=False)
+
+
 def test_bad_study_arguments_raise():
     with pytest.raises(InvalidInputError, match="runs must be"):
         safety_study(0, progress=False)

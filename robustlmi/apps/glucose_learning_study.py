@@ -42,14 +42,15 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
+from robustlmi.critic import ROUNDING_PRECISION
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters
 from robustlmi.options import CriticOptions
 
 #: The learning configuration of the study: off-policy critic (valid under the saturation and
 #: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
 #: (saturation certificate and sign constraints on).
-LEARNING = ControllerSettings(critic_options=CriticOptions(kind="off-policy"), probing="sines",
-                              probing_amplitude=2.0)
+LEARNING = ControllerSettings(critic_options=CriticOptions.paper(kind="off-policy"),
+                              probing="sines", probing_amplitude=2.0)
 MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
@@ -64,6 +65,10 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "probing 10": (("robust",), {"probing_amplitude": 10.0}, "deviation"),
     "on-policy critic": (("robust",), {"critic": "on-policy", "probing": "none"}, "deviation"),
     "absolute reading": (("robust",), {}, "absolute"),
+    # the library's default critic (errata E20, E21) in place of the paper's box
+    "default critic": (("robust", "robust-frequent", "robust-vertex"),
+                       {"estimator": "auto", "covariance": "auto", "joint": True,
+                        "rounding": ROUNDING_PRECISION}, "deviation"),
 }
 
 

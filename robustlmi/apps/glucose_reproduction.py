@@ -476,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     base = ControllerSettings(T=args.T, n_intervals=args.n_intervals,
-                              critic_options=CriticOptions(confidence=args.confidence))
+                              critic_options=CriticOptions.paper(confidence=args.confidence))
     jobs = [
         (s, c, label)
         for s in SCENARIOS

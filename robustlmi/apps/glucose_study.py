@@ -213,9 +213,11 @@ class ControllerSettings:
         ``chi_scale``).
     R : float, default 1.0
         Input weight of ``u`` (µIU/mL).
-    critic_options : robustlmi.options.CriticOptions, default ``CriticOptions()``
+    critic_options : robustlmi.options.CriticOptions, default ``CriticOptions.paper()``
         The critic (on- or off-policy, errata E15), its confidence box and its model checks
         (holdout, noise variance, minimum p-value, maximum condition number; defaults off).
+        The default is the paper's least-squares box, which the reproduction reproduces;
+        ``CriticOptions()`` is the library's default critic (errata E20).
     update_options : robustlmi.options.UpdateOptions, default ``UpdateOptions()``
         The LMI options: ``gain_bound`` (in the controller's units; None uses the core
         default), ``solver``, ``alpha_bound``, ``solver_options``. Its ``method``, ``mode``,
@@ -267,7 +269,7 @@ class ControllerSettings:
     n_intervals: int = 10
     Q: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 0.0), (0.0, 1.0))
     R: float = 1.0
-    critic_options: CriticOptions = field(default_factory=CriticOptions)
+    critic_options: CriticOptions = field(default_factory=CriticOptions.paper)
     update_options: UpdateOptions = field(default_factory=UpdateOptions)
     data_options: DataOptions = field(default_factory=DataOptions)
     drop_saturated: bool | None = None

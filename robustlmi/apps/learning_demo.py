@@ -4,7 +4,12 @@ The learner knows B but not A; it starts from a stabilising gain and sees noisy 
 measurements. Two data budgets are run, each over many seeds:
 
 * *scarce*: short intervals (T = 0.1) and few of them, so the critic is noisy;
-* *rich*: longer intervals (T = 0.2) from larger initial states.
+* *rich*: longer intervals (T = 0.2) from larger initial states, more episodes and quieter
+  sensors.
+
+Robust RL uses the library's default critic (instrumental variables and a jackknife box,
+errata E20); optimal RL is the published baseline, Kleinman's step on the paper's
+least-squares estimate (``CriticOptions.paper()``).
 
 For each accepted update the true closed loop is checked (A is known to the simulation only).
 Nothing here is asserted: the script reports what it measures. Run:
@@ -26,7 +31,7 @@ import numpy as np
 
 from robustlmi.apps.reporting import parallel_map
 from robustlmi.learning import learn
-from robustlmi.options import DataOptions, UpdateOptions
+from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -37,7 +42,8 @@ R = np.eye(1)
 
 REGIMES = {
     "scarce": dict(measurement_noise=0.05, episodes=10, n_intervals=10, T=0.1, amplitude=2.0),
-    "rich": dict(measurement_noise=0.04, episodes=12, n_intervals=6, T=0.2, amplitude=3.0),
+    # rich enough for the default critic's honest box (errata E20) to certify updates
+    "rich": dict(measurement_noise=0.02, episodes=40, n_intervals=6, T=0.2, amplitude=3.0),
 }
 
 
@@ -53,6 +59,7 @@ def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8):
 
     return learn(env, K0, Q, R, n_iterations=n_iterations, n_intervals=regime["n_intervals"],
                  T=regime["T"], update_options=UpdateOptions(method=method),
+                 critic_options=CriticOptions.paper() if method == "optimal" else CriticOptions(),
                  data_options=DataOptions(restart=restart))
 
 

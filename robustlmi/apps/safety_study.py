@@ -59,7 +59,7 @@ and 9 % measurement noise.
 
 Sample budgets
 --------------
-Each iteration's data window is made of episodes of ``intervals_per_episode`` (2) intervals,
+Each iteration's data window is made of episodes of ``intervals_per_episode`` (4) intervals,
 each episode started from a fresh random state on the sphere of radius ``a``. The number of
 episodes is ``ceil(c p / 2)`` with ``p = n (n + 1) / 2`` unknowns and ``c`` the budget factor
 (``budgets``, default 3 for "small" and 12 for "large").
@@ -121,6 +121,7 @@ import argparse
 import itertools
 import json
 import math
+import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -134,6 +135,7 @@ from robustlmi import analysis
 from robustlmi._linalg import integral_gramian
 from robustlmi._optional import import_optional
 from robustlmi._validation import as_float_array, as_matrix
+from robustlmi.apps.reporting import results_fragment_header
 from robustlmi.exceptions import InvalidInputError, ShapeError
 from robustlmi.intervals import sign_pattern
 from robustlmi.learning import fallback_update, learn
@@ -553,7 +555,7 @@ def _random_plant(rng, n, m, stable):
 
 def make_run(index: int, seed: int = 0, *, states=(2, 6), inputs=(1, 3), modes=_MODES,
              boxes=_BOXES, noise_cases=(1, 2, 3, 4), budgets=(3.0, 12.0),
-             intervals_per_episode: int = 2, interval_scale: float = 1.0) -> RunSpec:
+             intervals_per_episode: int = 4, interval_scale: float = 1.0) -> RunSpec:
     """Draw the plant, gain, noise and budget of run ``index`` (deterministic in ``seed``).
 
     Parameters
@@ -568,7 +570,9 @@ def make_run(index: int, seed: int = 0, *, states=(2, 6), inputs=(1, 3), modes=_
     modes, boxes, noise_cases, budgets : sequence, optional
         Levels of the crossed design factors.
     intervals_per_episode : int, optional
-        Intervals per episode (default 2).
+        Intervals per episode (default 4: the default critic instruments each interval by
+        the measurement one interval earlier, so the first interval of an episode only
+        instruments; errata E20).
     interval_scale : float, optional
         ``T = interval_scale / max |lambda(A - B K_0)|`` (default 1).
 
@@ -641,6 +645,8 @@ def _reason(record) -> str:
             return "critic_insufficient_data"
         if "insufficient excitation" in text:
             return "critic_insufficient_excitation"
+        if "cannot be measured" in text:  # a leave-one-block-out refit is rank deficient
+            return "critic_spread_not_measurable"
         return "critic_other"
     if record.status == "actor_refused":
         return ("p_hat_not_positive_definite" if "positive definite" in record.message
@@ -660,8 +666,19 @@ def _cost_ratio(A, B, K, Q, R, trace_optimal):
     return float(np.trace(analysis.value_kernel(A, B, K, Q, R)) / trace_optimal)
 
 
+#: The critics a study can run: the library's default, and the paper's least squares.
+CRITICS = ("default", "paper")
+
+
+def _critic_options(critic: str, confidence: float, joint: bool) -> CriticOptions:
+    if critic not in CRITICS:
+        raise InvalidInputError(f"critic must be one of {CRITICS}, got {critic!r}")
+    base = CriticOptions.paper if critic == "paper" else CriticOptions
+    return base(confidence=confidence, joint=joint)
+
+
 def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
-            tol: float = 1e-7, solver: str | None = None) -> dict:
+            tol: float = 1e-7, solver: str | None = None, critic: str = "default") -> dict:
     """Run one learning run of the study and judge every update on the true plant.
 
     Parameters
@@ -676,6 +693,9 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
         Normalised certificate violation above which a certificate counts as failed.
     solver : str, optional
         LMI backend (default ``None``: the library's default).
+    critic : {"default", "paper"}, optional
+        The library's default critic (instrumental variables, jackknife, rounding floor;
+        errata E20, E21) or the paper's least squares; the run's ``box`` sets ``joint``.
 
     Returns
     -------
@@ -688,7 +708,8 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
     Raises
     ------
     InvalidInputError
-        For ``n_iterations < 1`` (from :func:`robustlmi.learning.learn`). Faults inside the
+        For ``n_iterations < 1`` (from :func:`robustlmi.learning.learn`) or an unknown
+        ``critic``. Faults inside the
         loop (refused data, refused updates, a diverging simulation) are recorded, not raised.
 
     Examples
@@ -711,7 +732,7 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
     history = learn(env, spec.K0, spec.Q, spec.R, n_iterations=n_iterations,
                     n_intervals=spec.intervals_per_episode, T=spec.T,
                     callback=lambda record: marks.append(len(env.gains_applied)),
-                    critic_options=CriticOptions(confidence=confidence, joint=spec.box == "joint"),
+                    critic_options=_critic_options(critic, confidence, spec.box == "joint"),
                     update_options=UpdateOptions(method="robust", mode=spec.mode, solver=solver),
                     data_options=DataOptions(restart=restart))
     A, B, Q, R = spec.A, spec.B, spec.Q, spec.R
@@ -730,6 +751,8 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
                  "estimate": record.P_hat is not None, "covered": None,
                  "covered_numerically": None,
                  "coefficients_covered": None, "coefficients": int(len(upper[0])),
+                 "relative_radius": (None if record.P_hat is None else float(
+                     record.beta / np.linalg.norm(record.P_hat, 2))),
                  "true_stable": None, "violation": None, "decay_rate": None,
                  "optimal_stable": None, "optimal_cost_ratio": None, "fallback": None}
         if record.P_hat is not None and evaluated_stable:
@@ -836,7 +859,16 @@ def _robust_counts(entries, tol):
         "certificate_failures_covered_numerically": int(sum(e["violation"] > tol
                                                             for e in numerically)),
         "max_violation": max((e["violation"] for e in checked), default=None),
+        "certificate_failure_rate": _rate(int(sum(e["violation"] > tol for e in checked)),
+                                          len(checked)),
+        "median_relative_radius": _median([e["relative_radius"] for e in entries]),
+        "median_relative_radius_accepted": _median([e["relative_radius"] for e in accepted]),
     }
+
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
 
 
 def _optimal_counts(entries):
@@ -947,6 +979,10 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
         "numerical_cover_rtol": NUMERICAL_COVER_RTOL,
         "certificate_tol": tol,
         "confidence": confidence,
+        # a box misses P with probability <= 1 - confidence, and only a missed box can
+        # carry a false certificate: the failure rate any box kind allows
+        "allowed_failure_rate": 1.0 - confidence,
+        "robust_certificate_failure_rate": robust["certificate_failure_rate"],
     }
     reported = [mode for mode in _ALL_MODES
                 if mode in _MODES or any(e["run_mode"] == mode for e in entries)]
@@ -965,6 +1001,9 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
             "coverage": {box: _coverage([e for e in entries if e["noise_case"] == case
                                          and e["box"] == box], confidence, box == "joint")
                          for box in _BOXES},
+            "robust_by_box": {box: _robust_counts([e for e in entries if e["noise_case"] == case
+                                                   and e["box"] == box], tol)
+                              for box in _BOXES},
         }
         for case in cases
     }
@@ -1107,11 +1146,12 @@ def safety_study(
     budgets: Sequence[float] = (3.0, 12.0),
     modes: Sequence[str] = _MODES,
     boxes: Sequence[str] = _BOXES,
-    intervals_per_episode: int = 2,
+    intervals_per_episode: int = 4,
     interval_scale: float = 1.0,
     confidence: float = 0.95,
     tol: float = 1e-7,
     solver: str | None = None,
+    critic: str = "default",
     backend: str | None = None,
     progress: bool = True,
     out=None,
@@ -1141,7 +1181,7 @@ def safety_study(
     boxes : sequence of str, optional
         ``"per_coefficient"`` (the paper's intervals) and/or ``"joint"`` (Bonferroni).
     intervals_per_episode : int, optional
-        Intervals per episode (default 2).
+        Intervals per episode (default 4; see :func:`make_run`).
     interval_scale : float, optional
         ``T = interval_scale / max |lambda(A - B K_0)|`` (default 1).
     confidence : float, optional
@@ -1150,6 +1190,8 @@ def safety_study(
         Normalised certificate violation counted as a failure (default 1e-7).
     solver : str, optional
         LMI backend (default ``None``: the library's default backend).
+    critic : {"default", "paper"}, optional
+        The library's default critic or the paper's (see :func:`run_one`).
     backend : str, optional
         joblib backend name; ``None`` uses the active one (``loky`` unless inside
         ``joblib.parallel_backend(...)``, e.g. ``"dask"`` or ``"ray"``).
@@ -1166,7 +1208,7 @@ def safety_study(
     Raises
     ------
     InvalidInputError
-        For ``runs < 1`` or an unknown mode, box or noise case.
+        For ``runs < 1`` or an unknown mode, box, noise case or critic.
 
     Notes
     -----
@@ -1190,6 +1232,7 @@ def safety_study(
         )
     if not set(noise_cases) <= set(GLUCOSE_NOISE_CASES):
         raise InvalidInputError(f"noise_cases must be among {sorted(GLUCOSE_NOISE_CASES)}")
+    _critic_options(critic, confidence, False)  # checks critic and confidence before any run
     joblib = import_optional("joblib", "the safety study")
     Parallel, delayed = joblib.Parallel, joblib.delayed
 
@@ -1198,7 +1241,7 @@ def safety_study(
                           budgets=tuple(budgets), intervals_per_episode=intervals_per_episode,
                           interval_scale=float(interval_scale))
     run_options = dict(n_iterations=int(n_iterations), confidence=confidence, tol=tol,
-                       solver=solver)
+                       solver=solver, critic=critic)
     settings = dict(seed=int(seed), **{k: list(v) if isinstance(v, tuple) else v
                                        for k, v in design_options.items()}, **run_options,
                     runs=int(runs), version=_version())
@@ -1295,6 +1338,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="robust update modes to cross (general frequent)")
     parser.add_argument("--max-states", type=int, default=6,
                         help="largest n of the random plants (6; at most 4 with vertex mode)")
+    parser.add_argument("--critic", default="default", choices=CRITICS,
+                        help="the library's default critic, or the paper's least squares")
+    parser.add_argument("--confidence", type=float, default=0.95,
+                        help="nominal confidence of the critic's boxes (0.95)")
+    parser.add_argument("--docs", type=Path, default=None,
+                        help="also write the coverage table as a Markdown fragment into DIR")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     if args.backend == "dask":  # pragma: no cover - needs dask.distributed
@@ -1316,16 +1365,154 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
                               n_iterations=args.iterations, backend=args.backend,
                               modes=tuple(args.modes), states=(2, args.max_states),
+                              critic=args.critic, confidence=args.confidence,
                               progress=not args.no_progress, out=args.out)
     except ImportError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     print(format_summary(report))
+    if args.docs is not None:
+        command = "python -m robustlmi.apps.safety_study " + " ".join(
+            argv if argv is not None else sys.argv[1:])
+        path = write_coverage_fragment(report, args.docs, command)
+        print(f"coverage table in {path}")
     print(f"report and plot in {args.out}")
     return 1 if report["robust_certificate_failures_covered"] else 0
 
 
 def _fmt(value) -> str:
     return "n/a" if value is None else f"{value:.3f}"
+
+
+def _fmt_g(value) -> str:
+    return "n/a" if value is None else f"{value:.3g}"
+
+
+def coverage_table(report: dict) -> str:
+    """The coverage and the price of each box kind per noise case, as a Markdown table.
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`safety_study` or :func:`summarize`.
+
+    Returns
+    -------
+    str
+        One row per noise case and box kind: estimates judged, the share of coefficients
+        covered, the share of whole boxes covered, accepted updates, certificate failures on
+        the true plant (all accepted updates, and those whose box covered ``P``) and the
+        median ``beta / ||P_hat||_2`` (``beta = ||D||_2``).
+
+    Raises
+    ------
+    KeyError
+        If ``report`` lacks the keys :func:`summarize` writes.
+    """
+    lines = ["| noise case | box | estimates | coefficients covered | boxes covered | accepted "
+             "| certificate failures (covering box) | median `beta / norm(P_hat)` |",
+             "|---|---|---|---|---|---|---|---|"]
+    for case, block in report["by_noise_case"].items():
+        for box, coverage in block["coverage"].items():
+            robust = block["robust_by_box"][box]
+            lines.append(
+                f"| {case} | {box.replace('_', '-')} | {coverage['estimates']} | "
+                f"{_fmt(coverage['coefficient_rate'])} | {_fmt(coverage['box_rate'])} | "
+                f"{robust['accepted']} | {robust['certificate_failures']} "
+                f"({robust['certificate_failures_covered']}) | "
+                f"{_fmt_g(robust['median_relative_radius'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _results_tables(report: dict) -> str:
+    """The counts of a report as Markdown: updates per mode, per noise case, and the cost."""
+    modes = report["by_mode"]
+    reasons = sorted({r for counts in modes.values() for r in counts["rejected_by_reason"]})
+    lines = ["| | " + " | ".join(f"{mode} mode" for mode in modes) + " |",
+             "|---|" + "---|" * len(modes)]
+
+    def row(label, cells):
+        lines.append(f"| {label} | " + " | ".join(str(c) for c in cells) + " |")
+
+    row("accepted robust updates", [c["accepted"] for c in modes.values()])
+    for reason in reasons:
+        row(f"refused: `{reason}`", [c["rejected_by_reason"].get(reason, 0)
+                                     for c in modes.values()])
+    row("accepted updates that destabilise the true plant",
+        [c["destabilizing"] for c in modes.values()])
+    row("certificate failures on the true plant, all accepted updates",
+        [f"{c['certificate_failures']} of {c['certificate_checked']}" for c in modes.values()])
+    row("… among updates whose box covered the true `P`",
+        [f"{c['certificate_failures_covered']} of {c['certificate_checked_covered']}"
+         for c in modes.values()])
+    row("failure rate, all accepted updates (allowed: "
+        f"{_fmt(report['allowed_failure_rate'])})",
+        [_fmt(c["certificate_failure_rate"]) for c in modes.values()])
+    row("largest normalised violation", [
+        "n/a" if c["max_violation"] is None else f"{c['max_violation']:.2g}"
+        for c in modes.values()])
+    row("median box radius `beta / norm(P_hat)`, accepted updates",
+        [_fmt_g(c["median_relative_radius_accepted"]) for c in modes.values()])
+    lines += ["", "| noise case | robust accepted / attempted | robust destabilising | "
+              "optimal RL destabilising (same estimates) |", "|---|---|---|---|"]
+    for case, block in report["by_noise_case"].items():
+        robust, optimal = block["robust"], block["optimal"]
+        lines.append(f"| {case} | {robust['accepted']} / "
+                     f"{robust['accepted'] + robust['rejected']} | {robust['destabilizing']} | "
+                     f"{optimal['destabilizing']} / {optimal['updates']} |")
+    cost = report["cost"]
+    lines += ["", "| cost `trace P(K) / trace P_LQR` | min | median | 95 % | max |",
+              "|---|---|---|---|---|"]
+    for label, key in (("initial gain `K_0`", "initial"), ("final gain of robust RL", "final"),
+                       ("one optimal-RL step, when stabilising", "optimal_update_ratio")):
+        q = cost[key]
+        if q is not None:
+            lines.append(f"| {label} | {q['min']:.3g} | {q['median']:.3g} | {q['q95']:.3g} | "
+                         f"{q['max']:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_coverage_fragment(report: dict, directory, command: str) -> Path:
+    """Write a study's measured tables as a Markdown fragment for the docs.
+
+    The file is ``safety-<critic>-<confidence in %>[-vertex].md`` in ``directory``
+    (created), with the header of
+    :func:`robustlmi.apps.reporting.results_fragment_header`, then the updates per mode, per
+    noise case, the cost against the LQR optimum, and :func:`coverage_table`.
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`safety_study` (its ``settings`` name the critic, seed and confidence).
+    directory : str or Path
+        Where to write, e.g. ``docs/results``.
+    command : str
+        The command line that produced ``report``.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    KeyError
+        If ``report`` has no ``settings`` (it does not come from :func:`safety_study`).
+    """
+    settings = report["settings"]
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    suffix = "-vertex" if "vertex" in settings["modes"] else ""
+    name = f"safety-{settings['critic']}-{round(100 * settings['confidence'])}{suffix}.md"
+    text = results_fragment_header(
+        command, seeds=settings["seed"], wall_time_s=report["timing"]["wall_seconds"],
+        jobs=report["timing"].get("n_jobs"),
+        setting=f"{report['runs']} runs of {len(report['by_mode'])} modes, critic "
+                f"{settings['critic']!r}, nominal level {settings['confidence']}, "
+                f"{settings['intervals_per_episode']} intervals per episode.")
+    text += _results_tables(report) + "\n" + coverage_table(report)
+    path = directory / name
+    path.write_text(text)
+    return path
 
 
 def format_summary(report: dict) -> str:
@@ -1375,6 +1562,13 @@ def format_summary(report: dict) -> str:
         f"{_fmt(box['per_coefficient']['box_rate'])}, joint boxes "
         f"{_fmt(box['joint']['box_rate'])}, nominal {report['confidence']}); noisy cases only "
         f"{_fmt(report['box_coverage_noisy'])}",
+        "coverage per noise case (share of coefficients / whole box): " + "; ".join(
+            f"case {case}: " + ", ".join(
+                f"{box.replace('_', '-')} {_fmt(c['coefficient_rate'])} / {_fmt(c['box_rate'])}"
+                for box, c in block["coverage"].items())
+            for case, block in report["by_noise_case"].items()),
+        f"certificate failure rate {_fmt(report['robust_certificate_failure_rate'])} "
+        f"(allowed {_fmt(report['allowed_failure_rate'])})",
         f"wall time {report['timing'].get('wall_seconds', float('nan')):.1f} s",
     ]
     return "\n".join(lines)

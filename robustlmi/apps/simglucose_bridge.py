@@ -134,7 +134,7 @@ CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "basal-bol
 #: The learning configuration of the glucose study (``examples/glucose_learning_study.py``):
 #: off-policy critic, sum-of-sinusoids probing bounded by 2 µIU/mL, and the robust controllers'
 #: defaults (saturation certificate ``(0, inf)`` and sign constraints on), ``T = 1``, ``N = 10``.
-LEARNING_SETTINGS = ControllerSettings(critic_options=CriticOptions(kind="off-policy"),
+LEARNING_SETTINGS = ControllerSettings(critic_options=CriticOptions.paper(kind="off-policy"),
                                        probing="sines", probing_amplitude=2.0)
 
 _UIU_PER_ML_IN_PMOL_PER_L = 6.0  # 1 µIU/mL = 6 pmol/L (simglucose: 1 U = 6000 pmol)
