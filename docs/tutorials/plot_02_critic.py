@@ -21,6 +21,7 @@ import numpy as np
 
 import robustlmi
 from robustlmi import analysis
+from robustlmi.critic import PAPER_CRITIC
 from robustlmi.exceptions import InsufficientExcitationError
 from robustlmi.simulate import collect_irl_data
 
@@ -86,6 +87,7 @@ for label, batch in [("one trajectory from (2, 0)", single), ("12 trajectories",
 # %%
 # Reading the confidence intervals
 # --------------------------------
+# The paper's box first (``**PAPER_CRITIC``; the next section compares it with the default).
 # With noise, the least-squares estimate :math:`\hat w = (X^T X)^{-1} X^T Y` (computed by QR)
 # comes with a standard error per coefficient. The interval radius of coefficient :math:`j` is
 # :math:`q_{1-\theta/2} \sqrt{\tau_j \hat\sigma^2}`, with :math:`\tau_j` the :math:`j`-th
@@ -98,36 +100,40 @@ for label, batch in [("one trajectory from (2, 0)", single), ("12 trajectories",
 rng = np.random.default_rng(0)
 noisy = collect_irl_data(plant, K0, Q, R, T=0.2, n_intervals=5,
                          x0=3 * rng.standard_normal((12, 2)), cost_noise=0.01, rng=rng)
-estimate = robustlmi.fit_value_function(noisy.x_start, noisy.x_end, noisy.cost)
+estimate = robustlmi.fit_value_function(noisy.x_start, noisy.x_end, noisy.cost, **PAPER_CRITIC)
 print(f"{'P_ij':>6} {'estimate':>9} {'radius':>8} {'true':>8} {'covered':>8}")
 for (i, j), w, r in zip(robustlmi.critic.basis_pairs(2), estimate.w, estimate.w_radius,
                         strict=True):
     print(f"P_{i + 1}{j + 1:<3d} {w:9.4f} {r:8.4f} {P_true[i, j]:8.4f} "
           f"{abs(w - P_true[i, j]) <= r!s:>8}")
-print(f"quantile q = {estimate.quantile:.3f} ({estimate.confidence:.0%}, per coefficient)")
+print(f"quantile q = {estimate.quantile:.3f} ({estimate.confidence:.0%}, "
+      f"{'joint box' if estimate.joint else 'per coefficient'}; {estimate.estimator}, "
+      f"{estimate.covariance} covariance)")
 print(f"sigma^2 = {estimate.residual_variance:.2e}, beta = {estimate.beta:.4f}, "
       f"margin = {estimate.margin:.4f}")
 print("the whole box covers the true P:", estimate.covers(P_true))
 
 # %%
-# Per-coefficient versus joint
-# ----------------------------
-# The paper's intervals are per coefficient: each covers its own :math:`P_{ij}` with
-# probability :math:`1 - \theta`, so the whole box covers :math:`P` less often. The
-# certificate needs the *whole* box. ``joint=True`` widens every interval by Bonferroni
-# (:math:`\theta/p` each), so that the box covers with probability at least
-# :math:`1 - \theta`. ``quantile="t"`` uses Student's t with :math:`N - p` degrees of freedom
-# instead of the normal quantile.
+# The paper's box and the default box
+# ------------------------------------
+# The paper's intervals are least squares with per-coefficient standard errors: each covers
+# its own :math:`P_{ij}` with probability :math:`1 - \theta` when the model of least squares
+# holds, so the whole box covers :math:`P` less often, while the certificate needs the *whole*
+# box. The library's default (:ref:`errata E20 <E20>`) is a joint box (Bonferroni,
+# :math:`\theta/p` each) around an instrumental-variable estimate, with a jackknife over
+# blocks of intervals for its spread; ``**PAPER_CRITIC`` gives the paper's box.
 #
 # The coverage below is measured the classical way: one fixed design (12 trajectories of 5
 # intervals from fixed initial states, recorded without noise by
 # :func:`~robustlmi.simulate.collect_irl_data`) and 200 fresh draws of the noise, added as
 # ``collect_irl_data`` adds it. With noise on the cost integral only, the least-squares model
-# holds exactly and the coverage is close to its nominal level (the Monte Carlo error at 200
-# draws is about ±0.03). With noise on the *measured states*, the regressor itself is noisy
-# (errors in variables) and neighbouring intervals share a measurement, so the intervals are
-# too narrow: neither option reaches its nominal level. Treat the confidence as nominal when the
-# states are measured with noise, and collect more, better-excited data.
+# holds exactly and the paper's intervals are at their nominal level per coefficient (the
+# Monte Carlo error at 200 draws is about ±0.03). With noise on the *measured states*, the
+# regressor itself is noisy (errors in variables) and neighbouring intervals share a
+# measurement: least squares is biased and its intervals too narrow, which is what the
+# default estimate corrects. Twelve short trajectories are little data for a jackknife, so
+# read the default's coverage here with that in mind; the safety study measures it over a
+# thousand plants.
 
 n_runs, n_intervals = 200, 5
 design = collect_irl_data(plant, K0, Q, R, T=0.2, n_intervals=n_intervals,
@@ -146,28 +152,30 @@ def with_noise(data, rng, measurement=0.0, cost=0.0):
 
 noise_models = {"cost noise 0.01": dict(cost=0.01),
                 "measurement noise 0.01": dict(measurement=0.01)}
+boxes = {"paper, per coefficient": PAPER_CRITIC,
+         "paper, joint": {**PAPER_CRITIC, "joint": True},
+         "default": {}}
 coverage = {}
 for name, noise in noise_models.items():
-    hits = {False: [], True: []}
+    hits = {box: [] for box in boxes}
     rng = np.random.default_rng(1)
     for _ in range(n_runs):
         x_start, x_end, cost = with_noise(design, rng, **noise)
-        for joint in (False, True):
-            fit = robustlmi.fit_value_function(x_start, x_end, cost, joint=joint)
+        for box, options in boxes.items():
+            fit = robustlmi.fit_value_function(x_start, x_end, cost, **options)
             each = np.abs(fit.w - P_true[np.triu_indices(2)]) <= fit.w_radius
-            hits[joint].append(np.r_[each, fit.covers(P_true)])
-    coverage[name] = {joint: np.mean(hits[joint], axis=0) for joint in hits}
-    for joint, rate in coverage[name].items():
-        kind = "joint" if joint else "per-coefficient"
-        print(f"{name:24s} {kind:16s} P11 {rate[0]:.2f}  P12 {rate[1]:.2f}  "
+            hits[box].append(np.r_[each, fit.covers(P_true)])
+    coverage[name] = {box: np.mean(hits[box], axis=0) for box in hits}
+    for box, rate in coverage[name].items():
+        print(f"{name:24s} {box:22s} P11 {rate[0]:.2f}  P12 {rate[1]:.2f}  "
               f"P22 {rate[2]:.2f}  whole box {rate[3]:.2f}")
 
 fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True, layout="constrained")
 labels = ["$P_{11}$", "$P_{12}$", "$P_{22}$", "whole box"]
 for ax, (name, rates) in zip(axes, coverage.items(), strict=True):
     position = np.arange(len(labels))
-    ax.bar(position - 0.2, rates[False], 0.4, label="per coefficient (paper)")
-    ax.bar(position + 0.2, rates[True], 0.4, label="joint (Bonferroni)")
+    for offset, (box, rate) in zip((-0.27, 0.0, 0.27), rates.items(), strict=True):
+        ax.bar(position + offset, rate, 0.27, label=box)
     ax.axhline(0.95, color="k", lw=0.8, ls="--")
     ax.set(xticks=position, xticklabels=labels, title=name, ylim=(0, 1.05))
 axes[0].set_ylabel(f"coverage over {n_runs} noise draws")

@@ -10,12 +10,15 @@ loop, so they can be compared on the same plant and the same noise:
   certificate; a refused update keeps :math:`K_i`;
 * ``method="optimal"``: the optimal-RL baseline of Vrabie et al.,
   :math:`K_{i+1} = R^{-1} B^T \\hat P` (:func:`~robustlmi.update.optimal_policy_update`),
-  Kleinman's policy iteration driven by data, with no certificate;
+  Kleinman's policy iteration driven by data, with no certificate; as published, it runs on
+  the paper's least-squares critic (``CriticOptions.paper()``);
 * ``method="fixed"``: keep :math:`K_0` (the critic still runs, for diagnostics).
 
 The plant is the 2-state plant of the other tutorials, unstable in open loop, with noisy state
 measurements. The two data budgets are those of ``examples/learning_demo.py``: *scarce* (short
-intervals, noisier measurements) and *rich* (longer intervals from larger initial states).
+intervals, noisier measurements) and *rich* (longer intervals from larger initial states, four
+times the episodes and quieter sensors: the default critic's box is honest about measurement
+noise, :ref:`errata E20 <E20>`, and needs that much data to certify updates).
 ``make demo`` runs them over 50 seeds; this page runs one seed of each, in a few seconds.
 Because the environment knows its true :math:`A`, every record also carries the true
 closed-loop eigenvalues of the gain it produced.
@@ -26,7 +29,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from robustlmi.learning import learn
-from robustlmi.options import DataOptions, UpdateOptions
+from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
 A = np.array([[0.0, 1.0], [1.0, -1.0]])  # open-loop eigenvalues 0.618 and -1.618
@@ -35,7 +38,7 @@ K0 = np.array([[3.0, 2.0]])
 Q, R = np.eye(2), np.eye(1)
 REGIMES = {  # as in examples/learning_demo.py
     "scarce": dict(measurement_noise=0.05, episodes=10, n_intervals=10, T=0.1, amplitude=2.0),
-    "rich": dict(measurement_noise=0.04, episodes=12, n_intervals=6, T=0.2, amplitude=3.0),
+    "rich": dict(measurement_noise=0.02, episodes=40, n_intervals=6, T=0.2, amplitude=3.0),
 }
 
 
@@ -51,6 +54,8 @@ def run(method, regime, seed=0, n_iterations=8):
 
     return learn(env, K0, Q, R, n_iterations=n_iterations, n_intervals=regime["n_intervals"],
                  T=regime["T"], update_options=UpdateOptions(method=method),
+                 # optimal RL as published: Kleinman's step on the least-squares estimate
+                 critic_options=CriticOptions.paper() if method == "optimal" else CriticOptions(),
                  data_options=DataOptions(restart=restart))
 
 
