@@ -32,6 +32,7 @@ __all__ = [
     "coefficient_covariance",
     "rounding_floor",
     "block_labels",
+    "default_block_length",
     "jackknife_feasible",
     "ROUNDING_PRECISION",
 ]
@@ -65,6 +66,11 @@ def lagged_instruments(x_start: np.ndarray, episodes: np.ndarray) -> tuple[np.nd
     return rows, x_start[rows - 1]
 
 
+def default_block_length(n_rows: int) -> int:
+    """``max(3, ceil(N^(1/3)))``: the block length of the jackknife and the bootstrap."""
+    return max(3, math.ceil(n_rows ** (1.0 / 3.0)))
+
+
 def block_labels(episodes: np.ndarray, block_length: int | None) -> np.ndarray:
     """Split each episode into contiguous blocks of at least ``block_length`` rows.
 
@@ -76,8 +82,7 @@ def block_labels(episodes: np.ndarray, block_length: int | None) -> np.ndarray:
     episodes.
     """
     N = episodes.shape[0]
-    if block_length is None:
-        block_length = max(3, math.ceil(N ** (1.0 / 3.0)))
+    block_length = default_block_length(N) if block_length is None else block_length
     index = np.unique(episodes, return_inverse=True)[1].ravel()
     keys = np.zeros(N, dtype=int)
     for label in np.unique(index):
@@ -123,6 +128,20 @@ def solve_equilibrated(Xs: np.ndarray, Y: np.ndarray, Zs: np.ndarray | None):
     return M @ Y, qz @ projected, r_factor, M
 
 
+def _moving_blocks(episodes: np.ndarray, block_length: int | None) -> list[np.ndarray]:
+    """Every run of ``block_length`` consecutive rows within one episode (Künsch's moving
+    blocks); an episode shorter than that is one block."""
+    length = default_block_length(episodes.size) if block_length is None else block_length
+    blocks = []
+    for label in np.unique(episodes):
+        rows = np.nonzero(episodes == label)[0]
+        if rows.size <= length:
+            blocks.append(rows)
+        else:
+            blocks += [rows[start:start + length] for start in range(rows.size - length + 1)]
+    return blocks
+
+
 def jackknife_feasible(groups: np.ndarray, n_coefficients: int) -> bool:
     """Whether there are at least 2 groups and every fit without one group keeps more rows
     than coefficients."""
@@ -136,17 +155,18 @@ def _refit(Xs, Y, Zs, keep):
 
 def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof: int,
                            groups=None, hac_lags: int | None = None, n_bootstrap: int = 999,
-                           rng=None) -> np.ndarray:
+                           block_length: int | None = None, rng=None) -> np.ndarray:
     """Covariance of the equilibrated coefficients ``w`` (see ``fit_value_function``, Notes).
 
     ``kind`` is ``"ols"`` (``sigma2 (H^T H)^{-1}``), ``"cluster"``, ``"hac"`` (sandwiches with
-    the scores ``h_t e_t``), ``"jackknife"`` (delete one group, refit) or ``"bootstrap"``
-    (resample groups with replacement, refit).
+    the scores ``h_t e_t``), ``"jackknife"`` (delete one of the ``groups``, refit) or
+    ``"bootstrap"`` (the moving-block bootstrap: draw runs of ``block_length`` consecutive rows
+    of one episode, ``groups`` being the episodes, with replacement, and refit).
 
     Raises
     ------
     InvalidInputError
-        For the cluster, jackknife or bootstrap covariance with fewer than 2 groups.
+        For the cluster or jackknife covariance with fewer than 2 groups.
     InsufficientDataError
         If a jackknife refit, or more than a tenth of the bootstrap refits, is rank deficient.
     """
@@ -165,7 +185,7 @@ def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof:
         return bread @ (meat * (N / (N - p))) @ bread
     index = np.unique(groups, return_inverse=True)[1].ravel()
     G = int(index.max()) + 1
-    if G < 2:
+    if G < 2 and kind != "bootstrap":  # moving blocks need no second episode
         raise InvalidInputError(
             f"covariance={kind!r} needs at least 2 episodes or blocks; with one short "
             "trajectory use covariance='hac'")
@@ -180,10 +200,11 @@ def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof:
             centred = replicates - replicates.mean(axis=0)
             return centred.T @ centred * ((G - 1) / G)
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        members = [np.nonzero(index == g)[0] for g in range(G)]
+        blocks = _moving_blocks(index, block_length)
+        draws = math.ceil(N / np.mean([len(block) for block in blocks]))
         replicates = []
         for _ in range(int(n_bootstrap)):
-            rows = np.concatenate([members[g] for g in rng.integers(0, G, G)])
+            rows = np.concatenate([blocks[j] for j in rng.integers(0, len(blocks), draws)])
             try:
                 replicates.append(_refit(Xs, Y, Zs, rows))
             except (InsufficientExcitationError, linalg.LinAlgError):

@@ -380,8 +380,9 @@ def fit_value_function(
         ``tau_j sigma2`` (independent, equal-variance rows). Chained rows share an endpoint
         measurement and the noise grows with the state, so the others are robust to both:
         ``"cluster"`` (sandwich by episode), ``"hac"`` (Newey-West, Bartlett kernel),
-        ``"jackknife"`` (delete one block, refit) and ``"bootstrap"`` (resample blocks with
-        replacement, refit). ``"auto"`` (default): ``"jackknife"`` when there are at least two
+        ``"jackknife"`` (delete one block, refit) and ``"bootstrap"`` (the moving-block
+        bootstrap: resample runs of ``block_length`` consecutive intervals of one episode,
+        with replacement, and refit). ``"auto"`` (default): ``"jackknife"`` when there are at least two
         blocks and every fit without one of them keeps more rows than coefficients, else
         ``"hac"``.
     episodes : array_like of shape (N,), optional
@@ -482,8 +483,9 @@ def fit_value_function(
     (the conventions of statsmodels' ``cov_type="cluster"`` and ``cov_type="HAC"`` with
     ``use_correction=True``). The jackknife is
     :math:`\frac{G-1}{G}\sum_g (\hat w_{(g)} - \bar w)(\hat w_{(g)} - \bar w)^T` over the
-    fits without block :math:`g`; the bootstrap is the covariance of the fits on blocks
-    drawn with replacement. The rounding floor is
+    fits without block :math:`g`; the bootstrap is the covariance of the fits on moving
+    blocks (every run of ``block_length`` consecutive rows of an episode) drawn with
+    replacement until they hold about :math:`N` rows. The rounding floor is
     :math:`f = \rho\,|M|(|Y| + |X||\hat w|)` with :math:`\hat w = M Y`, the first-order
     bound of the change of :math:`\hat w` when every datum moves by :math:`\rho` of itself
     (errata E21).
@@ -766,14 +768,14 @@ def regress_value_kernel(
     blocks = block_labels(groups, block_length)
     if covariance == "auto":
         covariance = "jackknife" if jackknife_feasible(blocks, k) else "hac"
-    cov_groups = groups if covariance == "cluster" else blocks
+    cov_groups = groups if covariance in ("cluster", "bootstrap") else blocks
     scaled_covariance = coefficient_covariance(
         covariance, Xs=Xs, Y=Y, Zs=Zs, H=H, r_factor=r_factor,
         residuals=residuals, dof=dof, groups=cov_groups, hac_lags=hac_lags,
-        n_bootstrap=n_bootstrap, rng=random_state)
+        n_bootstrap=n_bootstrap, block_length=block_length, rng=random_state)
     variance = np.clip(np.diag(scaled_covariance), 0.0, None)[:p] / safe_norm[:p] ** 2
-    n_groups = int(np.unique(cov_groups).size) if covariance in (
-        "cluster", "jackknife", "bootstrap") else 0
+    n_groups = int(np.unique(blocks if covariance == "bootstrap" else cov_groups).size) if (
+        covariance in ("cluster", "jackknife", "bootstrap")) else 0
     q = _interval_quantile(confidence, joint, quantile, p, n_groups - 1 if n_groups else dof)
     floor = (rounding_floor(Xs, Y, solution, w_scaled, rounding)[:p] / safe_norm[:p] if rounding
              else np.zeros(p))

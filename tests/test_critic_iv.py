@@ -177,3 +177,10 @@ def test_bootstrap_is_seeded_and_agrees_with_the_jackknife_in_size():
     assert np.array_equal(first.w_radius, again.w_radius)
     ratio = first.w_radius / jackknife.w_radius
     assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    # moving blocks need no second episode: one long trajectory is resampled in runs
+    single = _data(8, episodes=1, intervals=40)
+    one = fit_value_function(single.x_start, single.x_end, single.cost, covariance="bootstrap",
+                             random_state=1, n_bootstrap=200)
+    assert one.covariance == "bootstrap" and np.all(np.isfinite(one.w_radius))
+    with pytest.raises(InvalidInputError, match="at least 2 episodes"):
+        fit_value_function(single.x_start, single.x_end, single.cost, covariance="cluster")
