@@ -382,9 +382,9 @@ def fit_value_function(
         ``"cluster"`` (sandwich by episode), ``"hac"`` (Newey-West, Bartlett kernel),
         ``"jackknife"`` (delete one block, refit) and ``"bootstrap"`` (the moving-block
         bootstrap: resample runs of ``block_length`` consecutive intervals of one episode,
-        with replacement, and refit). ``"auto"`` (default): ``"jackknife"`` when there are at least two
-        blocks and every fit without one of them keeps more rows than coefficients, else
-        ``"hac"``.
+        with replacement, and refit). ``"auto"`` (default): ``"jackknife"`` when there are
+        at least two blocks and every fit without one of them keeps more rows than
+        coefficients, else ``"hac"``.
     episodes : array_like of shape (N,), optional
         Episode label of each row. Default: rows ``k`` and ``k + 1`` are one episode when they
         are chained, ``x_end[k] == x_start[k + 1]`` (:func:`chained_episodes`). Only rows of
