@@ -84,11 +84,14 @@ def block_labels(episodes: np.ndarray, block_length: int | None) -> np.ndarray:
     N = episodes.shape[0]
     block_length = default_block_length(N) if block_length is None else block_length
     index = np.unique(episodes, return_inverse=True)[1].ravel()
-    keys = np.zeros(N, dtype=int)
-    for label in np.unique(index):
-        where = np.nonzero(index == label)[0]
-        n_blocks = max(1, where.size // int(block_length))
-        keys[where] = label * (N + 1) + (np.arange(where.size) * n_blocks) // where.size
+    order = np.argsort(index, kind="stable")  # rows of each episode together, in row order
+    starts = np.r_[0, np.nonzero(np.diff(index[order]))[0] + 1]
+    sizes = np.diff(np.r_[starts, N])
+    position = np.empty(N, dtype=np.int64)
+    position[order] = np.arange(N) - np.repeat(starts, sizes)  # row's place in its episode
+    size = sizes[index]
+    n_blocks = np.maximum(1, size // int(block_length))
+    keys = index.astype(np.int64) * (N + 1) + (position * n_blocks) // size
     return np.unique(keys, return_inverse=True)[1].ravel()
 
 
@@ -132,9 +135,11 @@ def _moving_blocks(episodes: np.ndarray, block_length: int | None) -> list[np.nd
     """Every run of ``block_length`` consecutive rows within one episode (Künsch's moving
     blocks); an episode shorter than that is one block."""
     length = default_block_length(episodes.size) if block_length is None else block_length
+    order = np.argsort(episodes, kind="stable")  # rows of each episode together, in row order
+    edges = np.r_[0, np.nonzero(np.diff(episodes[order]))[0] + 1, episodes.size]
     blocks = []
-    for label in np.unique(episodes):
-        rows = np.nonzero(episodes == label)[0]
+    for first, last in zip(edges[:-1], edges[1:], strict=True):
+        rows = order[first:last]
         if rows.size <= length:
             blocks.append(rows)
         else:
@@ -153,13 +158,46 @@ def _refit(Xs, Y, Zs, keep):
     return solve_equilibrated(Xs[keep], Y[keep], None if Zs is None else Zs[keep])[0]
 
 
+def _leave_one_group_out(Xs, Y, M, w, index, G) -> np.ndarray:
+    """The fits without each group, by the leave-group-out identity (no refit).
+
+    With ``w = M Y``, ``M = (Z^T X)^{-1} Z^T`` (``Z = X`` for least squares), removing the rows
+    ``g`` gives ``w_(g) = w - M_g (I - X_g M_g)^{-1} e_g``, where ``M_g`` are the columns of
+    ``M`` of those rows and ``e_g = Y_g - X_g w`` their residuals (Woodbury's identity on
+    ``Z^T X - Z_g^T X_g``). One small solve per group instead of one fit per group.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If removing a group leaves the coefficients undetermined.
+    """
+    residuals = Y - Xs @ w
+    counts = np.bincount(index, minlength=G)
+    if np.all(counts == 1):  # single rows: vectorised
+        leverage = np.einsum("ij,ji->i", Xs, M)
+        if np.any(np.abs(1.0 - leverage) <= 1e-12):
+            raise np.linalg.LinAlgError("a row carries the whole fit")
+        order = np.argsort(index)
+        shift = M[:, order] * (residuals[order] / (1.0 - leverage[order]))
+        return w[None, :] - shift.T
+    replicates = np.empty((G, w.size))
+    for g in range(G):
+        rows = np.nonzero(index == g)[0]
+        M_g = M[:, rows]
+        inner = np.eye(rows.size) - Xs[rows] @ M_g
+        replicates[g] = w - M_g @ np.linalg.solve(inner, residuals[rows])
+    return replicates
+
+
 def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof: int,
-                           groups=None, hac_lags: int | None = None, n_bootstrap: int = 999,
-                           block_length: int | None = None, rng=None) -> np.ndarray:
+                           M=None, w=None, groups=None, hac_lags: int | None = None,
+                           n_bootstrap: int = 999, block_length: int | None = None,
+                           rng=None) -> np.ndarray:
     """Covariance of the equilibrated coefficients ``w`` (see ``fit_value_function``, Notes).
 
     ``kind`` is ``"ols"`` (``sigma2 (H^T H)^{-1}``), ``"cluster"``, ``"hac"`` (sandwiches with
-    the scores ``h_t e_t``), ``"jackknife"`` (delete one of the ``groups``, refit) or
+    the scores ``h_t e_t``), ``"jackknife"`` (the fits without each of the ``groups``, from
+    the solution operator ``M`` and the coefficients ``w``) or
     ``"bootstrap"`` (the moving-block bootstrap: draw runs of ``block_length`` consecutive rows
     of one episode, ``groups`` being the episodes, with replacement, and refit).
 
@@ -196,7 +234,7 @@ def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof:
         return bread @ meat @ bread
     try:
         if kind == "jackknife":
-            replicates = np.array([_refit(Xs, Y, Zs, index != g) for g in range(G)])
+            replicates = _leave_one_group_out(Xs, Y, M, w, index, G)
             centred = replicates - replicates.mean(axis=0)
             return centred.T @ centred * ((G - 1) / G)
         rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)

@@ -771,7 +771,8 @@ def regress_value_kernel(
     cov_groups = groups if covariance in ("cluster", "bootstrap") else blocks
     scaled_covariance = coefficient_covariance(
         covariance, Xs=Xs, Y=Y, Zs=Zs, H=H, r_factor=r_factor,
-        residuals=residuals, dof=dof, groups=cov_groups, hac_lags=hac_lags,
+        residuals=residuals, dof=dof, M=solution, w=w_scaled, groups=cov_groups,
+        hac_lags=hac_lags,
         n_bootstrap=n_bootstrap, block_length=block_length, rng=random_state)
     variance = np.clip(np.diag(scaled_covariance), 0.0, None)[:p] / safe_norm[:p] ** 2
     n_groups = int(np.unique(blocks if covariance == "bootstrap" else cov_groups).size) if (

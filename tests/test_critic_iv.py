@@ -86,6 +86,23 @@ def test_jackknife_is_the_delete_one_block_spread():
     assert np.allclose(estimate.w_radius / estimate.quantile, spread[:3], rtol=1e-7, atol=0)
 
 
+def test_jackknife_of_independent_rows_is_leave_one_out(rng):
+    """Unchained intervals: least squares, and the jackknife deletes one row at a time (the
+    closed form against explicit refits)."""
+    x0 = rng.standard_normal((40, 2))
+    data = collect_irl_data(control.ss(A, B, np.eye(2), 0), K, Q, R, T=0.2, n_intervals=1,
+                            x0=x0, cost_noise=0.05, rng=rng)
+    estimate = fit_value_function(data.x_start, data.x_end, data.cost, rounding=0.0)
+    assert (estimate.estimator, estimate.covariance, estimate.n_groups) == ("ols", "jackknife",
+                                                                            40)
+    X = quadratic_basis(data.x_start) - quadratic_basis(data.x_end)
+    keep = ~np.eye(40, dtype=bool)
+    replicates = np.array([np.linalg.lstsq(X[row], data.cost[row], rcond=None)[0]
+                           for row in keep])
+    spread = np.sqrt(39 / 40 * np.sum((replicates - replicates.mean(0)) ** 2, axis=0))
+    assert np.allclose(estimate.w_radius / estimate.quantile, spread, rtol=1e-7, atol=0)
+
+
 def test_iv_is_consistent_where_least_squares_is_not():
     """As the sample grows the IV error shrinks towards 0; the least-squares error settles at
     its bias (errors in variables). Means over 12 seeds per size."""
