@@ -115,8 +115,8 @@ class CriticOptions:
     quantile : {"normal", "t"}, default "normal"
         Quantile of the intervals: the paper's normal one, or Student's t.
     estimator : {"auto", "iv", "ols"}, default "auto"
-        Instrumental variables on chained rows (errata E20), or the paper's least squares
-        (:func:`robustlmi.critic.fit_value_function`).
+        Instrumental variables on chained rows, or the paper's least squares (errata E20).
+        See :func:`robustlmi.critic.fit_value_function`.
     covariance : {"auto", "ols", "cluster", "hac", "jackknife", "bootstrap"}, default "auto"
         Covariance of the coefficients behind the radii; ``"auto"`` is the delete-one-block
         jackknife.
@@ -449,8 +449,8 @@ def field_help(cls: type) -> dict[str, str]:
 
     Examples
     --------
-    >>> field_help(CriticOptions)["joint"]
-    "Bonferroni (joint) box instead of the paper's per-coefficient intervals"
+    >>> field_help(CriticOptions)["estimator"]
+    "Instrumental variables on chained rows, or the paper's least squares (errata E20)"
     """
     text = inspect.getdoc(cls) or ""
     section = re.search(r"^Attributes\n-+\n(.*?)(?:\n\n[A-Z]\w+\n-+\n|\Z)", text, re.S | re.M)
