@@ -29,11 +29,18 @@ from robustlmi import fit_value_function, robust_policy_update
 from robustlmi.critic import PAPER_CRITIC
 from robustlmi.measurements import irl_data_from_samples
 
-try:
-    HERE = Path(__file__).resolve().parent
-except NameError:  # run interactively from the repository root
-    HERE = Path("docs/tutorials").resolve()
-DATA = HERE.parent / "data"
+
+def data_directory() -> Path:
+    """``docs/data``, found from the working directory (the docs build runs this page from
+    ``docs/tutorials``; a reader may run it from the repository root)."""
+    for base in (Path.cwd(), *Path.cwd().parents):
+        for candidate in (base / "data", base / "docs" / "data"):
+            if (candidate / "recorded_trajectory.csv").is_file():
+                return candidate
+    raise FileNotFoundError("docs/data/recorded_trajectory.csv: run from the repository")
+
+
+DATA = data_directory()
 
 log = np.genfromtxt(DATA / "recorded_trajectory.csv", delimiter=",", names=True)
 known = json.loads((DATA / "recorded_trajectory.json").read_text())
