@@ -38,8 +38,8 @@ __all__ = [
 ]
 
 #: Default relative precision of the data behind :func:`rounding_floor`: 64 units of
-#: roundoff. Measured on noise-free simulated data (errata E21), the error of the estimate
-#: stays below the floor this gives in every fit of the safety study's case 1.
+#: roundoff, a margin over the few tens of units that simulated cost integrals carry (errata
+#: E21). The safety study measures the coverage of noise-free data with it (its case 1).
 ROUNDING_PRECISION = 64.0 * np.finfo(float).eps
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from scipy import linalg, stats
@@ -322,7 +323,8 @@ COVARIANCES = ("auto", "ols", "cluster", "hac", "jackknife", "bootstrap")
 
 #: The paper's critic (Eqs. 10-16): least squares, ``tau_j sigma2`` standard errors,
 #: per-coefficient intervals, no rounding floor. ``fit_value_function(..., **PAPER_CRITIC)``.
-PAPER_CRITIC = {"estimator": "ols", "covariance": "ols", "joint": False, "rounding": 0.0}
+PAPER_CRITIC = MappingProxyType(
+    {"estimator": "ols", "covariance": "ols", "joint": False, "rounding": 0.0})
 
 
 def fit_value_function(
