@@ -177,8 +177,9 @@ def test_learn_accepts_only_saturation_certified_gains():
     estimate with the sector vertex of ``u >= 0`` and the sign constraints."""
     env = sb.SimglucoseEnvironment("adult#001", seed=0, target_mg_dl="basal",
                                    probing=SumOfSinusoids(2.0, FREQUENCIES, seed=0))
+    # the bridge's box: the paper's (one short trajectory per window; errata E20)
     history = learn(env, K0_STABILISING, Q, R, n_iterations=3, n_intervals=10, T=1.0,
-                    critic_options=CriticOptions(kind="off-policy"),
+                    critic_options=CriticOptions.paper(kind="off-policy"),
                     update_options=UpdateOptions(mode="frequent", saturation=env.input_limits,
                                                  gain_constraints=SIGN_CONSTRAINTS))
     assert history.error == "" and len(history.records) == 3
