@@ -337,8 +337,9 @@ def robust_policy_update(
         Backend. ``None`` (default) uses ``"structured"``, the exact reduction of
         :mod:`robustlmi.solvers.structured`, which proves its answer on every call and
         otherwise hands off to Clarabel (``n <= 12``) or PICOS + CVXOPT (``n > 12``); the
-        result's ``solver`` then reads e.g. ``"structured->clarabel"``. Vertex mode is solved
-        by ``"clarabel"`` (``None`` picks it).
+        result's ``solver`` then reads e.g. ``"structured->clarabel"``, or
+        ``"structured->clarabel->picos"`` when the first SDP backend returned no point and the
+        other answered. Vertex mode is solved by ``"clarabel"`` (``None`` picks it).
     alpha_bound : {"paper", "young", "tight"}, optional
         Bound on the ``alpha dP`` term; ``"paper"`` (default) is the printed one, the others are
         tighter and never give a smaller ``alpha`` (see :mod:`robustlmi.lmi`).
@@ -771,6 +772,9 @@ def _certified_message(args: _UpdateArgs, lmi: UpdateLMI, outcome, alpha: float)
     handoff = outcome.info.get("handoff_reason")
     note = "" if outcome.status == "optimal" else f" (solver status {outcome.raw_status})"
     note += f"; structured reduction handed off: {handoff}" if handoff else ""
+    if "first_backend" in outcome.info:
+        note += (f"; {outcome.info['first_backend']} failed ({outcome.info['first_raw_status']}),"
+                 " so the other SDP backend answered")
     where = ("" if args.mode != "frequent"
              else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}")
     if args.saturating is not None and args.saturating.any():

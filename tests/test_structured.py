@@ -46,7 +46,7 @@ def test_structured_matches_sdp_or_hands_off(rng, mode, bound):
             if fast.solver == "structured":
                 proved += 1
             else:
-                assert fast.solver == "structured->clarabel"
+                assert fast.solver.startswith("structured->clarabel")
                 assert "handed off" in fast.message or not fast.success
                 handed_off += 1
             if fast.success:
@@ -126,3 +126,37 @@ def test_private_triangular_solve_matches_scipy(rng, n):
         for trans in (False, True):
             expected = linalg.solve_triangular(T, B, lower=lower, trans="T" if trans else "N")
             assert np.allclose(solve_triangular(T, B, lower=lower, trans=trans), expected)
+
+
+def test_a_failing_sdp_backend_hands_on_to_the_other(rng, monkeypatch):
+    """When the hand-off target returns no point (an error), the default path asks the other
+    SDP backend before refusing, says so in the result, and the answer is verified as usual;
+    a backend that reports infeasibility is believed."""
+    import robustlmi.solvers as solvers
+
+    A, B, K, Q, R, P, P_hat, D = instance(rng, 2, 1)
+    reference = robust_policy_update(B, K, P_hat, D, Q, R, solver="picos")
+    real = dict(solvers.SOLVERS)
+
+    def broken(lmi, options):
+        outcome = real["clarabel"](lmi, options)
+        return solvers.SolverOutcome(None, "error", "ZeroDivisionError: injected", "clarabel",
+                                     outcome.solve_time)
+
+    monkeypatch.setitem(solvers.SOLVERS, "clarabel", broken)
+    tight = 0.8 * np.linalg.norm(K, 2)  # an active bound: the reduction hands off
+    result = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=tight)
+    direct = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=tight, solver="picos")
+    assert result.solver == "structured->clarabel->picos"
+    assert result.success == direct.success
+    if result.success:
+        assert np.isclose(result.decay_rate, direct.decay_rate, rtol=1e-6)
+        assert "clarabel failed (ZeroDivisionError: injected)" in result.message
+    assert reference.solver == "picos"
+
+    def infeasible(lmi, options):
+        return solvers.SolverOutcome(None, "infeasible", "PrimalInfeasible", "clarabel", 0.0)
+
+    monkeypatch.setitem(solvers.SOLVERS, "clarabel", infeasible)
+    believed = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=tight)
+    assert believed.solver == "structured->clarabel" and not believed.success

@@ -39,6 +39,7 @@ __all__ = [
     "sdp_solver",
     "backend_options",
     "check_solver_options",
+    "RETRY_STATUSES",
     "FEASIBILITY_TOL",
     "feasibility_tol",
 ]
@@ -119,6 +120,11 @@ def _picos(lmi, options):
     return solve(lmi, **options)
 
 
+#: Outcomes after which the default path tries the other SDP backend: no usable point, and
+#: no claim that the problem has none.
+RETRY_STATUSES = ("error", "iteration_limit", "unbounded")
+
+
 def _structured(lmi, options):
     from .structured import solve
 
@@ -126,14 +132,31 @@ def _structured(lmi, options):
     if outcome.status != "handoff":
         return outcome
     name = sdp_solver(lmi.n)
-    sdp_options = {k: v for k, v in options.items() if k != "gap_rtol"}
-    fallback = SOLVERS[name](lmi, sdp_options)
+    fallback = SOLVERS[name](lmi, _options_for(name, lmi.n, options))
+    route, spent, notes = f"structured->{name}", outcome.solve_time, {}
+    failed = fallback.z is None and fallback.status != "infeasible"
+    if fallback.status in RETRY_STATUSES or failed:
+        # one SDP backend failing on a solvable problem is common (errata E19): try the other
+        other = "picos" if name == "clarabel" else "clarabel"
+        second = SOLVERS[other](lmi, _options_for(other, lmi.n, options))
+        notes = {"first_backend": name, "first_status": fallback.status,
+                 "first_raw_status": fallback.raw_status}
+        spent += fallback.solve_time
+        if second.z is not None and second.status not in RETRY_STATUSES:
+            fallback, route = second, f"structured->{name}->{other}"
     return replace(
         fallback,
-        solver=f"structured->{name}",
-        solve_time=fallback.solve_time + outcome.solve_time,
-        info={**fallback.info, "handoff_reason": outcome.info.get("reason", "")},
+        solver=route,
+        solve_time=fallback.solve_time + spent,
+        info={**fallback.info, **notes, "handoff_reason": outcome.info.get("reason", "")},
     )
+
+
+def _options_for(name: str, n: int, options) -> dict:
+    """The options ``name`` accepts (the structured backend's own ones, such as
+    ``gap_rtol``, and another backend's, are left out)."""
+    accepted = backend_options(name, n)
+    return {key: value for key, value in options.items() if key in accepted}
 
 
 SOLVERS = {"clarabel": _clarabel, "picos": _picos, "structured": _structured}
