@@ -106,7 +106,9 @@ def input_matrix(plant) -> np.ndarray:
     the reason: a ``TransferFunction`` has no unique ``B`` (it depends on the realisation),
     and a nonlinear system has none.
     """
-    import control
+    if isinstance(plant, (np.ndarray, list, tuple)):  # a matrix: python-control is not needed
+        return _matrix_argument(plant)
+    import control  # imported only for a system object (about a second on first use)
 
     if isinstance(plant, control.StateSpace):
         if not plant.isctime(strict=False) or (plant.dt not in (0, None)):
@@ -120,11 +122,18 @@ def input_matrix(plant) -> np.ndarray:
         raise InputTypeError(
             f"plant: a {type(plant).__name__} has no input matrix B; pass a continuous-time "
             "control.StateSpace, or the matrix B of the linear plant xdot = A x + B u")
-    elif hasattr(plant, "B") and not isinstance(plant, np.ndarray):
+    elif hasattr(plant, "B"):
         B = as_matrix("plant.B", plant.B)
     else:
-        B = as_float_array("plant", plant)
-        if B.ndim == 1:  # one input: a column, as control.ss reads it
-            B = B.reshape(-1, 1)
-        B = as_matrix("plant", B)
+        return _matrix_argument(plant)
+    return as_matrix("plant.B", B)
+
+
+def _matrix_argument(plant) -> np.ndarray:
+    """``plant`` given as the matrix ``B`` itself; a 1-D array is one input (a column, as
+    :func:`control.ss` reads it)."""
+    B = as_float_array("plant", plant)
+    if B.ndim == 1:
+        B = B.reshape(-1, 1)
+    B = as_matrix("plant", B)
     return as_matrix("plant.B", B)

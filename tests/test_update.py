@@ -582,3 +582,19 @@ def test_the_message_says_what_is_proved(rng):
                     for V in box_vertices(P_hat, D))
         other_member_fails += worst > 1e-6
     assert other_member_fails >= 3
+
+
+def test_an_update_from_the_matrix_B_does_not_import_python_control():
+    """python-control costs about a second to import; an update given ``B`` as a matrix must
+    not pay it (a StateSpace plant still works, and is checked above)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np, robustlmi\n"
+            "B = np.array([[0.0], [1.0]]); K = np.array([[3.0, 2.0]])\n"
+            "P = np.array([[4.8333, 2.5], [2.5, 1.6667]])\n"
+            "r = robustlmi.robust_policy_update(B, K, P, 0.001 * np.abs(P), np.eye(2), np.eye(1))\n"
+            "print(r.success, 'control' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    assert out == ["True", "False"]
