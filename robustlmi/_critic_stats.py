@@ -209,8 +209,9 @@ def coefficient_covariance(kind: str, *, Xs, Y, Zs, H, r_factor, residuals, dof:
         If a jackknife refit, or more than a tenth of the bootstrap refits, is rank deficient.
     """
     N, p = H.shape
-    r_inverse = linalg.solve_triangular(r_factor, np.eye(p))
-    bread = r_inverse @ r_inverse.T
+    if kind in ("ols", "hac", "cluster"):  # the refitting covariances need no bread
+        r_inverse = linalg.solve_triangular(r_factor, np.eye(p))
+        bread = r_inverse @ r_inverse.T
     if kind == "ols":
         return bread * float(residuals @ residuals / dof)
     if kind == "hac":

@@ -42,7 +42,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
-from robustlmi.critic import ROUNDING_PRECISION
+from robustlmi.critic import PAPER_CRITIC
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters
 from robustlmi.options import CriticOptions
 
@@ -65,10 +65,11 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "probing 10": (("robust",), {"probing_amplitude": 10.0}, "deviation"),
     "on-policy critic": (("robust",), {"critic": "on-policy", "probing": "none"}, "deviation"),
     "absolute reading": (("robust",), {}, "absolute"),
-    # the library's default critic (errata E20, E21) in place of the paper's box
+    # the library's default critic (errata E20, E21) in place of the paper's box: its values
+    # of the fields the paper's box sets
     "default critic": (("robust", "robust-frequent", "robust-vertex"),
-                       {"estimator": "auto", "covariance": "auto", "joint": True,
-                        "rounding": ROUNDING_PRECISION}, "deviation"),
+                       {name: getattr(CriticOptions(), name) for name in PAPER_CRITIC},
+                       "deviation"),
 }
 
 

@@ -133,21 +133,21 @@ def _structured(lmi, options):
         return outcome
     name = sdp_solver(lmi.n)
     fallback = SOLVERS[name](lmi, _options_for(name, lmi.n, options))
-    route, spent, notes = f"structured->{name}", outcome.solve_time, {}
+    attempts, route, notes = [outcome, fallback], f"structured->{name}", {}
     failed = fallback.z is None and fallback.status != "infeasible"
     if fallback.status in RETRY_STATUSES or failed:
         # one SDP backend failing on a solvable problem is common (errata E19): try the other
         other = "picos" if name == "clarabel" else "clarabel"
         second = SOLVERS[other](lmi, _options_for(other, lmi.n, options))
+        attempts.append(second)
         notes = {"first_backend": name, "first_status": fallback.status,
                  "first_raw_status": fallback.raw_status}
-        spent += fallback.solve_time
         if second.z is not None and second.status not in RETRY_STATUSES:
             fallback, route = second, f"structured->{name}->{other}"
     return replace(
         fallback,
         solver=route,
-        solve_time=fallback.solve_time + spent,
+        solve_time=sum(attempt.solve_time for attempt in attempts),  # every backend tried
         info={**fallback.info, **notes, "handoff_reason": outcome.info.get("reason", "")},
     )
 
