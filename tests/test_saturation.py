@@ -234,11 +234,11 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     gains whose certificate holds at both sector vertices for the true ``P``, and whose
     saturated loop converges from every episode start.
 
-    The plant is member 1653 of the family below. A search ran the old path on about 900
-    members (seeds 0-600 and 1500-1800) and simulated every accepted gain on the true
-    saturated plant from the six starts: in six members (186, 207, 347, 514, 1653, 1742) an
-    accepted gain was linearly unstable, and in five of them it also diverged under
-    saturation; 1653 diverges from every start.
+    The plant is member 1653 of the family below. A search ran the old path (its LMI solved
+    by Clarabel) on about 900 members (seeds 0-600 and 1500-1800) and simulated every
+    accepted gain on the true saturated plant from the six starts: in six members (186, 207,
+    347, 514, 1653, 1742) an accepted gain was linearly unstable, and in five of them it also
+    diverged under saturation; 1653 diverges from every start.
     """
     import control
 
@@ -261,7 +261,11 @@ def test_saturated_onpolicy_data_make_the_old_path_certify_an_unstable_gain():
     def env():
         return PlantEnvironment(plant, starts[0], input_bounds=(0.0, np.inf), rng=1653)
 
+    # the paper's path solves its LMI by an interior-point SDP; which of the equally optimal
+    # gains it returns matters here (the structured path's bounded member, chosen for its
+    # small norm, happens to stay stable on this member of the family)
     old = learn(env(), K, Q, R, **kw, critic_options=CriticOptions.paper(),
+                update_options=UpdateOptions(solver="clarabel"),
                 data_options=replace(episodes, drop_saturated=False))
     unstable = [r for r in old.records if r.accepted and r.true_stable is False]
     assert unstable, [(r.status, r.true_stable) for r in old.records]

@@ -62,11 +62,12 @@ def test_structured_matches_sdp_or_hands_off(rng, mode, bound):
             elif fast.solver == "structured":  # proved: never worse than an inaccurate SDP
                 assert fast_alpha >= max(alphas) * (1 - 1e-6) - 1e-9
     assert compared >= 8
-    # m = n (4 of 14 instances) always hands off in general mode, see the next test
-    if bound == "inactive":
+    # m = n (4 of 14 instances) always hands off, see test_fully_actuated_general_mode_hands_off;
+    # with the bound at 0.8 ||K_i|| most of the rest need a larger gain and hand off too
+    if bound in ("inactive", "default"):
         assert proved >= 3
     if bound == "active":
-        assert handed_off >= 10
+        assert handed_off >= 4
 
 
 def test_fully_actuated_general_mode_hands_off(rng):
@@ -76,6 +77,138 @@ def test_fully_actuated_general_mode_hands_off(rng):
     lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=10 * np.linalg.norm(K, 2))
     outcome = structured_solve(lmi)
     assert outcome.status == "handoff" and "gain bound is active" in outcome.info["reason"]
+
+
+def underactuated_instance(rng, n):
+    """The benchmark's family: ``m = n / 4`` inputs, an LQR-like gain, its true kernel ``P``
+    inside a box ``P_hat ± D`` with ``beta = 0.1 lambda_min(P)``."""
+    from scipy import linalg
+
+    from robustlmi.intervals import worst_case_norm
+
+    m = max(1, n // 4)
+    while True:
+        A = rng.standard_normal((n, n)) / np.sqrt(n)
+        B = rng.standard_normal((n, m)) / np.sqrt(n)
+        try:
+            X = linalg.solve_continuous_are(A, B, np.eye(n), np.eye(m))
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        K = 1.2 * (B.T @ X)
+        if analysis.is_stabilizing(A, B, K):
+            break
+    Q, R = np.eye(n), np.eye(m)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    D = np.abs(P) + 0.1 * np.abs(P).max()
+    D *= 0.1 * np.linalg.eigvalsh(P)[0] / worst_case_norm(D)
+    signs = rng.uniform(-1, 1, (n, n))
+    return A, B, K, Q, R, P, P + (np.triu(signs) + np.triu(signs, 1).T) * D, D
+
+
+@pytest.mark.parametrize("mode", ["general", "frequent"])
+def test_default_bound_is_met_by_another_member_of_the_optimal_set(rng, mode):
+    """With the default gain bound, ``K*`` is usually too large, but the optimal set is a
+    matrix ball around it: the structured path returns a member inside the bound, proves it
+    by the duality gap, and the SDPs (the gain bound included) reach no higher alpha."""
+    members = set()
+    for n in (4, 8):
+        for _ in range(3):
+            A, B, K, Q, R, P, P_hat, D = underactuated_instance(rng, n)
+            x = rng.standard_normal(n)
+            result = robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x)
+            sdp = [robust_policy_update(B, K, P_hat, D, Q, R, mode=mode, x=x, solver=name)
+                   for name in ("clarabel", "picos")]
+            lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, x=x, gain_bound=result.gain_bound)
+            outcome = structured_solve(lmi)
+            if outcome.status != "optimal":
+                continue
+            members.add(outcome.info["member"])
+            assert result.solver == "structured"
+            # a refused update (best rate not positive) still reports the solver's optimum
+            rates = [r.decay_rate if r.success else r.solver_decay_rate for r in [result, *sdp]]
+            # never below an SDP answer; equal to them where they agree with each other
+            assert rates[0] >= max(rates[1:]) - 1e-6 * max(1.0, abs(max(rates[1:])))
+            if np.isclose(rates[1], rates[2], rtol=1e-7):
+                assert np.isclose(rates[0], rates[1], rtol=1e-6)
+            if result.success:
+                assert result.gain_norm <= result.gain_bound * (1 + 1e-12)
+            if result.success and mode == "general":  # the certificate holds on the true plant
+                tol = 1e-7 * np.abs(P).max() * (1 + np.linalg.norm(A - B @ result.K, 2))
+                assert analysis.certificate_residual(A, B, result.K, P,
+                                                     result.decay_rate) <= tol
+    assert "ridge" in members
+
+
+def test_bounded_member_meets_the_optimal_set_condition(rng):
+    """The ridge member ``K*(I + S / lambda)^{-1}`` satisfies the completed-square condition
+    ``(K - K*)^T B^T B (K - K*) / gamma2 ⪯ S`` it was built to satisfy, checked directly."""
+    from robustlmi.solvers import structured
+
+    A, B, K, Q, R, P, P_hat, D = underactuated_instance(rng, 8)
+    lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=1e6)
+    reduced = structured._Reduced(lmi)
+    gamma1, gamma2, alpha, _, _ = structured._solve_reduced(reduced, 1e40, lmi)
+    target = alpha - 1e-6 * max(1.0, abs(alpha))
+    K_star = gamma2 * reduced.W
+    member = structured._bounded_member(reduced, gamma1, gamma2, target, 1e6)
+    assert member is not None and np.linalg.norm(member, 2) < np.linalg.norm(K_star, 2)
+    S = reduced.original_matrix(gamma1, gamma2) - target * lmi.H
+    gap = S - (member - K_star).T @ B.T @ B @ (member - K_star) / gamma2
+    assert np.linalg.eigvalsh(gap)[0] >= -1e-9 * np.abs(S).max()
+    assert lmi.exact_decay_rate(member, gamma1, gamma2) >= target - 1e-9
+
+
+def test_smoothed_model_derivatives_match_finite_differences(rng):
+    """The soft-minimum model's gradient and Hessian (Daleckii-Krein) against central
+    differences, at a point where the two smallest eigenvalues are within a few tau."""
+    from robustlmi.solvers import structured
+
+    A, B, K, Q, R, P, P_hat, D = underactuated_instance(rng, 4)
+    reduced = structured._Reduced(PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=100.0))
+    t = np.array([0.3, -1.0])
+    values, _ = reduced.evaluate(*structured._gammas(reduced, t), 2)
+    tau = max(0.5 * float(values[1] - values[0]), 1e-3)
+    value, gradient, hessian = reduced.smooth_model(t, tau)
+    assert values[0] - tau * np.log(4) <= value <= values[0]
+    h = 1e-5
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        plus, minus = reduced.smooth_model(t + e, tau), reduced.smooth_model(t - e, tau)
+        assert np.isclose(gradient[k], (plus[0] - minus[0]) / (2 * h), rtol=1e-6, atol=1e-9)
+        assert np.allclose(hessian[k], (plus[1] - minus[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_kinks_are_proved_without_the_bracketing_search(monkeypatch):
+    """Where Newton stops at a kink (n = 2: the two eigenvalues meet), the conical point or the
+    smoothed continuation answers; the bracketing search (hundreds of eigendecompositions)
+    is never reached, and the answer equals Clarabel's."""
+    from robustlmi.solvers import structured
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the bracketing search was used")
+
+    monkeypatch.setattr(structured, "_search", forbidden)
+    kinks = 0
+    for seed in range(40):
+        A, B, K, Q, R, P, P_hat, D = underactuated_instance(np.random.default_rng(seed), 2)
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=1e3 * np.linalg.norm(K, 2))
+        reduced = structured._Reduced(lmi)
+        cap = structured._gamma2_ceiling(reduced, exact=False)
+        start = structured._starting_point(reduced, cap, None)
+        _, converged = structured._newton(reduced, start, np.log(cap))
+        if converged:
+            continue
+        kinks += 1
+        outcome = structured_solve(lmi)
+        sdp = solve_lmi(lmi, "clarabel")
+        K_sdp, _, gamma1, gamma2 = lmi.unpack(sdp.z)
+        alpha_sdp = lmi.exact_decay_rate(K_sdp, gamma1, gamma2)
+        assert outcome.status == "optimal"
+        alpha = lmi.unpack(outcome.z)[1]
+        assert alpha >= alpha_sdp - 1e-6 * max(1.0, abs(alpha_sdp))
+        assert alpha <= outcome.info["upper_bound"]
+    assert kinks >= 1
 
 
 def test_proof_is_an_upper_bound_on_the_sdp(rng):
@@ -131,7 +264,8 @@ def test_private_triangular_solve_matches_scipy(rng, n):
 def test_a_failing_sdp_backend_hands_on_to_the_other(rng, monkeypatch):
     """When the hand-off target returns no point (an error), the default path asks the other
     SDP backend before refusing, says so in the result, and the answer is verified as usual;
-    a backend that reports infeasibility is believed."""
+    a backend that reports infeasibility is believed unless the reduction found a feasible
+    point, which is then returned (and verified)."""
     import robustlmi.solvers as solvers
 
     A, B, K, Q, R, P, P_hat, D = instance(rng, 2, 1)
@@ -159,4 +293,50 @@ def test_a_failing_sdp_backend_hands_on_to_the_other(rng, monkeypatch):
 
     monkeypatch.setitem(solvers.SOLVERS, "clarabel", infeasible)
     believed = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=tight)
-    assert believed.solver == "structured->clarabel" and not believed.success
+    lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=tight)
+    if "feasible_z" in structured_solve(lmi).info:
+        # the reduction holds a feasible point: the claim of infeasibility is refuted by it
+        assert believed.solver == "structured->clarabel->structured"
+        assert believed.solver_status == "inaccurate"
+    else:
+        assert believed.solver == "structured->clarabel" and not believed.success
+
+
+def test_an_sdp_answer_below_the_reductions_feasible_point_is_not_believed(rng, monkeypatch):
+    """A backend that reports "optimal" for a point worse than one the reduction holds (here:
+    Clarabel answering a problem with half the gain bound, a feasible but suboptimal point)
+    is refuted by that point; the other backend is asked, and the better answer returned."""
+    import dataclasses
+
+    import robustlmi.solvers as solvers
+
+    real = dict(solvers.SOLVERS)
+    checked = 0
+    for _ in range(6):
+        A, B, K, Q, R, P, P_hat, D = instance(rng, 3, 1)
+        tight = 0.8 * np.linalg.norm(K, 2)
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=tight)
+        handoff = structured_solve(lmi)
+        if "feasible_z" not in handoff.info:
+            continue
+        smaller = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=0.5 * tight)
+        weak = real["clarabel"](smaller, {})
+        K_weak, _, pairs = smaller.unpack_all(weak.z)
+        if weak.z is None or smaller.exact_decay_rate(K_weak, *pairs[0]) >= (
+                handoff.info["lower_bound"] - 1e-6):
+            continue
+
+        def suboptimal(problem, options, weak=weak):
+            return dataclasses.replace(weak, status="optimal")
+
+        monkeypatch.setitem(solvers.SOLVERS, "clarabel", suboptimal)
+        outcome = solvers.solve_lmi(lmi, "structured")
+        monkeypatch.setitem(solvers.SOLVERS, "clarabel", real["clarabel"])
+        assert outcome.solver in ("structured->clarabel->picos",
+                                  "structured->clarabel->structured")
+        assert outcome.info["first_short_of"] == handoff.info["lower_bound"]
+        K_new, _, pairs = lmi.unpack_all(outcome.z)
+        rate = lmi.exact_decay_rate(K_new, *pairs[0])
+        assert rate >= handoff.info["lower_bound"] - 1e-6 * max(1.0, abs(rate))
+        checked += 1
+    assert checked >= 1

@@ -125,6 +125,14 @@ def _picos(lmi, options):
 RETRY_STATUSES = ("error", "iteration_limit", "unbounded")
 
 
+def _exact_rate(lmi, outcome) -> float:
+    """The exact decay rate of a backend's point (``-inf`` without one)."""
+    if outcome.z is None:
+        return -np.inf
+    K, _, pairs = lmi.unpack_all(outcome.z)
+    return float(lmi.exact_decay_rate(K, *pairs[0], pairs[1:]))
+
+
 def _structured(lmi, options):
     from .structured import solve
 
@@ -135,15 +143,28 @@ def _structured(lmi, options):
     fallback = SOLVERS[name](lmi, _options_for(name, lmi.n, options))
     attempts, route, notes = [outcome, fallback], f"structured->{name}", {}
     failed = fallback.z is None and fallback.status != "infeasible"
-    if fallback.status in RETRY_STATUSES or failed:
+    # the structured search's feasible point proves an SDP "optimum" below it suboptimal
+    lower = outcome.info.get("lower_bound", -np.inf)
+    margin = 1e-7 * max(1.0, abs(lower)) if np.isfinite(lower) else 0.0
+    short = fallback.z is not None and _exact_rate(lmi, fallback) < lower - margin
+    if fallback.status in RETRY_STATUSES or failed or short:
         # one SDP backend failing on a solvable problem is common (errata E19): try the other
         other = "picos" if name == "clarabel" else "clarabel"
         second = SOLVERS[other](lmi, _options_for(other, lmi.n, options))
         attempts.append(second)
         notes = {"first_backend": name, "first_status": fallback.status,
                  "first_raw_status": fallback.raw_status}
-        if second.z is not None and second.status not in RETRY_STATUSES:
+        if short:
+            notes["first_short_of"] = lower
+        usable = second.z is not None and second.status not in RETRY_STATUSES
+        if usable and (not short or _exact_rate(lmi, second) > _exact_rate(lmi, fallback)):
             fallback, route = second, f"structured->{name}->{other}"
+    if np.isfinite(lower) and _exact_rate(lmi, fallback) < lower - margin:
+        # both SDP answers fall short of a point the reduction found: return that point
+        fallback = replace(outcome, z=outcome.info["feasible_z"], status="inaccurate",
+                           raw_status="the SDP backends fell short of the reduction's feasible "
+                           f"point (alpha {lower:.6g}); its optimality is not proved")
+        route = f"structured->{name}->structured"
     return replace(
         fallback,
         solver=route,

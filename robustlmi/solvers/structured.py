@@ -76,6 +76,8 @@ class _Reduced:
             if singular[-1] <= 1e-10 * singular[0]:
                 raise _Handoff("B lacks full column rank; the completed square does not apply")
             self.W = Vt.T @ ((U.T @ lmi.P_hat) / singular[:, None])
+        # C with C^T C = B^T B (m x m): ||B dK x|| = ||C dK x|| in the optimal-set test
+        self.C = None if saturated_vertex else singular[:, None] * Vt
         # spectral norms used by the starting point and the gain cap, computed once
         self.W_norm = float(np.linalg.norm(self.W, 2))
         self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
@@ -118,6 +120,16 @@ class _Reduced:
         if self.uses_gamma1:
             S = S - gamma1 * self.Gt - (self.beta**2 / gamma1) * self.Et
         return S
+
+    def original_matrix(self, gamma1, gamma2):
+        """``-N(gamma)`` in the original coordinates (``L (-N~) L^T`` without the factor)."""
+        if not self.general:
+            S = -self.M0 - gamma2 * (self.CCt - self.J)
+        else:
+            S = -self.M0 + gamma2 * (self.J - self.beta**2 * np.eye(self.lmi.n))
+            if self.uses_gamma1:
+                S = S - gamma1 * self.G - (self.beta**2 / gamma1) * np.eye(self.lmi.n)
+        return 0.5 * (S + S.T)
 
     def _decompose(self, gamma1, gamma2):
         """Full eigendecomposition of ``-N(gamma)``, reused when asked again at the same point."""
@@ -171,6 +183,55 @@ class _Reduced:
             second[0, 0] += float(u0 @ ((-2.0 * self.beta**2 / gamma1**3) * self.Et) @ u0)
         hessian = np.outer(gammas, gammas) * second + np.diag(gradient)
         return float(values[0]), gradient, hessian
+
+    def smooth_model(self, t, tau):
+        """Value, gradient and Hessian in ``t = log gamma`` of the soft minimum
+        ``f = -tau log sum_j exp(-lambda_j / tau)`` of the eigenvalues of ``-N``.
+
+        ``lambda_min - tau log n <= f <= lambda_min``, and ``f`` is smooth where ``alpha`` has a
+        kink (a multiple smallest eigenvalue). With ``p = softmax(-lambda / tau)`` the gradient
+        is ``sum_j p_j u_j^T A_k u_j``; the Hessian adds the second derivative of the spectral
+        function, ``sum_ij (U^T A_k U)_ij (U^T A_l U)_ij g^[1](lambda_i, lambda_j)`` with the
+        first divided difference of ``g' = -p / tau`` (Daleckii-Krein), minus the outer product
+        of the gradient over ``tau``. ``Z = sum_j p_j u_j u_j^T`` is the dual matrix whose
+        supergradient vanishes at the smoothed maximiser.
+        """
+        if self.uses_gamma1:
+            gamma1, gamma2 = (float(g) for g in np.exp(t))
+        else:
+            gamma1, gamma2 = 1.0, float(np.exp(t[0]))
+        values, vectors = self._decompose(gamma1, gamma2)
+        shifted = (values - values[0]) / tau
+        weights = np.exp(-shifted)
+        total = float(weights.sum())
+        p = weights / total
+        value = float(values[0] - tau * np.log(total))
+        if self.uses_gamma1:
+            gammas = np.array([gamma1, gamma2])
+            derivatives = [self.derivative(0, gamma1), self._d_gamma2]
+        else:
+            gammas = np.array([gamma2])
+            derivatives = [self._d_gamma2]
+        rotated = [vectors.T @ Dk @ vectors for Dk in derivatives]
+        first = np.array([float(np.diagonal(Ek) @ p) for Ek in rotated])
+        # divided differences of p: (p_i - p_j) / (lambda_i - lambda_j) = -q phi(a) / tau with
+        # q = max(p_i, p_j), a = -|s_i - s_j| and phi(a) = expm1(a) / a (no overflow)
+        a = -np.abs(shifted[:, None] - shifted[None, :])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            phi = np.where(a < -1e-8, np.expm1(a) / a, 1.0 + 0.5 * a)
+        weight = np.maximum(p[:, None], p[None, :]) * phi
+        k = len(rotated)
+        second = np.empty((k, k))
+        for i in range(k):
+            for j in range(i, k):
+                second[i, j] = second[j, i] = -float(np.sum(rotated[i] * rotated[j] * weight))
+        second = (second + np.outer(first, first)) / tau
+        if self.uses_gamma1:  # d^2 A / d gamma1^2 = -2 beta^2 / gamma1^3 E
+            second[0, 0] += float(np.diagonal(vectors.T @ self.Et @ vectors) @ p) * (
+                -2.0 * self.beta**2 / gamma1**3)
+        gradient = gammas * first
+        hessian = np.outer(gammas, gammas) * second + np.diag(gradient)
+        return value, gradient, hessian
 
     def derivative(self, k, gamma1):
         """``d(-N)/d gamma_k`` in the ``H = I`` coordinates (``k = 0``: gamma1, 1: gamma2)."""
@@ -242,23 +303,32 @@ def _ascent_direction(hessian, gradient):
     return gradient / max(1.0, abs(mean) + radius)
 
 
-def _newton(reduced, t, log_cap, *, max_iter: int = 60):
+def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None):
     """Damped, projected Newton ascent on ``alpha(exp(t))`` with ``t[-1] <= log_cap``.
 
-    Returns the maximiser, or ``None`` when it does not converge cleanly (a kink: the
-    bracketing search then decides). At the cap (the gain bound) ``log gamma2`` is held and
-    only ``log gamma1`` moves: the point is then a feasible lower bound.
+    Returns ``(t, converged)``: the best point reached, and whether the (projected) gradient
+    vanished there. It stops early, unconverged, at a kink: a multiple smallest eigenvalue,
+    or a step that must be halved more than 4 times (the conical point of :func:`_coalesce`
+    or the smoothed continuation of :func:`_smoothed_newton` then takes over from the point
+    reached). At the cap
+    ``log gamma2`` is held and only ``log gamma1`` moves. With ``tau`` it ascends the soft
+    minimum of :meth:`_Reduced.smooth_model` instead, which has no kink.
     """
     t = np.array(t, dtype=float)
     t[-1] = min(t[-1], log_cap)
-    value, gradient, hessian = reduced.local_model(t)
+    if tau is None:
+        model = reduced.local_model
+    else:
+        def model(point):
+            return reduced.smooth_model(point, tau)
+    value, gradient, hessian = model(t)
     for _ in range(max_iter):
-        held = t[-1] >= log_cap - 1e-12 and gradient[-1] > 0  # held at the gain bound
+        held = t[-1] >= log_cap - 1e-12 and gradient[-1] > 0  # held at the cap
         g = gradient[:-1] if held else gradient
         if g.size == 0 or np.max(np.abs(g)) <= 1e-10 * max(1.0, abs(value)):
-            return t
+            return t, True
         if hessian is None:
-            return None
+            return t, False
         step = np.zeros_like(t)
         if held:
             step[:-1] = _ascent_direction(hessian[:-1, :-1], g)
@@ -267,19 +337,19 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60):
         step_length = float(np.max(np.abs(step)))
         if step_length > 2.0:
             step *= 2.0 / step_length
-        for _ in range(30):
+        for _ in range(4 if tau is None else 40):
             candidate = t + step
             candidate[-1] = min(candidate[-1], log_cap)
-            new_value, new_gradient, new_hessian = reduced.local_model(candidate)
+            new_value, new_gradient, new_hessian = model(candidate)
             if new_value >= value - 1e-14 * max(1.0, abs(value)):
                 break
             step *= 0.5
         else:
-            return None
+            return t, False
         if np.max(np.abs(candidate - t)) <= 1e-15:
-            return None
+            return candidate, False
         t, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
-    return None
+    return t, False
 
 
 def _starting_point(reduced, gamma2_cap, scale):
@@ -304,6 +374,38 @@ def _starting_point(reduced, gamma2_cap, scale):
     gamma1 = (lmi.beta * np.sqrt(float(np.trace(reduced.Et)) / trace_G) if trace_G > 0
               else 1.0)
     return np.log([gamma1, gamma2])
+
+
+def _smoothed_newton(reduced, t, log_cap):
+    """Newton on the soft minimum with ``tau`` shrinking 10-fold per stage (a kink).
+
+    Each stage starts from the previous maximiser; the last one has
+    ``tau log n <= 1e-10 max(1, |alpha|)``, so the exact ``alpha`` at its maximiser is within
+    that of the optimum. A stage that stops unconverged (rounding, at a tiny ``tau``) ends the
+    continuation at the last converged point. Returns ``None`` when the first stage fails
+    (the bracketing search then decides).
+    """
+    values, _ = reduced.evaluate(*_gammas(reduced, t))
+    scale = max(1.0, abs(float(values[0])))
+    tau = 1e-2 * scale
+    final = 1e-10 * scale / np.log(max(reduced.lmi.n, 2))
+    best = None
+    while True:
+        point, converged = _newton(reduced, t, log_cap, tau=tau, max_iter=30)
+        if not converged:
+            return best
+        best = t = point
+        if tau <= final:
+            return best
+        tau = max(tau * 0.1, final)
+
+
+def _gammas(reduced, t):
+    """``(gamma1, gamma2)`` at ``t = log gamma`` (``gamma1 = 1`` when it is not used)."""
+    gamma = np.exp(np.asarray(t, dtype=float))
+    if reduced.uses_gamma1:
+        return float(gamma[0]), float(gamma[1])
+    return 1.0, float(gamma[0])
 
 
 def _search(reduced, gamma2_cap, scale):
@@ -418,23 +520,38 @@ def _dual_terms(reduced, Z):
     return value, trace_jz - float(np.sum(Z * reduced.CCt))
 
 
-def _gamma2_ceiling(reduced):
+def _gamma2_ceiling(reduced, *, exact: bool = True):
     """``Gamma``: no feasible point of the full SDP with ``alpha >= 0`` has ``gamma2 > Gamma``.
 
-    From the ``U`` block (``x^T U x <= 0``) with ``||K|| <= gain_bound`` and ``H ≻ 0``.
+    From the ``U`` block (``x^T U x <= 0`` for every unit ``x``) with ``||K|| <= gain_bound``
+    and ``H ≻ 0``: general mode gives ``beta^2 gamma2 <= x^T (-M0) x + 2 ||P_hat B|| gain_bound``,
+    frequent mode ``gamma2 x^T C C^T x <= x^T (-M0) x + 2 ||P_hat B|| gain_bound``. Any unit
+    ``x`` gives a valid ceiling; ``exact=True`` takes the best one (an eigendecomposition),
+    ``exact=False`` a coordinate vector and the Frobenius norm in place of ``||P_hat B||`` (a
+    looser ceiling in ``O(n^2)``, enough to bound the search).
     """
     lmi = reduced.lmi
-    PB_norm = reduced.PB_norm
+    if exact:
+        PB_norm = reduced.PB_norm
+    else:
+        PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B))
     if reduced.general:
         if lmi.beta == 0:
             return np.inf
-        eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
+        if exact:
+            eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
+        else:
+            eig_min = float(np.min(np.diag(-reduced.M0)))
         return max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
-    top_value, top_vector = np.linalg.eigh(reduced.CCt)
-    if top_value[-1] <= 0:
+    if exact:
+        top_value, top_vector = np.linalg.eigh(reduced.CCt)
+        top, x = float(top_value[-1]), top_vector[:, -1]
+    else:
+        j = int(np.argmax(np.diag(reduced.CCt)))
+        top, x = float(reduced.CCt[j, j]), np.eye(lmi.n)[j]
+    if top <= 0:
         return np.inf
-    x = top_vector[:, -1]
-    return max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top_value[-1])
+    return max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top)
 
 
 def _certificate(reduced, gamma1, gamma2, alpha):
@@ -474,11 +591,23 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     return float(best)
 
 
-def _solve_reduced(reduced, gain_bound, lmi):
-    """Maximiser, value and certified upper bound of one reduced problem."""
-    W_norm = reduced.W_norm
-    gamma2_cap = gain_bound / W_norm if W_norm > 0 else 1e40
-    gamma2_cap = min(gamma2_cap, 1e40)
+def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
+                   gap_rtol: float | None = None):
+    """Maximiser, value and certified upper bound of one reduced problem.
+
+    The search keeps ``gamma2 <= gamma2_cap``. A cap that only bounds the search (the
+    ceiling of :func:`_gamma2_ceiling`, which no feasible point exceeds) leaves the certificate
+    valid. A cap chosen so that ``K*`` meets the gain bound (``gain_capped=True``) makes a
+    maximiser held at it a feasible lower bound only: its upper bound is then ``inf``.
+
+    Newton answers almost always. Where it stops at a kink, the conical point of
+    :func:`_coalesce` and then the smoothed continuation of :func:`_smoothed_newton` are
+    tried, each accepted only when its certificate closes the gap; the bracketing search of
+    :func:`_search` is the last resort.
+    """
+    gamma2_cap = float(min(gamma2_cap, 1e40))
+    if gap_rtol is None:
+        gap_rtol = config.defaults["structured.gap_rtol"]
 
     def scale() -> dict:  # typical multiplier sizes, only needed by the fallbacks
         values = dict(zip(lmi.variable_names, lmi.variable_scale()[lmi.m * lmi.n:],
@@ -486,21 +615,134 @@ def _solve_reduced(reduced, gain_bound, lmi):
         values.setdefault("gamma1", 1.0)
         return values
 
+    def finish(gamma1, gamma2, at_cap):
+        values, _ = reduced.evaluate(gamma1, gamma2)
+        alpha = float(values[0])
+        if at_cap and gain_capped:  # feasible (a lower bound) but its optimality is not shown
+            return gamma1, gamma2, alpha, np.inf, at_cap
+        return gamma1, gamma2, alpha, _certificate(reduced, gamma1, gamma2, alpha), at_cap
+
     log_cap = float(np.log(gamma2_cap))
-    t = _newton(reduced, _starting_point(reduced, gamma2_cap, scale), log_cap)
-    at_cap = t is not None and t[-1] >= log_cap - 1e-12
-    if t is not None:
-        # converged, possibly held at the gain bound (then a feasible lower bound only)
-        gamma = np.exp(t)
-        gamma1, gamma2 = (float(gamma[0]), float(gamma[1])) if reduced.uses_gamma1 else (
-            1.0, float(gamma[0]))
-    else:  # a kink or no convergence: the bracketing search decides
-        gamma1, gamma2, at_cap = _search(reduced, gamma2_cap, scale)
-    values, _ = reduced.evaluate(gamma1, gamma2)
-    alpha = float(values[0])
-    # at the cap the point is feasible (a lower bound) but its optimality is not shown
-    upper = np.inf if at_cap else _certificate(reduced, gamma1, gamma2, alpha)
-    return gamma1, gamma2, alpha, upper, at_cap
+    start = _starting_point(reduced, gamma2_cap, scale)
+    t, converged = _newton(reduced, start, log_cap)
+    if converged:
+        return finish(*_gammas(reduced, t), t[-1] >= log_cap - 1e-12)
+    # a kink (a multiple smallest eigenvalue) stopped Newton at t
+    best = None
+    for method in (_coalesce, _smoothed_newton):
+        point = method(reduced, t, log_cap)
+        if point is None:
+            continue
+        answer = finish(*_gammas(reduced, point), point[-1] >= log_cap - 1e-12)
+        if best is None or answer[3] - answer[2] < best[3] - best[2]:
+            best = answer
+        if answer[3] - answer[2] <= gap_rtol * max(1.0, abs(answer[2])):
+            return answer
+    searched = finish(*_search(reduced, gamma2_cap, scale))
+    if best is not None and best[3] - best[2] < searched[3] - searched[2]:
+        return best
+    return searched
+
+
+def _coalesce(reduced, t, log_cap, *, max_iter: int = 20):
+    """The nearby point where the two smallest eigenvalues of ``-N`` meet (general mode).
+
+    A double eigenvalue has codimension 2 among symmetric matrices, so in the two multipliers
+    it occurs at isolated (conical) points, and a maximum of ``alpha`` at a kink is one of
+    them. Newton's method on ``F = (lambda_0 - lambda_1, 0)`` in the basis of the two
+    eigenvectors, with the Jacobian ``((U^T A_k U)_00 - (U^T A_k U)_11, 2 (U^T A_k U)_01)``
+    of degenerate perturbation theory, converges to it quadratically. Returns ``None`` in
+    frequent mode (one multiplier: no conical points) or when Newton does not converge; the
+    certificate decides whether the point is the maximiser.
+    """
+    if not reduced.uses_gamma1:
+        return None
+    t = np.array(t, dtype=float)
+    for _ in range(max_iter):
+        gamma1, gamma2 = _gammas(reduced, t)
+        values, vectors = reduced.evaluate(gamma1, gamma2, 2)
+        spread = float(values[1] - values[0])
+        if spread <= 1e-13 * max(1.0, abs(float(values[0]))):
+            return t
+        U = vectors[:, :2]
+        jacobian = np.empty((2, 2))
+        for k, gamma in ((0, gamma1), (1, gamma2)):
+            block = U.T @ reduced.derivative(k, gamma1) @ U
+            jacobian[:, k] = gamma * np.array([block[0, 0] - block[1, 1], 2.0 * block[0, 1]])
+        try:
+            step = np.linalg.solve(jacobian, [-(values[0] - values[1]), 0.0])
+        except np.linalg.LinAlgError:
+            return None
+        length = float(np.max(np.abs(step)))
+        if not np.isfinite(length):
+            return None
+        if length > 1.0:
+            step /= length
+        t = t + step
+        if t[-1] > log_cap:
+            return None
+    return None
+
+
+def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
+    r"""A gain that reaches ``alpha`` at ``(gamma1, gamma2)`` with ``||K||_2 <= gain_bound``.
+
+    At fixed multipliers the gains that reach ``alpha`` form the set (completed square,
+    errata E14)
+
+    .. math::
+        \tfrac{1}{\gamma_2} (K - K^\star)^T B^T B (K - K^\star) \preceq S,
+        \qquad S = -N(\gamma) - \alpha H \succeq 0,
+
+    a matrix ball around :math:`K^\star`, flat along the eigenvectors of ``S`` whose
+    eigenvalues vanish at the optimum. Its members of least Frobenius norm for a weighted
+    distance to ``K*`` are the ridge family
+
+    .. math::
+        K(\lambda) = \arg\min_K \|K\|_F^2 + \lambda \operatorname{tr}
+        \bigl((K - K^\star) S^{-1} (K - K^\star)^T\bigr) = K^\star (I + S / \lambda)^{-1},
+
+    and with ``S = V diag(sigma) V^T`` and ``C^T C = B^T B`` the membership test is the
+    ``m x m`` condition :math:`\sum_j \frac{\sigma_j}{(\sigma_j + \lambda)^2} a_j a_j^T
+    \preceq \gamma_2 I`, :math:`a_j = C K^\star v_j`, decreasing in ``lambda``. The smallest
+    ``lambda`` that passes it is found by bisection on ``log lambda`` (one ``m x m``
+    eigenvalue problem per step, after one ``n x n`` eigendecomposition). Returns ``None``
+    when that member still exceeds the gain bound (the bound then cuts ``alpha``).
+    """
+    lmi = reduced.lmi
+    sigma, V = np.linalg.eigh(reduced.original_matrix(gamma1, gamma2) - alpha * lmi.H)
+    sigma = np.clip(sigma, 0.0, None)
+    KV = (gamma2 * reduced.W) @ V
+    A = reduced.C @ KV
+    limit = gamma2 * (1.0 - 1e-6)
+    single = A.shape[0] == 1
+    A_squared = A[0] ** 2 if single else None
+
+    def passes(log_lambda):
+        lam = np.exp(log_lambda)
+        weights = sigma / (sigma + lam) ** 2
+        if single:  # one input: the m x m matrix is the scalar sum_j w_j a_j^2
+            return float(weights @ A_squared) <= limit
+        return float(np.linalg.eigvalsh((A * weights) @ A.T)[-1]) <= limit
+
+    top = np.log(max(float(sigma[-1]), np.finfo(float).tiny))
+    low, high = top - 80.0, top + 40.0
+    if not passes(high):
+        return None
+    if passes(low):
+        high = low
+    else:
+        for _ in range(14):  # log lambda to 120 / 2^14 < 0.01: the norm moves by under 1 %
+            middle = 0.5 * (low + high)
+            if passes(middle):
+                high = middle
+            else:
+                low = middle
+    lam = np.exp(high)
+    K = (KV * (lam / (sigma + lam))) @ V.T
+    if float(np.linalg.norm(K, 2)) > gain_bound:
+        return None
+    return K
 
 
 def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = None,
@@ -545,32 +787,59 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
         gap_rtol = config.defaults["structured.gap_rtol"]
     start = time.perf_counter()
     reduced = None
+    member, feasible = "", {}
     try:
         if lmi.n_vertices > 2 or (lmi.n_vertices == 2 and lmi.m > 1):
             raise _Handoff("sector vertices with several inputs couple K across vertices")
         reduced = _Reduced(lmi)
-        gamma1, gamma2, alpha, upper, at_cap = _solve_reduced(reduced, lmi.gain_bound, lmi)
-        K = gamma2 * reduced.W
-        extra = []
+        # the search is bounded by a ceiling no feasible point exceeds, so the certificate
+        # holds for the SDP with its gain bound, whichever gain is returned below
+        ceiling = _gamma2_ceiling(reduced, exact=False)
+        gamma1, gamma2, alpha, upper, _ = _solve_reduced(reduced, ceiling, lmi,
+                                                          gap_rtol=gap_rtol)
+        extra, alpha_sat = [], np.inf
         if lmi.n_vertices == 2:
             # m = 1 with one saturating input: the vertex Θ = 0 has no K and shares only alpha,
-            # so the optimum is min(nominal optimum, saturated-vertex optimum). If the nominal
-            # point (even one held at the gain bound) reaches the saturated vertex's optimum,
-            # that optimum is attained and its certificate alone proves it.
+            # so the optimum is min(nominal optimum, saturated-vertex optimum), and the
+            # smaller of the two certificates bounds it.
             saturated = _Reduced(lmi, saturated_vertex=True)
-            g1_sat, g2_sat, alpha_sat, upper_sat, _ = _solve_reduced(saturated, np.inf, lmi)
+            g1_sat, g2_sat, alpha_sat, upper_sat, _ = _solve_reduced(saturated, 1e40, lmi,
+                                                                      gap_rtol=gap_rtol)
             reduced.evaluations += saturated.evaluations
             extra = [(g1_sat, g2_sat)]
-            if alpha >= alpha_sat:
-                alpha, upper = alpha_sat, upper_sat
+            upper = min(upper, upper_sat)
+        K, member = gamma2 * reduced.W, "K*"
+        target = min(alpha, alpha_sat)
+        if float(np.linalg.norm(K, 2)) > lmi.gain_bound:
+            # K* is one member of the optimal set; look for one inside the gain bound
+            slack = 1e-3 * gap_rtol * max(1.0, abs(target))
+            bounded = _bounded_member(reduced, gamma1, gamma2, target - slack, lmi.gain_bound)
+            if bounded is not None:
+                K, member = bounded, "ridge"
+                target = lmi.exact_decay_rate(K, gamma1, gamma2, extra)
             else:
-                upper = min(upper, upper_sat)
-        if at_cap and upper == np.inf:
-            raise _Handoff(
-                "the gain bound is active: the reduction's maximiser needs ||K*|| above gain_bound"
-            )
+                # the bound may cut alpha: the best K* inside it is a feasible lower bound
+                cap = lmi.gain_bound / reduced.W_norm if reduced.W_norm > 0 else 1e40
+                gamma1, gamma2, alpha, _, _ = _solve_reduced(reduced, cap, lmi,
+                                                              gain_capped=True,
+                                                              gap_rtol=gap_rtol)
+                K, member = gamma2 * reduced.W, "capped"
+                target = min(alpha, alpha_sat)
+        alpha = target
         gap = upper - alpha
         if not np.isfinite(upper) or gap > gap_rtol * max(1.0, abs(alpha)):
+            if np.isfinite(alpha) and (lmi.constraints is None
+                                       or lmi.constraints.violation(K) <= 0):
+                # a feasible point and the bound it leaves open: the SDP that answers
+                # instead is checked against both (solvers._structured)
+                feasible = {"lower_bound": float(alpha), "upper_bound": float(upper),
+                            "feasible_z": lmi.pack(K, alpha,
+                                                   gamma1 if lmi.uses_gamma1 else 0.0,
+                                                   gamma2, extra)}
+            if member == "capped":
+                raise _Handoff(
+                    "the gain bound is active: no member of the reduction's optimal set meets "
+                    f"gain_bound, and the best K* inside it falls short by {gap:.3g}")
             raise _Handoff(f"duality gap {gap:.3g} above {gap_rtol:g} relative")
         if lmi.constraints is not None and lmi.constraints.violation(K) > 0:
             raise _Handoff("the reduction's optimal gain violates the gain constraints")
@@ -578,7 +847,7 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
         return SolverOutcome(
             z=None, status="handoff", raw_status=str(reason), solver="structured",
             solve_time=time.perf_counter() - start, tolerance=float(tol),
-            info={"reason": str(reason),
+            info={"reason": str(reason), "member": member, **feasible,
                   "evaluations": reduced.evaluations if reduced is not None else 0},
         )
     z = lmi.pack(K, alpha, gamma1 if lmi.uses_gamma1 else 0.0, gamma2, extra)
@@ -586,5 +855,6 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
         z=z, status="optimal", raw_status=f"proved optimal (duality gap {gap:.2e})",
         solver="structured", solve_time=time.perf_counter() - start, tolerance=float(tol),
         iterations=reduced.evaluations,
-        info={"upper_bound": upper, "gap": gap, "evaluations": reduced.evaluations},
+        info={"upper_bound": upper, "gap": gap, "evaluations": reduced.evaluations,
+              "member": member},
     )
