@@ -107,12 +107,14 @@ def test_integrals_use_the_measured_glucose_held_over_each_noise_step():
     envs = {s: GlucoseEnvironment(GlucoseParameters(), 4, seed=3, integral_state=s)
             for s in ("measured", "true")}
     data = {s: e.run(K0_STABILISING, 40, 1.0, Q, R) for s, e in envs.items()}
-    np.testing.assert_allclose(data["measured"].x_end, data["true"].x_end)  # same loop
+    # the same loop, to the integrator's tolerance (the extra integrals change its steps)
+    np.testing.assert_allclose(data["measured"].x_end, data["true"].x_end, rtol=1e-6,
+                               atol=1e-7)
     v = np.array([envs["true"].noise_at(t)[1] for t in data["true"].t_start])
     diff = data["measured"].x_integral[:, 0] - data["true"].x_integral[:, 0]
     np.testing.assert_allclose(diff, v * 1.0, rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(data["measured"].xx_integral[:, 1, 1],
-                               data["true"].xx_integral[:, 1, 1])
+                               data["true"].xx_integral[:, 1, 1], rtol=1e-6)
 
 
 def test_operating_point_records_the_shifted_data_exactly():

@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import odeint, solve_ivp
 
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.probing import PRBS, SumOfSinusoids, probing_bound
@@ -885,6 +886,18 @@ class GlucoseEnvironment:
         Returns the integrals ``z`` at ``bnd``, whether a state crossed its operating point,
         and whether the input saturated at an end point. Raises
         :class:`GlucoseDivergenceError` if the loop diverges inside the segment.
+
+        Notes
+        -----
+        The segment is integrated by LSODA through :func:`scipy.integrate.odeint`, whose
+        stepping runs in compiled code and calls back only for the right-hand side. A sign
+        crossing is detected without events: two more quadrature states integrate
+        ``max(0, -s (x - x_op))`` for the glucose and insulin-action states, with ``s`` their
+        sign at the start of the segment, and any positive integral is a crossing (a state
+        that starts exactly at its operating point is left to the end-point check of
+        :meth:`_interval`). If the integration fails or ends beyond the divergence limits,
+        the segment is integrated again by :func:`scipy.integrate.solve_ivp` with a terminal
+        event, which locates the divergence time.
         """
         g_op, chi_op, u_op = loop.operating_point
         k1, k2, cs = loop.k1, loop.k2, loop.chi_scale
@@ -897,7 +910,27 @@ class GlucoseEnvironment:
             saturated = True
         # the PRBS is constant on a segment (its switching times are segment edges)
         p_const = probe(0.5 * (a + bnd)) if probe_kind == "prbs" else 0.0
-        rhs = self._rhs(loop, w, v, self.meal_rate(a), p_const)
+        offsets = (self._y[2] - g_op, self._y[3] - chi_op)
+        signs = tuple(1.0 if c > 0 else (-1.0 if c < 0 else 0.0) for c in offsets)
+        rhs = self._rhs(loop, w, v, self.meal_rate(a), p_const, crossing_signs=signs)
+        start = np.concatenate([self._y, z, (0.0, 0.0)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a failure is caught below and redone
+            path, info = odeint(rhs, start, (a, bnd), tfirst=True, rtol=self.rtol,
+                                atol=np.concatenate([loop.atol, loop.atol[2:4] * 1e-3]),
+                                full_output=True)
+        yend = path[-1]
+        failed = info["message"] != "Integration successful." or not np.all(np.isfinite(yend))
+        if failed or abs(yend[3]) >= self.chi_limit or abs(yend[2]) >= self.g_limit:
+            return self._segment_with_events(loop, a, bnd, z, rhs, v, p_const, saturated)
+        crossed = bool(yend[-2] > 0.0 or yend[-1] > 0.0)
+        self._y = yend[:4].copy()
+        return self._segment_end(loop, bnd, yend[4:-2].copy(), v, p_const, crossed, saturated)
+
+    def _segment_with_events(self, loop: _Loop, a: float, bnd: float, z: np.ndarray, rhs,
+                             v: float, p_const: float, saturated: bool):
+        """:meth:`_segment` by ``solve_ivp`` with a terminal divergence event."""
+        g_op, chi_op, _ = loop.operating_point
 
         def ev_g(_t, y):
             return y[2] - g_op
@@ -916,12 +949,13 @@ class GlucoseEnvironment:
             if c != 0.0
         ]
         events.append(ev_div)
-        sol = solve_ivp(rhs, (a, bnd), np.concatenate([self._y, z]), method="LSODA",
-                        rtol=self.rtol, atol=loop.atol, events=events)
+        sol = solve_ivp(rhs, (a, bnd), np.concatenate([self._y, z, (0.0, 0.0)]),
+                        method="LSODA", rtol=self.rtol,
+                        atol=np.concatenate([loop.atol, loop.atol[2:4] * 1e-3]), events=events)
         yend = sol.y[:, -1]
         crossed = any(te.size for te in sol.t_events[:-1])
         self._y = yend[:4].copy()
-        z = yend[4:].copy()
+        z = yend[4:-2].copy()
         if sol.status == 1 and sol.t_events[-1].size:
             self._t = float(sol.t[-1])
             self.insulin_integral += z[2]
@@ -934,17 +968,25 @@ class GlucoseEnvironment:
             )
         if not sol.success:  # pragma: no cover - integrator failure
             raise RuntimeError(f"integration failed: {sol.message}")
-        # left-limit input at the segment end
+        return self._segment_end(loop, bnd, z, v, p_const, crossed, saturated)
+
+    def _segment_end(self, loop: _Loop, bnd: float, z: np.ndarray, v: float, p_const: float,
+                     crossed: bool, saturated: bool):
+        """The left-limit input at the segment end: peak insulin and end-point saturation."""
+        g_op, chi_op, u_op = loop.operating_point
+        k1, k2, cs = loop.k1, loop.k2, loop.chi_scale
         u_end = u_op - (k1 * (self._y[2] + v - g_op) + k2 * cs * (self._y[3] - chi_op))
-        u_end += p_const if probe_kind == "prbs" else probe(bnd)
+        u_end += p_const if self._probe_kind == "prbs" else self.probe(bnd)
         self.peak_u = max(self.peak_u, u_end)
         if u_end < -loop.sat_tol:
             saturated = True
         return z, crossed, saturated
 
-    def _rhs(self, loop: _Loop, w: float, v: float, D: float, p_const: float):
+    def _rhs(self, loop: _Loop, w: float, v: float, D: float, p_const: float,
+             crossing_signs: tuple = (0.0, 0.0)):
         """The right-hand side on one segment: the model of Section 2.4 (Eqs. (38)-(41)) in
-        closed loop, the cost and the off-policy integrals (local names keep it fast)."""
+        closed loop, the cost, the off-policy integrals and the two sign-crossing integrals
+        ``max(0, -s (x - x_op))`` (local names keep it fast)."""
         p = self.params
         k1, k2, cs = loop.k1, loop.k2, loop.chi_scale
         q11, q12, q22, r = loop.q11, loop.q12, loop.q22, loop.r
@@ -955,6 +997,7 @@ class GlucoseEnvironment:
         probe = self.probe
         timed = self._probe_kind in ("sines", "callable")
         vi = v if loop.measured_integrals else 0.0
+        sign_g, sign_chi = crossing_signs
 
         def rhs(t, y):
             g, chi = y[2], y[3]
@@ -965,6 +1008,8 @@ class GlucoseEnvironment:
             uc = u - u_op
             act = chi * offset if linear else chi * (g + offset)
             xi = g + vi - g_op
+            off_g = -sign_g * (g - g_op)
+            off_chi = -sign_chi * (chi - chi_op)
             return (
                 AG * D - y[0] * inv_tau,
                 (y[0] - y[1]) * inv_tau,
@@ -982,6 +1027,8 @@ class GlucoseEnvironment:
                 uc * uc,
                 xi,
                 xc,
+                off_g if off_g > 0 else 0.0,
+                off_chi if off_chi > 0 else 0.0,
             )
 
         return rhs
