@@ -420,6 +420,7 @@ class _Loop:
     operating_point: tuple
     chi_scale: float
     atol: np.ndarray
+    atol_segment: np.ndarray
     sat_tol: float
     offset: float
     measured_integrals: bool
@@ -849,6 +850,8 @@ class GlucoseEnvironment:
             q11=float(Q[0, 0]), q12=float(Q[0, 1] + Q[1, 0]) / 2, q22=float(Q[1, 1]),
             r=float(R[0, 0]),
             operating_point=tuple(self.operating_point), chi_scale=cs, atol=atol,
+            # the two sign-crossing integrals of _segment, a thousandth of g's and chi's atol
+            atol_segment=np.concatenate([atol, atol[2:4] * 1e-3]),
             # an input within integrator noise of zero is not a saturation: g and chi are only
             # resolved to atol, so -K x is only resolved to |k1| atol_g + |k2| atol_chi
             sat_tol=abs(k1) * atol[2] + abs(k2) * cs * atol[3],
@@ -862,7 +865,7 @@ class GlucoseEnvironment:
         t0 = self._t
         t1 = t0 + T
         x_start = self.state()
-        s0 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
+        s0 = (self._y[2] >= g_op, self._y[3] >= chi_op)  # sign(x - x_op) >= 0
         z = np.zeros(_N_INTEGRALS)
         ends_saturated = sign_changed = False
         edges = self._segment_edges(t0, t1)
@@ -875,8 +878,7 @@ class GlucoseEnvironment:
         # saturated: the deficit ∫ max(0, -(u_op - Kx + p)) is not negligible, or an end
         # point saturated
         saturated = ends_saturated or z[1] > 1e-9 * max(z[3], 1e-300) + 1e-12 + loop.sat_tol * T
-        s1 = np.sign(self._y[2:4] - (g_op, chi_op)) >= 0
-        sign_changed |= bool(np.any(s0 != s1))
+        sign_changed |= s0 != (self._y[2] >= g_op, self._y[3] >= chi_op)
         return (x_start, self.state(), z[0], t0, saturated, sign_changed, z[2] / T - u_op,
                 ((z[4], z[5]), (z[5], z[6])), ((z[7],), (z[8],)), z[9], (z[10], z[11]))
 
@@ -917,8 +919,7 @@ class GlucoseEnvironment:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a failure is caught below and redone
             path, info = odeint(rhs, start, (a, bnd), tfirst=True, rtol=self.rtol,
-                                atol=np.concatenate([loop.atol, loop.atol[2:4] * 1e-3]),
-                                full_output=True)
+                                atol=loop.atol_segment, full_output=True)
         yend = path[-1]
         failed = info["message"] != "Integration successful." or not np.all(np.isfinite(yend))
         if failed or abs(yend[3]) >= self.chi_limit or abs(yend[2]) >= self.g_limit:
@@ -950,8 +951,7 @@ class GlucoseEnvironment:
         ]
         events.append(ev_div)
         sol = solve_ivp(rhs, (a, bnd), np.concatenate([self._y, z, (0.0, 0.0)]),
-                        method="LSODA", rtol=self.rtol,
-                        atol=np.concatenate([loop.atol, loop.atol[2:4] * 1e-3]), events=events)
+                        method="LSODA", rtol=self.rtol, atol=loop.atol_segment, events=events)
         yend = sol.y[:, -1]
         crossed = any(te.size for te in sol.t_events[:-1])
         self._y = yend[:4].copy()
@@ -998,9 +998,11 @@ class GlucoseEnvironment:
         timed = self._probe_kind in ("sines", "callable")
         vi = v if loop.measured_integrals else 0.0
         sign_g, sign_chi = crossing_signs
+        meal_in, absorbed, q12_twice = AG * D, inv_tau * meal_gain, 2.0 * q12
 
         def rhs(t, y):
-            g, chi = y[2], y[3]
+            # Python floats: their arithmetic is several times faster than numpy scalars'
+            D1, D2, g, chi = y[:4].tolist()
             xg = g + v - g_op
             xc = cs * (chi - chi_op)
             ua = u_op - (k1 * xg + k2 * xc) + (probe(t) if timed else p_const)
@@ -1011,11 +1013,11 @@ class GlucoseEnvironment:
             off_g = -sign_g * (g - g_op)
             off_chi = -sign_chi * (chi - chi_op)
             return (
-                AG * D - y[0] * inv_tau,
-                (y[0] - y[1]) * inv_tau,
-                -p1 * g - act + y[1] * inv_tau * meal_gain + w,
+                meal_in - D1 * inv_tau,
+                (D1 - D2) * inv_tau,
+                -p1 * g - act + D2 * absorbed + w,
                 -p2 * chi + b * u,
-                q11 * xg * xg + 2 * q12 * xg * xc + q22 * xc * xc + r * uc * uc,
+                q11 * xg * xg + q12_twice * xg * xc + q22 * xc * xc + r * uc * uc,
                 -ua if ua < 0 else 0.0,
                 u,
                 abs(ua),
