@@ -340,3 +340,18 @@ def test_an_sdp_answer_below_the_reductions_feasible_point_is_not_believed(rng, 
         assert rate >= handoff.info["lower_bound"] - 1e-6 * max(1.0, abs(rate))
         checked += 1
     assert checked >= 1
+
+
+def test_best_gamma1_matches_a_dense_grid(rng):
+    """The one-dimensional maximisation over gamma1 (used along a flat ridge of maximisers)
+    reaches the best value of a dense grid in log gamma1, at several fixed gamma2."""
+    from robustlmi.solvers import structured
+
+    A, B, K, Q, R, P, P_hat, D = underactuated_instance(rng, 4)
+    reduced = structured._Reduced(PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=100.0))
+    for gamma2 in (0.01, 0.1, 1.0):
+        value, gamma1 = structured._best_gamma1(reduced, gamma2, 0.0)
+        grid = [float(reduced.evaluate(np.exp(t), gamma2)[0][0])
+                for t in np.linspace(-25, 15, 4001)]
+        assert value >= max(grid) - 1e-9 * max(1.0, abs(max(grid)))
+        assert np.isclose(float(reduced.evaluate(gamma1, gamma2)[0][0]), value)

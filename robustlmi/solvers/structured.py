@@ -600,10 +600,11 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     valid. A cap chosen so that ``K*`` meets the gain bound (``gain_capped=True``) makes a
     maximiser held at it a feasible lower bound only: its upper bound is then ``inf``.
 
-    Newton answers almost always. Where it stops at a kink, the conical point of
-    :func:`_coalesce` and then the smoothed continuation of :func:`_smoothed_newton` are
-    tried, each accepted only when its certificate closes the gap; the bracketing search of
-    :func:`_search` is the last resort.
+    Newton answers almost always. Where it stops unconverged, the point it reached (a flat
+    ridge of maximisers slows Newton without a kink), the conical point of :func:`_coalesce`
+    and then the smoothed continuation of :func:`_smoothed_newton` are tried, each accepted
+    only when its certificate closes the gap; the bracketing search of :func:`_search` is the
+    last resort.
     """
     gamma2_cap = float(min(gamma2_cap, 1e40))
     if gap_rtol is None:
@@ -627,9 +628,10 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     t, converged = _newton(reduced, start, log_cap)
     if converged:
         return finish(*_gammas(reduced, t), t[-1] >= log_cap - 1e-12)
-    # a kink (a multiple smallest eigenvalue) stopped Newton at t
+    # a kink (a multiple smallest eigenvalue) or a flat ridge stopped Newton at t; the point
+    # reached may already be proved optimal (a flat ridge), else the kink methods take over
     best = None
-    for method in (_coalesce, _smoothed_newton):
+    for method in (_reached, _coalesce, _smoothed_newton):
         point = method(reduced, t, log_cap)
         if point is None:
             continue
@@ -642,6 +644,84 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     if best is not None and best[3] - best[2] < searched[3] - searched[2]:
         return best
     return searched
+
+
+def _best_gamma1(reduced, gamma2, t1, *, max_iter: int = 30):
+    """``(alpha, gamma1)`` maximising ``alpha`` over ``gamma1`` at fixed ``gamma2``.
+
+    Newton on ``log gamma1`` with halving steps (the one-dimensional part of
+    :meth:`_Reduced.local_model`); without ``gamma1`` it is ``alpha(gamma2)``.
+    """
+    if not reduced.uses_gamma1:
+        values, _ = reduced.evaluate(1.0, gamma2)
+        return float(values[0]), 1.0
+    log2 = float(np.log(gamma2))
+    value, gradient, hessian = reduced.local_model(np.array([t1, log2]))
+    for _ in range(max_iter):
+        g = float(gradient[0])
+        if abs(g) <= 1e-12 * max(1.0, abs(value)):
+            break
+        curvature = float(hessian[0, 0]) if hessian is not None else 0.0
+        step = g / -curvature if curvature < 0 else g / max(1.0, abs(curvature))
+        step = float(np.clip(step, -2.0, 2.0))
+        for _ in range(20):
+            candidate = reduced.local_model(np.array([t1 + step, log2]))
+            if candidate[0] >= value - 1e-15 * max(1.0, abs(value)):
+                break
+            step *= 0.5
+        else:
+            break
+        t1 += step
+        value, gradient, hessian = candidate
+    return float(value), float(np.exp(t1))
+
+
+def _plateau_member(reduced, gamma1, gamma2, alpha, level, target, gain_bound):
+    """A bounded member at a smaller ``gamma2`` that still reaches ``alpha - level``.
+
+    The maximisers of ``alpha(gamma)`` may form a flat ridge, and ``K* = gamma2 W`` grows with
+    ``gamma2``: the member inside the gain bound may exist only at the ridge's small-``gamma2``
+    end. Bisection on ``log gamma2`` (``gamma1`` re-maximised at each point by
+    :func:`_best_gamma1`) finds the smallest ``gamma2`` whose best ``alpha`` is at least
+    ``alpha - level``; the ridge family of :func:`_bounded_member` is tried there at ``target``
+    (below ``alpha - level``) and at four points between it and ``gamma2``. Returns
+    ``(K, gamma1, gamma2)`` or ``None``.
+    """
+    t2_top = float(np.log(gamma2))
+    t1 = float(np.log(gamma1))
+    floor = alpha - level
+
+    def reaches(t2):
+        nonlocal t1
+        value, best = _best_gamma1(reduced, float(np.exp(t2)), t1)
+        if value >= floor:
+            t1 = float(np.log(best))
+        return value >= floor, best
+
+    low, high = t2_top - 46.0, t2_top
+    if reaches(low)[0]:
+        high = low
+    else:
+        for _ in range(40):
+            middle = 0.5 * (low + high)
+            if reaches(middle)[0]:
+                high = middle
+            else:
+                low = middle
+    for t2 in np.linspace(high, t2_top, 5, endpoint=False):
+        ok, g1 = reaches(float(t2))
+        if not ok:
+            continue
+        g2 = float(np.exp(t2))
+        K = _bounded_member(reduced, g1, g2, target, gain_bound)
+        if K is not None:
+            return K, g1, g2
+    return None
+
+
+def _reached(reduced, t, log_cap):
+    """The point where Newton stopped (its certificate decides whether it is optimal)."""
+    return t
 
 
 def _coalesce(reduced, t, log_cap, *, max_iter: int = 20):
@@ -707,7 +787,7 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     \preceq \gamma_2 I`, :math:`a_j = C K^\star v_j`, decreasing in ``lambda``. The smallest
     ``lambda`` that passes it is found by bisection on ``log lambda`` (one ``m x m``
     eigenvalue problem per step, after one ``n x n`` eigendecomposition). Returns ``None``
-    when that member still exceeds the gain bound (the bound then cuts ``alpha``).
+    when that member still exceeds the gain bound (the bound may then cut ``alpha``).
     """
     lmi = reduced.lmi
     sigma, V = np.linalg.eigh(reduced.original_matrix(gamma1, gamma2) - alpha * lmi.H)
@@ -814,6 +894,13 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
             # K* is one member of the optimal set; look for one inside the gain bound
             slack = 1e-3 * gap_rtol * max(1.0, abs(target))
             bounded = _bounded_member(reduced, gamma1, gamma2, target - slack, lmi.gain_bound)
+            if bounded is None and lmi.n_vertices == 1:
+                # the maximisers may form a flat ridge: look at its small-gamma2 end
+                budget = 0.5 * gap_rtol * max(1.0, abs(target))
+                found = _plateau_member(reduced, gamma1, gamma2, target, 0.5 * budget,
+                                        target - budget, lmi.gain_bound)
+                if found is not None:
+                    bounded, gamma1, gamma2 = found
             if bounded is not None:
                 K, member = bounded, "ridge"
                 target = lmi.exact_decay_rate(K, gamma1, gamma2, extra)
