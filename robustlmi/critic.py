@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg, special
 
 from ._critic_stats import (
     ROUNDING_PRECISION,
@@ -795,7 +795,7 @@ def regress_value_kernel(
     if noise_variance is not None:
         if not noise_variance > 0:
             raise InvalidInputError(f"noise_variance must be > 0, got {noise_variance}")
-        variance_pvalue = float(stats.chi2.sf(dof * sigma2 / float(noise_variance), dof))
+        variance_pvalue = float(special.chdtrc(dof, dof * sigma2 / float(noise_variance)))
     return ValueFunctionEstimate(
         P_hat=P_hat,
         D=D,
@@ -878,8 +878,8 @@ def _interval_quantile(confidence: float, joint: bool, quantile: str, p: int, do
     if joint:
         theta /= p  # Bonferroni: the whole box covers with probability >= confidence
     if quantile == "normal":
-        return float(stats.norm.ppf(1.0 - theta / 2.0))
-    return float(stats.t.ppf(1.0 - theta / 2.0, dof))
+        return float(special.ndtri(1.0 - theta / 2.0))
+    return float(special.stdtrit(dof, 1.0 - theta / 2.0))
 
 
 def _holdout_pvalue(scaled_rows: np.ndarray, observed: np.ndarray, predicted: np.ndarray,
@@ -895,4 +895,4 @@ def _holdout_pvalue(scaled_rows: np.ndarray, observed: np.ndarray, predicted: np
     statistic = float(np.mean(scaled**2))
     if not np.isfinite(statistic):
         return 0.0
-    return float(stats.f.sf(statistic, len(observed), dof))
+    return float(special.fdtrc(len(observed), dof, statistic))
