@@ -67,7 +67,7 @@ demo: $(VENV)/.demo
 ## make study: the longer studies (glucose learning with certified updates; 1000-run safety)
 study: $(VENV)/.demo
 	$(PY) examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
-	$(PY) -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
+	$(PY) -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study --plot
 
 ## make docs: HTML in docs/_build/html (warnings are errors, tutorials executed), then doctests
 docs: $(VENV)/.full

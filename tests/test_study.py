@@ -36,7 +36,7 @@ def _without_timing(report):
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    return safety_study(6, seed=11, n_jobs=1, out=out, **TINY), out
+    return safety_study(6, seed=11, n_jobs=1, out=out, plot=True, **TINY), out
 
 
 def test_tiny_study_report_has_the_contract_keys_and_files(tiny_study):
@@ -111,6 +111,7 @@ def test_cli_writes_report(tmp_path):
     assert status == 0
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["runs"] == 2 and set(REQUIRED_KEYS) <= set(report)
+    assert not (tmp_path / "summary.png").exists()  # a figure only when asked for (--plot)
 
 
 def test_vertex_mode_study_keeps_every_covered_certificate(tmp_path):

@@ -1155,6 +1155,7 @@ def safety_study(
     backend: str | None = None,
     progress: bool = True,
     out=None,
+    plot: bool = False,
 ) -> dict:
     """Monte Carlo safety study of robust RL (general and frequent) against optimal RL.
 
@@ -1198,7 +1199,11 @@ def safety_study(
     progress : bool, optional
         Show a tqdm progress bar (default True).
     out : str or Path, optional
-        Directory for ``report.json``, ``runs.json`` (per-run results) and ``summary.png``.
+        Directory for ``report.json``, ``runs.json`` (per-run results) and, with ``plot``,
+        ``summary.png``.
+    plot : bool, optional
+        Also draw ``summary.png`` into ``out`` (:func:`plot_summary`; default False, so that
+        matplotlib is imported only when a figure is asked for).
 
     Returns
     -------
@@ -1270,7 +1275,8 @@ def safety_study(
         out.mkdir(parents=True, exist_ok=True)
         (out / "report.json").write_text(json.dumps(report, indent=2))
         (out / "runs.json").write_text(json.dumps(results))
-        plot_summary(report, out / "summary.png")
+        if plot:
+            plot_summary(report, out / "summary.png")
     return report
 
 
@@ -1314,9 +1320,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Examples
     --------
-    From a shell (the report and plot go to ``DIR``)::
+    From a shell (the report, and with ``--plot`` the figure, go to ``DIR``)::
 
-        python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
+        python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study --plot
 
     >>> main(["--runs", "1", "--no-progress", "--out", "out/doctest"])  # doctest: +SKIP
     0
@@ -1344,6 +1350,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="nominal confidence of the critic's boxes (0.95)")
     parser.add_argument("--docs", type=Path, default=None,
                         help="also write the coverage table as a Markdown fragment into DIR")
+    parser.add_argument("--plot", action="store_true",
+                        help="also draw DIR/summary.png (needs matplotlib)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
     if args.backend == "dask":  # pragma: no cover - needs dask.distributed
@@ -1359,14 +1367,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         # every extra the run needs, checked before the first run rather than after the last
         import_optional("joblib", "the safety study")
-        import_optional("matplotlib", "the safety study's plot")
+        if args.plot:
+            import_optional("matplotlib", "the safety study's plot")
         if not args.no_progress:
             import_optional("tqdm.auto", "the safety study's progress bar (or --no-progress)")
         report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
                               n_iterations=args.iterations, backend=args.backend,
                               modes=tuple(args.modes), states=(2, args.max_states),
                               critic=args.critic, confidence=args.confidence,
-                              progress=not args.no_progress, out=args.out)
+                              progress=not args.no_progress, out=args.out, plot=args.plot)
     except ImportError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     print(format_summary(report))
@@ -1375,7 +1384,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             argv if argv is not None else sys.argv[1:])
         path = write_coverage_fragment(report, args.docs, command)
         print(f"coverage table in {path}")
-    print(f"report and plot in {args.out}")
+    print(f"report{' and plot' if args.plot else ''} in {args.out}")
     return 1 if report["robust_certificate_failures_covered"] else 0
 
 
