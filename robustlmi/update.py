@@ -674,17 +674,15 @@ def _verify(lmi: UpdateLMI, outcome, gain_bound: float, constraints) -> _Verific
     factor = config.defaults["update.verify_factor"]
     K_new, alpha_solver, pairs = lmi.unpack_all(outcome.z)
     gamma1, gamma2 = pairs[0]
-    # the gain LMI G ⪰ 0 holds to the backend's tolerance, scaled like its entries; a gain
-    # that exceeds the bound within that tolerance is scaled onto it (Eq. 22 / errata E6 must
-    # hold exactly, whatever the size of the bound), and everything below is verified for the
-    # scaled gain
-    gain_eig = float(np.linalg.eigvalsh(lmi.gain_matrix(K_new))[0])
-    gain_ok = gain_eig >= -factor * tol * max(1.0, lmi.zeta)
+    # a gain above the bound (a backend's tolerance, or an inaccurate answer) is scaled onto
+    # it: Eq. 22 / errata E6 must hold exactly, whatever the size of the bound, and everything
+    # below (the exact decay rate, the LMI eigenvalues) is verified for the scaled gain, so the
+    # certificate is that of the gain returned
     gain_norm = float(np.linalg.norm(K_new, 2))
-    if gain_ok and gain_norm > gain_bound:
+    if gain_norm > gain_bound:
         K_new = K_new * (gain_bound / gain_norm)
         gain_norm = float(np.linalg.norm(K_new, 2))
-    gain_ok = gain_ok and gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
+    gain_ok = gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
     alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
     alpha = alpha_exact - config.defaults["update.alpha_backoff"] * max(1.0, abs(alpha_exact))
     if np.isfinite(alpha):

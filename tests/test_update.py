@@ -598,3 +598,35 @@ def test_an_update_from_the_matrix_B_does_not_import_python_control():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout.split()
     assert out == ["True", "False"]
+
+
+def test_a_gain_above_the_bound_is_scaled_onto_it_and_verified_again(rng, monkeypatch):
+    """A backend point whose gain exceeds the bound by far more than its tolerance (here 2 %)
+    is not certified as it stands: the gain is scaled onto the bound, and the decay rate and
+    the LMI eigenvalues are recomputed for the scaled gain. What is certified holds on the
+    true plant."""
+    import dataclasses
+
+    import robustlmi.solvers as solvers
+
+    real = solvers.SOLVERS["clarabel"]
+
+    def loose(lmi, options):
+        outcome = real(lmi, options)
+        z = outcome.z.copy()
+        z[: lmi.m * lmi.n] *= 1.02
+        return dataclasses.replace(outcome, z=z, status="inaccurate")
+
+    monkeypatch.setitem(solvers.SOLVERS, "clarabel", loose)
+    certified = scaled = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 8):
+        bound = 0.8 * np.linalg.norm(K, 2)  # active: the SDP's gain sits on the bound
+        result = robust_policy_update(B, K, P_hat, D, Q, R, gain_bound=bound, solver="clarabel")
+        if not result.success:
+            continue
+        certified += 1
+        assert result.gain_norm <= bound * (1 + 4 * np.finfo(float).eps)
+        scaled += bool(np.isclose(result.gain_norm, bound, rtol=1e-9))
+        tol = 1e-7 * np.abs(P).max() * (1 + np.linalg.norm(A - B @ result.K, 2))
+        assert analysis.certificate_residual(A, B, result.K, P, result.decay_rate) <= tol
+    assert certified >= 1 and scaled >= 1
