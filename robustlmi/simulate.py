@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy import integrate, linalg
+from scipy import linalg
 
 from ._linalg import integral_gramian
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
@@ -486,6 +486,8 @@ class PlantEnvironment(SimulatedEnvironment):
                 return np.concatenate([dx, np.outer(state, state).ravel(),
                                        np.outer(state, u).ravel(), np.outer(u, u).ravel(),
                                        state, u])
+
+            from scipy import integrate  # only ODE plants need it (a fifth of a second)
 
             grid = np.linspace(t, t + dt, 5)
             with np.errstate(over="ignore", invalid="ignore"):

@@ -34,7 +34,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import odeint, solve_ivp
 
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.probing import PRBS, SumOfSinusoids, probing_bound
@@ -916,6 +915,7 @@ class GlucoseEnvironment:
         signs = tuple(1.0 if c > 0 else (-1.0 if c < 0 else 0.0) for c in offsets)
         rhs = self._rhs(loop, w, v, self.meal_rate(a), p_const, crossing_signs=signs)
         start = np.concatenate([self._y, z, (0.0, 0.0)])
+        from scipy.integrate import odeint  # here: importing the model needs no integrator
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a failure is caught below and redone
             path, info = odeint(rhs, start, (a, bnd), tfirst=True, rtol=self.rtol,
@@ -941,6 +941,8 @@ class GlucoseEnvironment:
 
         def ev_div(_t, y):
             return min(self.chi_limit - abs(y[3]), self.g_limit - abs(y[2]))
+
+        from scipy.integrate import solve_ivp
 
         ev_div.terminal = True
         # a component that starts exactly at zero would trigger a spurious event
