@@ -308,7 +308,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
 
     Returns ``(t, converged)``: the best point reached, and whether the (projected) gradient
     vanished there. It stops early, unconverged, at a kink: a multiple smallest eigenvalue,
-    or a step that must be halved more than 4 times (the conical point of :func:`_coalesce`
+    or a step that must be halved more than twice (the conical point of :func:`_coalesce`
     or the smoothed continuation of :func:`_smoothed_newton` then takes over from the point
     reached). At the cap
     ``log gamma2`` is held and only ``log gamma1`` moves. With ``tau`` it ascends the soft
@@ -337,7 +337,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
         step_length = float(np.max(np.abs(step)))
         if step_length > 2.0:
             step *= 2.0 / step_length
-        for _ in range(4 if tau is None else 40):
+        for _ in range(2 if tau is None else 40):
             candidate = t + step
             candidate[-1] = min(candidate[-1], log_cap)
             new_value, new_gradient, new_hessian = model(candidate)
@@ -379,16 +379,20 @@ def _starting_point(reduced, gamma2_cap, scale):
 def _smoothed_newton(reduced, t, log_cap):
     """Newton on the soft minimum with ``tau`` shrinking 10-fold per stage (a kink).
 
-    Each stage starts from the previous maximiser; the last one has
-    ``tau log n <= 1e-10 max(1, |alpha|)``, so the exact ``alpha`` at its maximiser is within
-    that of the optimum. A stage that stops unconverged (rounding, at a tiny ``tau``) ends the
+    The first ``tau`` is the spread of the two smallest eigenvalues at ``t`` (clipped to
+    ``[final, 1e-2 max(1, |alpha|)]``). Each stage starts from the previous maximiser; the last
+    one has ``tau log n <= 1e-10 max(1, |alpha|)``, so the exact ``alpha`` at its maximiser is
+    within that of the optimum. A stage that stops unconverged (rounding, at a tiny ``tau``) ends the
     continuation at the last converged point. Returns ``None`` when the first stage fails
     (the bracketing search then decides).
     """
-    values, _ = reduced.evaluate(*_gammas(reduced, t))
+    values, _ = reduced.evaluate(*_gammas(reduced, t), min(2, reduced.lmi.n))
     scale = max(1.0, abs(float(values[0])))
-    tau = 1e-2 * scale
     final = 1e-10 * scale / np.log(max(reduced.lmi.n, 2))
+    # start at the spread of the two smallest eigenvalues where Newton stopped (near a kink
+    # it is small, and the stages above it would only re-find the same point)
+    spread = float(values[1] - values[0]) if values.size > 1 else 1e-2 * scale
+    tau = float(np.clip(spread, final, 1e-2 * scale))
     best = None
     while True:
         point, converged = _newton(reduced, t, log_cap, tau=tau, max_iter=30)
@@ -702,7 +706,7 @@ def _plateau_member(reduced, gamma1, gamma2, alpha, level, target, gain_bound):
     if reaches(low)[0]:
         high = low
     else:
-        for _ in range(40):
+        for _ in range(16):  # log gamma2 to 46 / 2^16: far finer than the members differ
             middle = 0.5 * (low + high)
             if reaches(middle)[0]:
                 high = middle
