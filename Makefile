@@ -83,8 +83,9 @@ docs-results: $(VENV)/.full
 	$(PY) examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
 
 ## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json
+## and docs/results/performance.md (the tables docs/performance.md includes). About 10 min
 bench: $(VENV)/.demo
-	$(PY) benchmarks/bench.py --json out/bench.json
+	$(PY) benchmarks/bench.py --json out/bench.json --docs docs/results
 
 lint: $(VENV)/.full
 	$(PY) -m ruff check robustlmi tests examples benchmarks docs
