@@ -144,12 +144,16 @@ def _structured(lmi, options):
     attempts, route, notes = [outcome, fallback], f"structured->{name}", {}
     failed = fallback.z is None and fallback.status != "infeasible"
     # the structured search's feasible point proves an SDP "optimum" below it suboptimal
+    # (beyond the SDP backends' own accuracy, about 1e-7 relative)
     lower = outcome.info.get("lower_bound", -np.inf)
-    margin = 1e-7 * max(1.0, abs(lower)) if np.isfinite(lower) else 0.0
+    margin = 1e-6 * max(1.0, abs(lower)) if np.isfinite(lower) else 0.0
     short = fallback.z is not None and _exact_rate(lmi, fallback) < lower - margin
-    if fallback.status in RETRY_STATUSES or failed or short:
+    other = "picos" if name == "clarabel" else "clarabel"
+    # a short answer is asked of Clarabel again only where Clarabel is quick (its cost grows
+    # like n^6); beyond, the reduction's own point answers if it is the better one
+    ask_again = short and (other == "picos" or lmi.n <= 2 * _SDP_SWITCH_STATES)
+    if fallback.status in RETRY_STATUSES or failed or ask_again:
         # one SDP backend failing on a solvable problem is common (errata E19): try the other
-        other = "picos" if name == "clarabel" else "clarabel"
         second = SOLVERS[other](lmi, _options_for(other, lmi.n, options))
         attempts.append(second)
         notes = {"first_backend": name, "first_status": fallback.status,
@@ -183,6 +187,10 @@ def _options_for(name: str, n: int, options) -> dict:
 SOLVERS = {"clarabel": _clarabel, "picos": _picos, "structured": _structured}
 
 
+#: ``sdp_solver`` picks Clarabel up to this ``n`` and PICOS + CVXOPT above.
+_SDP_SWITCH_STATES = 12
+
+
 def sdp_solver(n: int) -> str:
     """The SDP backend for ``n`` states: Clarabel up to ``n = 12``, PICOS + CVXOPT above.
 
@@ -209,7 +217,7 @@ def sdp_solver(n: int) -> str:
     >>> sdp_solver(8), sdp_solver(16)
     ('clarabel', 'picos')
     """
-    return "clarabel" if n <= 12 else "picos"
+    return "clarabel" if n <= _SDP_SWITCH_STATES else "picos"
 
 
 def default_solver(n: int) -> str:

@@ -382,9 +382,9 @@ def _smoothed_newton(reduced, t, log_cap):
     The first ``tau`` is the spread of the two smallest eigenvalues at ``t`` (clipped to
     ``[final, 1e-2 max(1, |alpha|)]``). Each stage starts from the previous maximiser; the last
     one has ``tau log n <= 1e-10 max(1, |alpha|)``, so the exact ``alpha`` at its maximiser is
-    within that of the optimum. A stage that stops unconverged (rounding, at a tiny ``tau``) ends the
-    continuation at the last converged point. Returns ``None`` when the first stage fails
-    (the bracketing search then decides).
+    within that of the optimum. A stage that stops unconverged (rounding, at a tiny ``tau``)
+    ends the continuation at the last converged point. Returns ``None`` when the first stage
+    fails (the bracketing search then decides).
     """
     values, _ = reduced.evaluate(*_gammas(reduced, t), min(2, reduced.lmi.n))
     scale = max(1.0, abs(float(values[0])))
