@@ -38,6 +38,7 @@ BLAS_THREADS = {name: os.environ.setdefault(name, "1")
                 for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 import argparse  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
@@ -122,9 +123,16 @@ def inactive_bound(inst, mode):
 
 
 def cpu_time(func):
-    start = time.process_time()
-    result = func()
-    return time.process_time() - start, result
+    """CPU seconds of one call, as :mod:`timeit` measures: the garbage of earlier calls (the
+    SDP backends leave much) is collected first, and the collector is off during the call."""
+    gc.collect()
+    gc.disable()
+    try:
+        start = time.process_time()
+        result = func()
+        return time.process_time() - start, result
+    finally:
+        gc.enable()
 
 
 # ---------------------------------------------------------------------------- hand-off census

@@ -650,6 +650,18 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     return searched
 
 
+def _smallest_passing(test, low, high, steps):
+    """``(low, high)`` after ``steps`` bisections of a monotone test that fails at ``low`` and
+    passes at ``high`` (``high`` always passes)."""
+    for _ in range(steps):
+        middle = 0.5 * (low + high)
+        if test(middle):
+            high = middle
+        else:
+            low = middle
+    return low, high
+
+
 def _best_gamma1(reduced, gamma2, t1, *, max_iter: int = 30):
     """``(alpha, gamma1)`` maximising ``alpha`` over ``gamma1`` at fixed ``gamma2``.
 
@@ -789,8 +801,9 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     and with ``S = V diag(sigma) V^T`` and ``C^T C = B^T B`` the membership test is the
     ``m x m`` condition :math:`\sum_j \frac{\sigma_j}{(\sigma_j + \lambda)^2} a_j a_j^T
     \preceq \gamma_2 I`, :math:`a_j = C K^\star v_j`, decreasing in ``lambda``. The smallest
-    ``lambda`` that passes it is found by bisection on ``log lambda`` (one ``m x m``
-    eigenvalue problem per step, after one ``n x n`` eigendecomposition). Returns ``None``
+    ``lambda`` that passes it is found by bisection on ``log lambda``, after one ``n x n``
+    eigendecomposition: first between the trace tests ``tr <= gamma2`` (sufficient) and
+    ``tr <= m gamma2`` (necessary), then by the ``m x m`` eigenvalue test. Returns ``None``
     when that member still exceeds the gain bound (the bound may then cut ``alpha``).
     """
     lmi = reduced.lmi
@@ -799,29 +812,39 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     KV = (gamma2 * reduced.W) @ V
     A = reduced.C @ KV
     limit = gamma2 * (1.0 - 1e-6)
-    single = A.shape[0] == 1
-    A_squared = A[0] ** 2 if single else None
+    m = A.shape[0]
+    column_squares = np.einsum("ij,ij->j", A, A)  # ||a_j||^2: tr(A W A^T) = w . these
 
-    def passes(log_lambda):
+    def weights(log_lambda):
         lam = np.exp(log_lambda)
-        weights = sigma / (sigma + lam) ** 2
-        if single:  # one input: the m x m matrix is the scalar sum_j w_j a_j^2
-            return float(weights @ A_squared) <= limit
-        return float(np.linalg.eigvalsh((A * weights) @ A.T)[-1]) <= limit
+        return sigma / (sigma + lam) ** 2
+
+    def exact(log_lambda):  # one input: the m x m matrix is the scalar trace
+        w = weights(log_lambda)
+        largest = (float(w @ column_squares) if m == 1
+                   else float(np.linalg.eigvalsh((A * w) @ A.T)[-1]))
+        return largest <= limit
+
+    def sufficient(log_lambda):  # lambda_max <= trace
+        return float(weights(log_lambda) @ column_squares) <= limit
+
+    def necessary(log_lambda):  # lambda_max >= trace / m
+        return float(weights(log_lambda) @ column_squares) <= m * limit
 
     top = np.log(max(float(sigma[-1]), np.finfo(float).tiny))
     low, high = top - 80.0, top + 40.0
-    if not passes(high):
+    if not exact(high):
         return None
-    if passes(low):
+    if exact(low):
         high = low
     else:
-        for _ in range(14):  # log lambda to 120 / 2^14 < 0.01: the norm moves by under 1 %
-            middle = 0.5 * (low + high)
-            if passes(middle):
-                high = middle
-            else:
-                low = middle
+        # the trace tests bracket the answer without an eigenvalue problem (lambda_max lies
+        # between tr / m and tr; they coincide for one input), the exact test then bisects
+        # the bracket; 14 halvings of 120 leave under 0.01 in log lambda
+        high = _smallest_passing(sufficient, low, high, 14)[1]
+        low = max(low, _smallest_passing(necessary, low, high, 14)[0])
+        if m > 1:
+            low, high = _smallest_passing(exact, low, high, 8)
     lam = np.exp(high)
     K = (KV * (lam / (sigma + lam))) @ V.T
     if float(np.linalg.norm(K, 2)) > gain_bound:
