@@ -83,7 +83,7 @@ docs-results: $(VENV)/.full
 	$(PY) examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
 
 ## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json
-## and docs/results/performance.md (the tables docs/performance.md includes). About 10 min
+## and docs/results/performance.md (the tables docs/performance.md includes). About 4 min
 bench: $(VENV)/.demo
 	$(PY) benchmarks/bench.py --json out/bench.json --docs docs/results
 
