@@ -605,10 +605,11 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     maximiser held at it a feasible lower bound only: its upper bound is then ``inf``.
 
     Newton answers almost always. Where it stops unconverged, the point it reached (a flat
-    ridge of maximisers slows Newton without a kink), the conical point of :func:`_coalesce`
-    and then the smoothed continuation of :func:`_smoothed_newton` are tried, each accepted
-    only when its certificate closes the gap; the bracketing search of :func:`_search` is the
-    last resort.
+    ridge of maximisers slows Newton without a kink), then in general mode the conical point
+    of :func:`_coalesce` and the smoothed continuation of :func:`_smoothed_newton`, in
+    frequent mode (one multiplier) Brent's method of :func:`_bracketed_1d`, are tried, each
+    accepted only when its certificate closes the gap; the bracketing search of
+    :func:`_search` is the last resort.
     """
     gamma2_cap = float(min(gamma2_cap, 1e40))
     if gap_rtol is None:
@@ -635,7 +636,9 @@ def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
     # a kink (a multiple smallest eigenvalue) or a flat ridge stopped Newton at t; the point
     # reached may already be proved optimal (a flat ridge), else the kink methods take over
     best = None
-    for method in (_reached, _coalesce, _smoothed_newton):
+    methods = ((_reached, _coalesce, _smoothed_newton) if reduced.uses_gamma1
+               else (_reached, _bracketed_1d))
+    for method in methods:
         point = method(reduced, t, log_cap)
         if point is None:
             continue
@@ -733,6 +736,19 @@ def _plateau_member(reduced, gamma1, gamma2, alpha, level, target, gain_bound):
         if K is not None:
             return K, g1, g2
     return None
+
+
+def _bracketed_1d(reduced, t, log_cap):
+    """One multiplier (frequent mode): the root of the supergradient in ``log gamma2`` by a
+    bracket from ``t`` and Brent's method, which no near-crossing of eigenvalues slows."""
+    def slope(t2):
+        gamma2 = float(np.exp(t2))
+        _, vectors = reduced.evaluate(1.0, gamma2)
+        return gamma2 * reduced.gradient(vectors[:, 0], 1.0)[1]
+
+    start = float(min(t[-1], log_cap))
+    t2, _ = _maximise_1d(slope, start, start - 40.0 * np.log(10.0), log_cap)
+    return np.array([t2])
 
 
 def _reached(reduced, t, log_cap):
