@@ -179,9 +179,13 @@ def test_smoothed_model_derivatives_match_finite_differences(rng):
         assert np.allclose(hessian[k], (plus[1] - minus[1]) / (2 * h), rtol=1e-5, atol=1e-7)
 
 
-def test_kinks_are_proved_without_the_bracketing_search(monkeypatch):
-    """Where Newton stops at a kink (n = 2: the two eigenvalues meet), the conical point or the
-    smoothed continuation answers; the bracketing search (hundreds of eigendecompositions)
+@pytest.mark.parametrize(("mode", "n", "seeds"), [("general", 2, range(40)),
+                                                   ("frequent", 2, range(60)),
+                                                   ("frequent", 3, range(60))])
+def test_kinks_are_proved_without_the_bracketing_search(monkeypatch, mode, n, seeds):
+    """Where Newton stalls (general mode, n = 2: the two eigenvalues meet; frequent mode: a
+    near-crossing), the conical point, the smoothed continuation or, with one multiplier,
+    Brent's method answers; the nested bracketing search (hundreds of eigendecompositions)
     is never reached, and the answer equals Clarabel's."""
     from robustlmi.solvers import structured
 
@@ -190,9 +194,11 @@ def test_kinks_are_proved_without_the_bracketing_search(monkeypatch):
 
     monkeypatch.setattr(structured, "_search", forbidden)
     kinks = 0
-    for seed in range(40):
-        A, B, K, Q, R, P, P_hat, D = underactuated_instance(np.random.default_rng(seed), 2)
-        lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=1e3 * np.linalg.norm(K, 2))
+    for seed in seeds:
+        A, B, K, Q, R, P, P_hat, D = underactuated_instance(np.random.default_rng(seed), n)
+        x = np.random.default_rng(seed + 1000).standard_normal(n)
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, x=x,
+                        gain_bound=1e3 * np.linalg.norm(K, 2))
         reduced = structured._Reduced(lmi)
         cap = structured._gamma2_ceiling(reduced, exact=False)
         start = structured._starting_point(reduced, cap, None)
@@ -207,7 +213,8 @@ def test_kinks_are_proved_without_the_bracketing_search(monkeypatch):
         assert outcome.status == "optimal"
         alpha = lmi.unpack(outcome.z)[1]
         assert alpha >= alpha_sdp - 1e-6 * max(1.0, abs(alpha_sdp))
-        assert alpha <= outcome.info["upper_bound"]
+        upper = outcome.info["upper_bound"]
+        assert alpha <= upper + 1e-12 * max(1.0, abs(upper))  # weak duality, to rounding
     assert kinks >= 1
 
 
