@@ -147,7 +147,12 @@ def _structured(lmi, options):
     # (beyond the SDP backends' own accuracy, about 1e-7 relative)
     lower = outcome.info.get("lower_bound", -np.inf)
     margin = 1e-6 * max(1.0, abs(lower)) if np.isfinite(lower) else 0.0
-    short = fallback.z is not None and _exact_rate(lmi, fallback) < lower - margin
+
+    def rate(answer) -> float:  # judged only against a feasible point (one eigh per answer)
+        return _exact_rate(lmi, answer) if np.isfinite(lower) else np.inf
+
+    best_rate = rate(fallback)
+    short = fallback.z is not None and best_rate < lower - margin
     other = "picos" if name == "clarabel" else "clarabel"
     # a short answer is asked of Clarabel again only where Clarabel is quick (its cost grows
     # like n^6); beyond, the reduction's own point answers if it is the better one
@@ -160,10 +165,12 @@ def _structured(lmi, options):
                  "first_raw_status": fallback.raw_status}
         if short:
             notes["first_short_of"] = lower
-        usable = second.z is not None and second.status not in RETRY_STATUSES
-        if usable and (not short or _exact_rate(lmi, second) > _exact_rate(lmi, fallback)):
-            fallback, route = second, f"structured->{name}->{other}"
-    if np.isfinite(lower) and _exact_rate(lmi, fallback) < lower - margin:
+        if second.z is not None and second.status not in RETRY_STATUSES:
+            second_rate = rate(second)
+            if not short or second_rate > best_rate:
+                fallback, route = second, f"structured->{name}->{other}"
+                best_rate = second_rate
+    if best_rate < lower - margin:
         # both SDP answers fall short of a point the reduction found: return that point
         fallback = replace(outcome, z=outcome.info["feasible_z"], status="inaccurate",
                            raw_status="the SDP backends fell short of the reduction's feasible "

@@ -158,10 +158,7 @@ class _Reduced:
         ``2 sum_j (u_0^T A_k u_j)(u_j^T A_l u_0) / (lambda_0 - lambda_j)``. Returns ``None``
         for the Hessian when the smallest eigenvalue is (nearly) multiple: ``alpha`` has a kink.
         """
-        if self.uses_gamma1:
-            gamma1, gamma2 = (float(g) for g in np.exp(t))
-        else:
-            gamma1, gamma2 = 1.0, float(np.exp(t[0]))
+        gamma1, gamma2 = _gammas(self, t)
         values, vectors = self._decompose(gamma1, gamma2)
         u0 = vectors[:, 0]
         d2 = self._d_gamma2 @ u0
@@ -196,10 +193,7 @@ class _Reduced:
         of the gradient over ``tau``. ``Z = sum_j p_j u_j u_j^T`` is the dual matrix whose
         supergradient vanishes at the smoothed maximiser.
         """
-        if self.uses_gamma1:
-            gamma1, gamma2 = (float(g) for g in np.exp(t))
-        else:
-            gamma1, gamma2 = 1.0, float(np.exp(t[0]))
+        gamma1, gamma2 = _gammas(self, t)
         values, vectors = self._decompose(gamma1, gamma2)
         shifted = (values - values[0]) / tau
         weights = np.exp(-shifted)
@@ -310,9 +304,8 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
     vanished there. It stops early, unconverged, at a kink: a multiple smallest eigenvalue,
     or a step that must be halved more than twice (the conical point of :func:`_coalesce`
     or the smoothed continuation of :func:`_smoothed_newton` then takes over from the point
-    reached). At the cap
-    ``log gamma2`` is held and only ``log gamma1`` moves. With ``tau`` it ascends the soft
-    minimum of :meth:`_Reduced.smooth_model` instead, which has no kink.
+    reached). At the cap ``log gamma2`` is held and only ``log gamma1`` moves. With ``tau`` it
+    ascends the soft minimum of :meth:`_Reduced.smooth_model` instead, which has no kink.
     """
     t = np.array(t, dtype=float)
     t[-1] = min(t[-1], log_cap)
@@ -720,13 +713,8 @@ def _plateau_member(reduced, gamma1, gamma2, alpha, level, target, gain_bound):
     low, high = t2_top - 46.0, t2_top
     if reaches(low)[0]:
         high = low
-    else:
-        for _ in range(16):  # log gamma2 to 46 / 2^16: far finer than the members differ
-            middle = 0.5 * (low + high)
-            if reaches(middle)[0]:
-                high = middle
-            else:
-                low = middle
+    else:  # log gamma2 to 46 / 2^16: far finer than the members differ
+        high = _smallest_passing(lambda t2: reaches(t2)[0], low, high, 16)[1]
     for t2 in np.linspace(high, t2_top, 5, endpoint=False):
         ok, g1 = reaches(float(t2))
         if not ok:
