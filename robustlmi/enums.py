@@ -99,16 +99,20 @@ class Mode(_StrEnum):
         ``"frequent"``: Theorem 2: the orthant of the state is fixed over the interval (errata E10).
     VERTEX
         ``"vertex"``: The decrease imposed at every vertex of the box (this library's extension).
+    ENTRYWISE
+        ``"entrywise"``: The decrease made robust over the box with one multiplier per
+        uncertain entry (this library's extension, errata E22).
 
     Examples
     --------
     >>> [str(mode) for mode in Mode]
-    ['general', 'frequent', 'vertex']
+    ['general', 'frequent', 'vertex', 'entrywise']
     """
 
     GENERAL = "general"
     FREQUENT = "frequent"
     VERTEX = "vertex"
+    ENTRYWISE = "entrywise"
 
 
 class Method(_StrEnum):

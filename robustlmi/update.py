@@ -25,7 +25,15 @@ from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symme
 from .enums import Status
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
-from .lmi import ALPHA_BOUNDS, MODES, GainConstraints, PolicyLMI, UpdateLMI, VertexLMI
+from .lmi import (
+    ALPHA_BOUNDS,
+    MODES,
+    EntrywiseLMI,
+    GainConstraints,
+    PolicyLMI,
+    UpdateLMI,
+    VertexLMI,
+)
 from .solvers import SOLVERS, default_solver, solve_lmi
 
 __all__ = [
@@ -448,7 +456,12 @@ def robust_policy_update(
     refusal = _refuse_before_solve(args, lmi, backend, common)
     if refusal is not None:
         return refusal
-    outcome = solve_lmi(lmi, backend, **(solver_options or {}))
+    options = dict(solver_options or {})
+    if args.mode == "entrywise":
+        # its interior point stalls in the dual residual near 1e-8 (errata E22); the rate is
+        # recomputed exactly from the multipliers, so the looser tolerance costs only optimality
+        options.setdefault("tol", 10.0 * config.defaults["solvers.feasibility_tol"])
+    outcome = solve_lmi(lmi, backend, **options)
     return _certify(args, lmi, outcome, common)
 
 
@@ -606,9 +619,9 @@ def _validate_update(plant, K, P_hat, D, Q, R, *, mode, gain_bound, x, solver, a
     if saturating is not None and saturating.sum() > 6:
         raise InvalidInputError("saturation: at most 6 saturating inputs (2^6 sector vertices)")
     constraints = as_gain_constraints(gain_constraints, m, n)
-    if mode == "vertex" and solver not in (None, "clarabel"):
+    if mode in ("vertex", "entrywise") and solver not in (None, "clarabel"):
         raise InvalidInputError(
-            f"solver={solver!r} does not solve mode='vertex'; use solver=None or 'clarabel'"
+            f"solver={solver!r} does not solve mode={mode!r}; use solver=None or 'clarabel'"
         )
     return _UpdateArgs(B, K, P_hat, D, Q, R, mode, solver, alpha_bound, alpha_tol, x,
                        gain_bound, eig_min, saturating, constraints)
@@ -620,6 +633,10 @@ def _build_lmi(args: _UpdateArgs) -> tuple[UpdateLMI, str]:
     if args.mode == "vertex":
         lmi = VertexLMI(B, K, P_hat, D, Q, R, gain_bound=args.gain_bound,
                         saturating=args.saturating, constraints=args.constraints)
+        return lmi, "clarabel"
+    if args.mode == "entrywise":
+        lmi = EntrywiseLMI(B, K, P_hat, D, Q, R, gain_bound=args.gain_bound,
+                           saturating=args.saturating, constraints=args.constraints)
         return lmi, "clarabel"
     backend = default_solver(B.shape[0]) if args.solver is None else args.solver
     lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=args.mode, gain_bound=args.gain_bound, x=args.x,

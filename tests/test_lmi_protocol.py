@@ -10,7 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robustlmi.lmi import POLICY_LMI_DATA, GainConstraints, PolicyLMI, UpdateLMI, VertexLMI
+from robustlmi.lmi import (
+    POLICY_LMI_DATA,
+    EntrywiseLMI,
+    GainConstraints,
+    MatrixCubeLMI,
+    PolicyLMI,
+    UpdateLMI,
+    VertexLMI,
+)
 
 ROOT = Path(__file__).resolve().parents[1] / "robustlmi"
 PROTOCOL = set(UpdateLMI.__annotations__) | {
@@ -50,8 +58,19 @@ def test_vertex_lmi_implements_the_protocol(data):
     assert isinstance(problem, UpdateLMI)
 
 
+@pytest.mark.parametrize("cls", [EntrywiseLMI, MatrixCubeLMI])
+def test_entrywise_lmis_implement_the_protocol(data, cls):
+    problem = cls(*data, gain_bound=8.0, constraints=GainConstraints(upper=np.ones((1, 2))))
+    assert isinstance(problem, UpdateLMI)
+    A, b, cones = problem.conic_form()
+    assert A.shape == (b.size, problem.n_variables)
+    sizes = {"psd": lambda d: d * (d + 1) // 2, "nonneg": lambda d: d, "soc": lambda d: d}
+    assert sum(sizes[kind](size) for kind, size in cones) == b.size
+
+
 @pytest.mark.parametrize("module, allowed", [
-    ("solvers/clarabel_backend.py", set()),
+    # EntrywiseLMI and MatrixCubeLMI only: their cones are assembled sparse by the problem
+    ("solvers/clarabel_backend.py", {"conic_form"}),
     ("solvers/__init__.py", set()),
     ("update.py", {"open_loop_rate"}),  # VertexLMI only, read in vertex mode
     ("solvers/picos_backend.py", set(POLICY_LMI_DATA)),

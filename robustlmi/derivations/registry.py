@@ -28,6 +28,7 @@ SECTIONS: tuple[str, ...] = (
     "glucose_sign",
     "saturation",
     "vertex_mode",
+    "entrywise_mode",
 )
 
 

@@ -81,6 +81,7 @@ from __future__ import annotations
 from .._vectorize import svec, svec_indices
 from ..bounds import ALPHA_BOUNDS
 from ..enums import Mode
+from ._entrywise import EntrywiseLMI, MatrixCubeLMI
 from ._gain import GainConstraints, saturation_vertices
 from ._policy import PolicyLMI
 from ._protocol import POLICY_LMI_DATA, UpdateLMI
@@ -89,6 +90,8 @@ from ._vertex import VertexLMI
 __all__ = [
     "PolicyLMI",
     "VertexLMI",
+    "EntrywiseLMI",
+    "MatrixCubeLMI",
     "GainConstraints",
     "UpdateLMI",
     "ALPHA_BOUNDS",
@@ -104,7 +107,7 @@ MODES = tuple(mode.value for mode in Mode)
 
 # Document (and pickle) the public names as robustlmi.lmi.X, where users import them from,
 # not under the private module that happens to hold their code.
-for _obj in (PolicyLMI, VertexLMI, GainConstraints, UpdateLMI, saturation_vertices, svec,
-             svec_indices):
+for _obj in (PolicyLMI, VertexLMI, EntrywiseLMI, MatrixCubeLMI, GainConstraints, UpdateLMI,
+             saturation_vertices, svec, svec_indices):
     _obj.__module__ = __name__
 del _obj

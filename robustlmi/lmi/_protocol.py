@@ -37,7 +37,7 @@ class UpdateLMI(Protocol):
     P_hat : ndarray, shape (n, n)
         Centre of the box on ``P``.
     mode : str
-        ``"general"``, ``"frequent"`` or ``"vertex"``.
+        ``"general"``, ``"frequent"``, ``"vertex"`` or ``"entrywise"``.
     gain_bound : float
         Bound on ``||K_{i+1}||_2``.
     constraints : GainConstraints or None
@@ -82,7 +82,11 @@ class UpdateLMI(Protocol):
       certificate does not trust the backend's ``alpha``; errata E9).
 
     The PICOS and structured backends also read the data of Theorems 1 and 2 named in
-    :data:`POLICY_LMI_DATA`; they take a :class:`~robustlmi.lmi.PolicyLMI`.
+    :data:`POLICY_LMI_DATA`; they take a :class:`~robustlmi.lmi.PolicyLMI`. A problem may
+    also offer ``conic_form() -> (A, b, cones)``, its cones assembled sparse
+    (:class:`~robustlmi.lmi.EntrywiseLMI`, with second-order cones, and
+    :class:`~robustlmi.lmi.MatrixCubeLMI`); the Clarabel backend then reads that instead of
+    the dense ``affine_form``.
     """
 
     B: np.ndarray

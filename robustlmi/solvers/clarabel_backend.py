@@ -39,6 +39,22 @@ def _status(raw: str) -> str:
     return "error"
 
 
+def _dense_form(lmi: UpdateLMI, clarabel):
+    """``A``, ``b`` and the cones from the dense affine form: one PSD cone per stability LMI
+    (``s = svec(-F_j(z))``), the gain bound, then ``G_lin z <= h``."""
+    F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
+    G_lin, h_lin = lmi.linear_constraints()
+    blocks = [svec(Fk).T for Fk in F_coefficients] + [-svec(G_coefficients).T]
+    offsets = [svec(-F) for F in F0] + [svec(G0)]
+    cones = [clarabel.PSDTriangleConeT(F.shape[0]) for F in F0]
+    cones.append(clarabel.PSDTriangleConeT(G0.shape[0]))
+    if h_lin.size:
+        blocks.append(G_lin)
+        offsets.append(h_lin)
+        cones.append(clarabel.NonnegativeConeT(h_lin.size))
+    return np.vstack(blocks), np.concatenate(offsets), cones
+
+
 def solve(
     lmi: UpdateLMI,
     *,
@@ -88,21 +104,17 @@ def solve(
     import clarabel
 
     tol = feasibility_tol(tol)
-    F0, F_coefficients, G0, G_coefficients = lmi.affine_form()
     nz = lmi.n_variables
     scale = lmi.variable_scale()  # solve in z / scale, see PolicyLMI.variable_scale
-    G_lin, h_lin = lmi.linear_constraints()
-    # one PSD cone per sector vertex (s = svec(-F_v(z))), the gain bound, then G_lin z <= h
-    blocks = [svec(Fk).T for Fk in F_coefficients] + [-svec(G_coefficients).T]
-    offsets = [svec(-F) for F in F0] + [svec(G0)]
-    cones = [clarabel.PSDTriangleConeT(F.shape[0]) for F in F0]
-    cones.append(clarabel.PSDTriangleConeT(G0.shape[0]))
-    if h_lin.size:
-        blocks.append(G_lin)
-        offsets.append(h_lin)
-        cones.append(clarabel.NonnegativeConeT(h_lin.size))
-    A = np.vstack(blocks) * scale
-    b = np.concatenate(offsets)
+    if hasattr(lmi, "conic_form"):  # assembled sparse by the problem (entrywise mode)
+        A, b, spec = lmi.conic_form()
+        A = sparse.csc_matrix(A @ sparse.diags(scale))
+        kinds = {"psd": clarabel.PSDTriangleConeT, "nonneg": clarabel.NonnegativeConeT,
+                 "soc": clarabel.SecondOrderConeT}
+        cones = [kinds[kind](size) for kind, size in spec]
+    else:
+        A, b, cones = _dense_form(lmi, clarabel)
+        A = sparse.csc_matrix(A * scale)
     q = np.zeros(nz)
     q[lmi.m * lmi.n + lmi.variable_names.index("alpha")] = -1.0  # alpha has scale 1
     settings = clarabel.DefaultSettings()
@@ -113,7 +125,7 @@ def solve(
     settings.tol_feas = settings.tol_gap_abs = settings.tol_gap_rel = float(tol)
     start = time.perf_counter()
     solver = clarabel.DefaultSolver(
-        sparse.csc_matrix((nz, nz)), q, sparse.csc_matrix(A), b, cones, settings
+        sparse.csc_matrix((nz, nz)), q, A, b, cones, settings
     )
     solution = solver.solve()
     elapsed = time.perf_counter() - start
