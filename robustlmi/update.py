@@ -16,7 +16,7 @@ checked by its eigenvalues. A gain is returned only with its certificate (errata
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,7 +34,7 @@ from .lmi import (
     UpdateLMI,
     VertexLMI,
 )
-from .solvers import SOLVERS, default_solver, solve_lmi
+from .solvers import SOLVERS, _exact_rate, default_solver, solve_lmi
 
 __all__ = [
     "PolicyUpdateResult",
@@ -456,13 +456,26 @@ def robust_policy_update(
     refusal = _refuse_before_solve(args, lmi, backend, common)
     if refusal is not None:
         return refusal
-    options = dict(solver_options or {})
-    if args.mode == "entrywise":
-        # its interior point stalls in the dual residual near 1e-8 (errata E22); the rate is
-        # recomputed exactly from the multipliers, so the looser tolerance costs only optimality
-        options.setdefault("tol", 10.0 * config.defaults["solvers.feasibility_tol"])
-    outcome = solve_lmi(lmi, backend, **options)
+    outcome = solve_lmi(lmi, backend, **(solver_options or {}))
+    if args.mode == "entrywise" and not np.isfinite(_exact_rate(lmi, outcome)):
+        outcome = _entrywise_from_theorem1(args, lmi, outcome)
     return _certify(args, lmi, outcome, common)
+
+
+def _entrywise_from_theorem1(args: _UpdateArgs, lmi: EntrywiseLMI, failed):
+    """When the entrywise SDP gives no certified point: general mode's gain (Theorem 1, whose
+    bound the per-entry multipliers contain), with multipliers lifted by
+    :meth:`~robustlmi.lmi.EntrywiseLMI.lift`. The point is verified as any other."""
+    general = PolicyLMI(args.B, args.K, args.P_hat, args.D, args.Q, args.R, mode="general",
+                        gain_bound=args.gain_bound, alpha_bound="tight",
+                        saturating=args.saturating, constraints=args.constraints)
+    outcome = solve_lmi(general, default_solver(args.B.shape[0]))
+    if outcome.z is None:
+        return failed
+    K, alpha, _, _ = general.unpack(outcome.z)
+    return replace(outcome, z=lmi.lift(K, alpha), solver=f"{failed.solver}->{outcome.solver}",
+                   solve_time=failed.solve_time + outcome.solve_time,
+                   info={**outcome.info, "entrywise_failure": failed.raw_status})
 
 
 def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
@@ -790,6 +803,9 @@ def _certified_message(args: _UpdateArgs, lmi: UpdateLMI, outcome, alpha: float)
     if "first_backend" in outcome.info:
         note += (f"; {outcome.info['first_backend']} failed ({outcome.info['first_raw_status']}),"
                  " so the other SDP backend answered")
+    if "entrywise_failure" in outcome.info:
+        note += (f"; the entrywise SDP failed ({outcome.info['entrywise_failure']}), so general "
+                 "mode's gain is certified with multipliers lifted from Theorem 1's bound")
     where = ("" if args.mode != "frequent"
              else f" on the orthant {lmi.sign_pattern.astype(int).tolist()}")
     if args.saturating is not None and args.saturating.any():

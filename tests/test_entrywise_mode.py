@@ -174,7 +174,7 @@ def test_the_proved_form_bounds_the_decrease_at_every_point_of_the_box(rng):
 def test_conic_form_is_the_bordered_lmi_at_a_packed_point(rng):
     """The sparse assembly Clarabel solves equals, at a packed point, the svec of the bordered
     LMI [[F(P_hat) + diag(a), V_J^T], [V_J, -diag(c)]] (balanced), the tightest c = 1/b and
-    σ meet their cones with equality, and the Schur complement is the proved form."""
+    τ meet their linear rows with equality, and the Schur complement is the proved form."""
     from robustlmi._vectorize import svec
 
     n, m = 3, 2
@@ -196,7 +196,8 @@ def test_conic_form_is_the_bordered_lmi_at_a_packed_point(rng):
     V = lmi._V(K, alpha, np.ones(m))[lmi.columns]
     L = np.block([[lmi.nominal(K, alpha, np.ones(m)) + np.diag(a), V.T],
                   [V, -np.diag(1.0 / b_col[lmi.columns])]])
-    s = np.concatenate([lmi.congruence(), np.ones(lmi.columns.size)])
+    c_scale = lmi._multiplier_scales()[1][lmi.columns]  # the bordered block's balance
+    s = np.concatenate([lmi.congruence(), 1.0 / np.sqrt(c_scale)])
     assert np.allclose(first, svec(-(s[:, None] * L * s[None, :])), atol=1e-12)
     assert cones[0] == ("psd", order)
     linear = slack[order * (order + 1) // 2: order * (order + 1) // 2 + lmi.columns.size]
@@ -329,3 +330,43 @@ def test_learning_in_entrywise_mode_keeps_every_certificate():
             covered += 1
     assert covered >= 1
 
+
+
+def test_lifted_theorem_1_gain_is_certified_at_least_at_its_own_rate(rng):
+    """Theorem 1's bound is contained in the per-entry multipliers: general mode's gain, with
+    the Perron-shaped multipliers of EntrywiseLMI.lift, is certified at least at general
+    mode's rate, and the lifted point holds at every box vertex."""
+    lifted = 0
+    for A, B, K, Q, R, P, P_hat, D in instances(rng, 10, sizes=((2, 1), (3, 1), (3, 2))):
+        general = robust_policy_update(B, K, P_hat, D, Q, R)
+        if not general.success:
+            continue
+        lmi = EntrywiseLMI(B, K, P_hat, D, Q, R, gain_bound=general.gain_bound)
+        z = lmi.lift(general.K, general.decay_rate)
+        K_new, alpha, pairs = lmi.unpack_all(z)
+        assert np.array_equal(K_new, general.K)
+        assert alpha >= general.decay_rate * (1 - 1e-9) - 1e-12
+        assert max(np.linalg.eigvalsh(F)[-1] for F in lmi.stability_matrices(z)) <= 1e-12 * max(
+            1.0, np.abs(P_hat).max())
+        assert box_vertex_residual(B, K, K_new, P_hat, D, Q, R, alpha) <= 1e-9
+        lifted += 1
+    assert lifted >= 6
+
+
+def test_a_failed_entrywise_solve_falls_back_to_theorem_1s_gain(monkeypatch, rng):
+    """Fault injection: when Clarabel returns no point, the update lifts general mode's gain
+    and verifies it like any other answer (its certificate holds at every box vertex)."""
+    from robustlmi.solvers import SOLVERS, SolverOutcome
+
+    def broken(lmi, options):
+        return SolverOutcome(z=None, status="error", raw_status="NumericalError",
+                             solver="clarabel", solve_time=0.0)
+
+    A, B, K, Q, R, P, P_hat, D = next(instances(rng, 1, sizes=((3, 1),)))
+    expected = robust_policy_update(B, K, P_hat, D, Q, R)
+    monkeypatch.setitem(SOLVERS, "clarabel", broken)
+    res = robust_policy_update(B, K, P_hat, D, Q, R, mode="entrywise")
+    assert expected.success and res.success
+    assert res.solver.startswith("clarabel->structured") and "NumericalError" in res.message
+    assert res.decay_rate >= expected.decay_rate * (1 - 1e-9)
+    assert box_vertex_residual(B, K, res.K, P_hat, D, Q, R, res.decay_rate) <= 1e-9

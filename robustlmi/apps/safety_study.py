@@ -196,7 +196,7 @@ NUMERICAL_COVER_RTOL = 1e-9
 
 _MODES = ("general", "frequent")
 #: Every robust mode a study may cross; vertex mode needs ``n <= 4`` (its box vertices).
-_ALL_MODES = ("general", "frequent", "vertex")
+_ALL_MODES = ("general", "frequent", "vertex", "entrywise")
 _VERTEX_MAX_STATES = 4
 _BOXES = ("per_coefficient", "joint")
 
@@ -514,7 +514,7 @@ class RunSpec:
         Whether ``A`` is Hurwitz (open-loop stable).
     A, B, Q, R, K0 : ndarray
         Plant, weights and initial stabilising gain.
-    mode : {"general", "frequent", "vertex"}
+    mode : {"general", "frequent", "vertex", "entrywise"}
     box : {"per_coefficient", "joint"}
     noise_case : int
     process_noise, measurement_noise : float
@@ -1177,8 +1177,8 @@ def safety_study(
     budgets : sequence of float, optional
         Sample-budget factors ``c``: each window has at least ``c n (n + 1) / 2`` intervals.
     modes : sequence of str, optional
-        Robust update modes to cross (default ``("general", "frequent")``; ``"vertex"`` too,
-        with ``states`` at most 4).
+        Robust update modes to cross (default ``("general", "frequent")``; ``"entrywise"``,
+        and ``"vertex"`` with ``states`` at most 4).
     boxes : sequence of str, optional
         ``"per_coefficient"`` (the paper's intervals) and/or ``"joint"`` (Bonferroni).
     intervals_per_episode : int, optional
@@ -1341,7 +1341,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--scheduler", default=None,
                         help="dask scheduler or ray cluster address (with --backend dask/ray)")
     parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=_ALL_MODES,
-                        help="robust update modes to cross (general frequent)")
+                        help="robust update modes to cross (general frequent; also vertex, "
+                        "entrywise)")
     parser.add_argument("--max-states", type=int, default=6,
                         help="largest n of the random plants (6; at most 4 with vertex mode)")
     parser.add_argument("--critic", default="default", choices=CRITICS,
@@ -1483,7 +1484,7 @@ def _results_tables(report: dict) -> str:
 def write_coverage_fragment(report: dict, directory, command: str) -> Path:
     """Write a study's measured tables as a Markdown fragment for the docs.
 
-    The file is ``safety-<critic>-<confidence in %>[-vertex].md`` in ``directory``
+    The file is ``safety-<critic>-<confidence in %>[-vertex|-entrywise].md`` in ``directory``
     (created), with the header of
     :func:`robustlmi.apps.reporting.results_fragment_header`, then the updates per mode, per
     noise case, the cost against the LQR optimum, and :func:`coverage_table`.
@@ -1510,7 +1511,8 @@ def write_coverage_fragment(report: dict, directory, command: str) -> Path:
     settings = report["settings"]
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    suffix = "-vertex" if "vertex" in settings["modes"] else ""
+    suffix = ("-vertex" if "vertex" in settings["modes"]
+              else "-entrywise" if "entrywise" in settings["modes"] else "")
     name = f"safety-{settings['critic']}-{round(100 * settings['confidence'])}{suffix}.md"
     text = results_fragment_header(
         command, seeds=settings["seed"], wall_time_s=report["timing"]["wall_seconds"],

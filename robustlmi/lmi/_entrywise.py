@@ -9,6 +9,7 @@ where the ``2^(n(n+1)/2)`` vertices cannot be enumerated.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy import sparse
@@ -19,6 +20,15 @@ from ..intervals import worst_case_norm
 from ._gain import GainConstraints, _GainBoundLMI, saturation_vertices
 
 __all__ = ["EntrywiseLMI", "MatrixCubeLMI"]
+
+
+class Multipliers(NamedTuple):
+    """The multipliers of one sector vertex as :meth:`EntrywiseLMI.unpack_all` returns them:
+    ``value`` (``λ``, or the cube's ``X`` stack) and the backend's ``alpha``, where the
+    certified rates of ``value`` are sought first (they can form a narrow interval)."""
+
+    value: np.ndarray
+    alpha: float
 
 
 @dataclass(frozen=True)
@@ -185,15 +195,16 @@ class MatrixCubeLMI(_GainBoundLMI):
 
     def unpack_all(self, z) -> tuple[np.ndarray, float, list]:
         """``(K, alpha, [(nan, nan), X_Θ0, X_Θ1, ...])``: no scalar multipliers, then the
-        multiplier stack of each sector vertex (the ``extra`` of :meth:`pack`)."""
+        multiplier stack of each sector vertex (the ``extra`` of :meth:`pack`), as
+        :class:`Multipliers` with the backend's ``alpha``."""
         z = np.asarray(z, dtype=float)
         mn, p, s = self.m * self.n, self.n_entries, self._svec_size
         K = z[:mn].reshape(self.m, self.n)
         stacks = []
         for v in range(len(self.vertices)):
             block = z[mn + 1 + v * p * s: mn + 1 + (v + 1) * p * s].reshape(p, s)
-            stacks.append(np.array([unsvec(row, self.n) for row in block]).reshape(p, self.n,
-                                                                                   self.n))
+            X = np.array([unsvec(row, self.n) for row in block]).reshape(p, self.n, self.n)
+            stacks.append(Multipliers(X, float(z[mn])))
         return K, float(z[mn]), [(float("nan"), float("nan"))] + stacks
 
     def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
@@ -229,7 +240,7 @@ class MatrixCubeLMI(_GainBoundLMI):
             )
         stacks = []
         p, n = self.n_entries, self.n
-        for theta, X in zip(self.vertices, extra, strict=True):
+        for theta, X in zip(self.vertices, _values(extra), strict=True):
             X = np.asarray(X, dtype=float).reshape(p, n, n)
             X = 0.5 * (X + np.swapaxes(X, 1, 2))
             if p:
@@ -248,7 +259,7 @@ class MatrixCubeLMI(_GainBoundLMI):
         ``F_{Θ,k} - X_{Θ,k}`` and ``-F_{Θ,k} - X_{Θ,k}`` for every ``k``."""
         K = np.asarray(K, dtype=float).reshape(self.m, self.n)
         blocks = []
-        for theta, X in zip(self.vertices, extra, strict=True):
+        for theta, X in zip(self.vertices, _values(extra), strict=True):
             X = np.asarray(X, dtype=float).reshape(self.n_entries, self.n, self.n)
             blocks.append((self.nominal(K, alpha, theta) + X.sum(axis=0))[None])
             if self.n_entries:
@@ -278,7 +289,7 @@ class MatrixCubeLMI(_GainBoundLMI):
             return float(max(np.linalg.eigvalsh(self.nominal(K, alpha, theta) + X.sum(axis=0))[-1]
                              for theta, X in zip(self.vertices, stacks, strict=True)))
 
-        return _largest_certified_rate(self, K, worst)
+        return _largest_certified_rate(self, K, worst, _hint(extra))
 
     # --- the conic form -------------------------------------------------------------------
 
@@ -536,15 +547,18 @@ class EntrywiseLMI(_GainBoundLMI):
         ``s``, :meth:`congruence`): ``λ_ij ~ s_j / s_i``, ``c_j ~ s_j^2 / Σ_i s_i s_j D_ij``
         and ``τ_ij ~ c_j^2 / λ_ij``."""
         gain_scale = max(float(self.gain_bound), np.finfo(float).tiny)
-        s = self.congruence()
-        rows, cols = self.pairs
-        lam = s[cols] / s[rows]
-        column_radius = np.bincount(cols, weights=s[rows] * s[cols] * self.radii,
-                                    minlength=self.n)
-        c = s ** 2 / np.maximum(column_radius, np.finfo(float).tiny)
-        block = np.concatenate([lam, c[cols] ** 2 / lam, c[self.columns]])
+        lam, c = self._multiplier_scales()
+        block = np.concatenate([lam, c[self.pairs[1]] ** 2 / lam, c[self.columns]])
         return np.concatenate([np.full(self.m * self.n, gain_scale / np.sqrt(self.m)), [1.0],
                                np.tile(block, len(self.vertices))])
+
+    def _multiplier_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """``λ_ij ~ s_j / s_i`` per pair and ``c_j ~ s_j^2 / Σ_i s_i s_j D_ij`` per column."""
+        s = self.congruence()
+        rows, cols = self.pairs
+        column_radius = np.bincount(cols, weights=s[rows] * s[cols] * self.radii,
+                                    minlength=self.n)
+        return s[cols] / s[rows], s ** 2 / np.maximum(column_radius, np.finfo(float).tiny)
 
     def _split(self, block) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.n_pairs
@@ -572,17 +586,17 @@ class EntrywiseLMI(_GainBoundLMI):
                 f"entrywise mode needs one multiplier array per sector vertex "
                 f"({len(self.vertices)}), got {len(extra)}"
             )
-        stacks = [np.asarray(lam, dtype=float).reshape(self.n_pairs) for lam in extra]
-        return stacks
+        return [np.asarray(lam, dtype=float).reshape(self.n_pairs) for lam in _values(extra)]
 
     def unpack_all(self, z) -> tuple[np.ndarray, float, list]:
         """``(K, alpha, [(nan, nan), λ_Θ0, λ_Θ1, ...])``: no scalar multipliers, then the
-        per-pair multipliers ``λ`` of each sector vertex (the ``extra`` of :meth:`pack`)."""
+        per-pair multipliers ``λ`` of each sector vertex (the ``extra`` of :meth:`pack`), as
+        :class:`Multipliers` with the backend's ``alpha``."""
         z = np.asarray(z, dtype=float)
         mn, size = self.m * self.n, self._block
         K = z[:mn].reshape(self.m, self.n)
-        extra = [self._split(z[mn + 1 + v * size: mn + 1 + (v + 1) * size])[0].copy()
-                 for v in range(len(self.vertices))]
+        extra = [Multipliers(self._split(z[mn + 1 + v * size: mn + 1 + (v + 1) * size])[0].copy(),
+                             float(z[mn])) for v in range(len(self.vertices))]
         return K, float(z[mn]), [(float("nan"), float("nan"))] + extra
 
     def unpack(self, z) -> tuple[np.ndarray, float, float, float]:
@@ -634,10 +648,74 @@ class EntrywiseLMI(_GainBoundLMI):
         multiplier arguments are ignored.
         """
         K = np.asarray(K, dtype=float).reshape(self.m, self.n)
-        extra = self._check_extra(extra)
+        hint, extra = _hint(extra), self._check_extra(extra)
         return _largest_certified_rate(
             self, K, lambda alpha: float(max(np.linalg.eigvalsh(F)[-1] for F in
-                                             self.stability_stack(K, alpha, extra))))
+                                             self.stability_stack(K, alpha, extra))), hint)
+
+    def lift(self, K, alpha_hint: float) -> np.ndarray:
+        """Per-entry multipliers for the gain ``K`` from the norm-ball bound of Theorem 1.
+
+        With ``u`` the Perron vector of ``D`` and ``λ_ij = λ u_j / u_i``, the bound is ``λ β I
+        + (β / λ) V_Θ^T V_Θ`` (see the class notes), the isotropic Young bound of Theorem 1
+        applied to the whole ``V_Θ``. ``λ`` of each sector vertex is the one that maximises the
+        certified rate (it is concave in ``λ``: the set of ``(alpha, λ)`` with the LMI is
+        convex), by golden section on ``log λ`` over four decades around ``||V_Θ||_2``. This
+        gives a certificate of this relaxation to any gain Theorem 1 certifies, and is what
+        :func:`robustlmi.robust_policy_update` returns when the SDP fails.
+
+        Parameters
+        ----------
+        K : ndarray, shape (m, n)
+            The gain, e.g. general mode's.
+        alpha_hint : float
+            A rate near which the certified rates are sought (general mode's).
+
+        Returns
+        -------
+        ndarray
+            The decision vector (:meth:`pack`).
+        """
+        K = np.asarray(K, dtype=float).reshape(self.m, self.n)
+        rows, cols = self.pairs
+        values, vectors = np.linalg.eigh(self.D)
+        u = np.abs(vectors[:, -1])
+        u = np.maximum(u, 1e-12 * max(float(u.max()), np.finfo(float).tiny))
+        shape = u[cols] / u[rows]
+        scales = []
+        for theta in self.vertices:
+            norm = float(np.linalg.norm(self._V(K, alpha_hint, theta), 2))
+            scales.append(norm if norm > 0 else 1.0)
+
+        def rate(logs) -> float:
+            extra = [Multipliers(np.exp(x) * shape, alpha_hint) for x in logs]
+            return self.exact_decay_rate(K, extra=extra)
+
+        logs = [np.log(scale) for scale in scales]
+        ratio = 0.5 * (np.sqrt(5.0) - 1.0)
+        for v in range(len(self.vertices)):  # one vertex at a time, the others fixed
+
+            def at(x, v=v):
+                trial = list(logs)
+                trial[v] = x
+                value = rate(trial)
+                return value if np.isfinite(value) else -1e300
+
+            a, b = logs[v] - 2.0 * np.log(10.0), logs[v] + 2.0 * np.log(10.0)
+            c, d = b - ratio * (b - a), a + ratio * (b - a)
+            fc, fd = at(c), at(d)
+            for _ in range(30):
+                if fc >= fd:
+                    b, d, fd = d, c, fc
+                    c = b - ratio * (b - a)
+                    fc = at(c)
+                else:
+                    a, c, fc = c, d, fd
+                    d = a + ratio * (b - a)
+                    fd = at(d)
+            logs[v] = c if fc >= fd else d
+        extra = [Multipliers(np.exp(x) * shape, alpha_hint) for x in logs]
+        return self.pack(K, self.exact_decay_rate(K, extra=extra), extra=extra)
 
     def conic_form(self):
         """The problem in Clarabel's form, assembled sparse: ``A z + s = b``, ``s`` in the
@@ -662,7 +740,10 @@ class EntrywiseLMI(_GainBoundLMI):
         order = n + J.size
         rows_idx, cols_idx, scale = svec_indices(order)
         s = self.congruence()
-        balance = np.concatenate([s, np.ones(J.size)])
+        lam_scale, c_scale = self._multiplier_scales()
+        # the bordered block -diag(c) is balanced by 1/sqrt(c_scale), so that a tiny box (c
+        # large) does not put entries of very different sizes into one cone
+        balance = np.concatenate([s, 1.0 / np.sqrt(c_scale[J])])
         S = np.outer(balance, balance)
         pair_rows, pair_cols = self.pairs
         J_position = np.full(n, -1)
@@ -696,31 +777,35 @@ class EntrywiseLMI(_GainBoundLMI):
             diagonal = np.flatnonzero(rows_idx == cols_idx)
             columns[diagonal[pair_rows], mn + base + np.arange(p)] = self.radii * s[pair_rows] ** 2
             for position in range(J.size):
-                columns[diagonal[n + position], mn + base + 2 * p + position] = -1.0
+                columns[diagonal[n + position], mn + base + 2 * p + position] = (
+                    -balance[n + position] ** 2)
             # F ⪯ 0:  s = svec(-F(z)) = b - A z  with A = svec(dF), b = -svec(F0)
             blocks.append(sparse.csr_matrix(columns))
             offsets.append(-sv(L0))
             cones.append(("psd", order))
-            # c_j - Σ_i D_ij τ_ij >= 0:  s = c - Σ D τ = b - A z  with A = [Σ D τ - c], b = 0
-            linear = sparse.lil_matrix((J.size, mn + 1 + n_multipliers))
-            for t in range(p):
-                linear[J_position[pair_cols[t]], mn + base + p + t] = self.radii[t]
-            for position in range(J.size):
-                linear[position, mn + base + 2 * p + position] = -1.0
-            blocks.append(linear.tocsr())
+            # c_j - Σ_i D_ij τ_ij >= 0, divided by c_scale_j:  s = b - A z, A = [Σ D τ - c], b = 0
+            width = mn + 1 + n_multipliers
+            t = np.arange(p)
+            rows = np.concatenate([J_position[pair_cols], np.arange(J.size)])
+            cols = np.concatenate([mn + base + p + t, mn + base + 2 * p + np.arange(J.size)])
+            values = np.concatenate([self.radii / c_scale[pair_cols], -1.0 / c_scale[J]])
+            blocks.append(sparse.csr_matrix((values, (rows, cols)), shape=(J.size, width)))
             offsets.append(np.zeros(J.size))
             cones.append(("nonneg", J.size))
-            # (τ + λ, 2 c, τ - λ) in the second-order cone: s = -A z (b = 0)
-            for t in range(p):
-                cone = sparse.lil_matrix((3, mn + 1 + n_multipliers))
-                lam_col, tau_col = mn + base + t, mn + base + p + t
-                c_col = mn + base + 2 * p + J_position[pair_cols[t]]
-                cone[0, tau_col], cone[0, lam_col] = -1.0, -1.0
-                cone[1, c_col] = -2.0
-                cone[2, tau_col], cone[2, lam_col] = -1.0, 1.0
-                blocks.append(cone.tocsr())
-                offsets.append(np.zeros(3))
-                cones.append(("soc", 3))
+            # ω (κ τ + λ / κ, 2 c, κ τ - λ / κ) in the second-order cone (τ λ >= c^2 for any
+            # κ, ω > 0), with κ = λ_scale / c_scale and ω = 1 / c_scale so that the three entries
+            # are of order one at the scales of variable_scale:  s = -A z (b = 0)
+            lam_col, tau_col = mn + base + t, mn + base + p + t
+            c_col = mn + base + 2 * p + J_position[pair_cols]
+            c_t = c_scale[pair_cols]
+            tau_coefficient, lam_coefficient = -lam_scale / c_t ** 2, 1.0 / lam_scale
+            rows = np.concatenate([3 * t, 3 * t, 3 * t + 1, 3 * t + 2, 3 * t + 2])
+            cols = np.concatenate([tau_col, lam_col, c_col, tau_col, lam_col])
+            values = np.concatenate([tau_coefficient, -lam_coefficient, -2.0 / c_t,
+                                     tau_coefficient, lam_coefficient])
+            blocks.append(sparse.csr_matrix((values, (rows, cols)), shape=(3 * p, width)))
+            offsets.append(np.zeros(3 * p))
+            cones += [("soc", 3)] * p
         G0 = self.gain_matrix(np.zeros((m, n)))
         dG = np.zeros((mn + 1 + n_multipliers,) + G0.shape)
         for q in range(mn):
@@ -749,16 +834,31 @@ class EntrywiseLMI(_GainBoundLMI):
         raise NotImplementedError("entrywise mode has second-order cones; use conic_form()")
 
 
-def _largest_certified_rate(lmi, K, worst) -> float:
+def _values(extra) -> list:
+    """The multiplier arrays of ``extra`` (:class:`Multipliers` or plain arrays)."""
+    return [item.value if isinstance(item, Multipliers) else item for item in extra]
+
+
+def _hint(extra) -> float | None:
+    """The backend's ``alpha`` carried by :class:`Multipliers` in ``extra`` (None if none)."""
+    hints = [item.alpha for item in extra if isinstance(item, Multipliers)]
+    return float(min(hints)) if hints and np.all(np.isfinite(hints)) else None
+
+
+def _largest_certified_rate(lmi, K, worst, hint=None) -> float:
     """The upper end of the interval ``{alpha : worst(alpha) <= 0}`` of a convex ``worst``,
-    below the rate of ``F_Θ(P_hat)`` alone, by bisection to 1e-12 relative (``-inf`` if no rate
-    down to the ceiling minus ``4^80`` steps is certified)."""
+    by bisection to 1e-12 relative (``-inf`` if the interval is empty).
+
+    The interval lies below the rate of ``F_Θ(P_hat)`` alone (the relaxations' bounds are
+    ``⪰ 0``). A certified rate is sought first at ``hint`` (the backend's ``alpha``) and just
+    below it, since the interval can be narrow (``V`` grows with ``alpha``), then by a golden
+    section search for the minimum of ``worst``.
+    """
     try:
         L_inv = np.linalg.inv(np.linalg.cholesky(lmi.P_hat))
     except np.linalg.LinAlgError:
         return -np.inf
-    # the relaxation's bound is ⪰ 0, so alpha is at most the rate of F_Θ(P_hat) alone: the
-    # smallest generalised eigenvalue of (-F_Θ(P_hat; K, 0), P_hat)
+    # the smallest generalised eigenvalue of (-F_Θ(P_hat; K, 0), P_hat)
     ceiling = min(float(np.linalg.eigvalsh(L_inv @ -lmi.nominal(K, 0.0, theta) @ L_inv.T)[0])
                   for theta in lmi.vertices)
     if not np.isfinite(ceiling):
@@ -766,14 +866,8 @@ def _largest_certified_rate(lmi, K, worst) -> float:
     high = ceiling + 1e-12 * max(1.0, abs(ceiling))
     if worst(high) <= 0:
         return high
-    step = max(1e-9 * abs(ceiling), 1e-9)
-    low = ceiling - step
-    for _ in range(80):  # expanding search downwards for a certified rate
-        if worst(low) <= 0:
-            break
-        high, step = low, 4.0 * step
-        low = ceiling - step
-    else:
+    low = _certified_point(worst, ceiling, hint)
+    if low is None:
         return -np.inf
     while high - low > 1e-12 * max(1.0, abs(low)):
         middle = 0.5 * (low + high)
@@ -782,3 +876,33 @@ def _largest_certified_rate(lmi, K, worst) -> float:
         else:
             high = middle
     return float(low)
+
+
+def _certified_point(worst, ceiling: float, hint: float | None) -> float | None:
+    """A rate with ``worst <= 0``: ``hint`` and points below it at relative distances 1e-10,
+    4e-10, ..., then the minimiser of the convex ``worst`` on ``[ceiling - 10 (|ceiling| + 1),
+    ceiling]`` by golden section (None if none is found)."""
+    if hint is not None and hint <= ceiling:
+        scale = max(1.0, abs(hint))
+        for k in range(-1, 16):
+            alpha = hint - (0.0 if k < 0 else 1e-10 * 4.0 ** k * scale)
+            if worst(alpha) <= 0:
+                return alpha
+    ratio = 0.5 * (np.sqrt(5.0) - 1.0)
+    a, b = ceiling - 10.0 * (abs(ceiling) + 1.0), ceiling
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = worst(c), worst(d)
+    for _ in range(120):
+        if min(fc, fd) <= 0:
+            return c if fc <= fd else d
+        if b - a <= 1e-13 * max(1.0, abs(b)):
+            break
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = worst(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = worst(d)
+    return None
