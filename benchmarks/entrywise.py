@@ -98,7 +98,8 @@ def run_size(n: int, cases: int, seed: int) -> dict:
         row = dict(family=family)
         modes = ("general", "entrywise") + (("vertex",) if n <= VERTEX_LIMIT else ())
         for mode in modes:
-            seconds, result = cpu_time(lambda mode=mode: robust_policy_update(*args, mode=mode))
+            seconds, result = cpu_time(
+                lambda mode=mode, args=args: robust_policy_update(*args, mode=mode))
             row[f"{mode}_alpha"], row[f"{mode}_ms"] = _rate(result), 1e3 * seconds
             row[f"{mode}_status"] = str(result.status)
             if mode == "entrywise" and result.success:
