@@ -658,6 +658,11 @@ def _build_lmi(args: _UpdateArgs) -> tuple[UpdateLMI, str]:
     return lmi, backend
 
 
+def _box_floor(args: _UpdateArgs) -> float:
+    """The smallest eigenvalue over the box at or below which an update is refused (E8)."""
+    return config.defaults["update.box_eigenvalue_rtol"] * max(1.0, float(np.abs(args.P_hat).max()))
+
+
 def _box_report(args: _UpdateArgs, lmi: UpdateLMI) -> dict:
     """The positive-definiteness test of the box (errata E8) and the result fields it fills.
 
@@ -666,7 +671,11 @@ def _box_report(args: _UpdateArgs, lmi: UpdateLMI) -> dict:
     exactly (``n <= MAX_EXACT_BOX_STATES``).
     """
     margin = args.eig_min - lmi.beta
-    box_min = margin if margin > 0 else box_min_eigenvalue(args.P_hat, args.D)
+    # the quick bound decides only when it clears the refusal floor: a margin of rounding size
+    # (lambda_min(P_hat) = beta, e.g. a diagonal box whose largest radius sits on the smallest
+    # entry's scale) would refuse a box whose exact minimum is far from zero
+    floor = _box_floor(args)
+    box_min = margin if margin > floor else max(margin, box_min_eigenvalue(args.P_hat, args.D))
     return dict(beta=lmi.beta, margin=margin, box_min_eigenvalue=box_min,
                 gain_bound=args.gain_bound, alpha_bound=args.alpha_bound,
                 sign_pattern=lmi.sign_pattern, saturating=args.saturating)
@@ -677,8 +686,7 @@ def _refuse_before_solve(args: _UpdateArgs, lmi: UpdateLMI, backend: str,
     """The refusals decided without a solve: a box that is not positive definite (errata E8)
     and, in vertex mode, an open-loop vertex that caps ``alpha`` at or below ``alpha_tol``."""
     box_min = common["box_min_eigenvalue"]
-    floor = config.defaults["update.box_eigenvalue_rtol"]
-    if box_min <= floor * max(1.0, float(np.abs(args.P_hat).max())):
+    if box_min <= _box_floor(args):
         return _refuse(args.K, Status.BOX_NOT_POSITIVE_DEFINITE,
                        _box_message(args, lmi.beta, box_min), args.mode, solver=backend,
                        **common)

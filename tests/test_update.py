@@ -630,3 +630,16 @@ def test_a_gain_above_the_bound_is_scaled_onto_it_and_verified_again(rng, monkey
         tol = 1e-7 * np.abs(P).max() * (1 + np.linalg.norm(A - B @ result.K, 2))
         assert analysis.certificate_residual(A, B, result.K, P, result.decay_rate) <= tol
     assert certified >= 1 and scaled >= 1
+
+
+def test_a_box_whose_quick_margin_is_rounding_gets_the_exact_test():
+    """lambda_min(P_hat) = beta up to rounding (a diagonal box whose largest radius equals the
+    smallest entry): the quick bound's margin is ~1e-16, but the exact (Rohn) minimum over the
+    box is 0.99 * 0.5, so the box is positive definite and the update is not refused for it."""
+    B = np.array([[0.0], [1.0]])
+    K = np.array([[1.0, 1.0]])
+    P_hat = np.diag([0.5 + 1e-15, 50.0])
+    D = np.diag([0.005, 0.5])  # beta = 0.5: the quick margin is 1e-15
+    res = robust_policy_update(B, K, P_hat, D, np.eye(2), np.eye(1), mode="entrywise")
+    assert res.status != "box_not_positive_definite"
+    assert np.isclose(res.box_min_eigenvalue, 0.495, rtol=1e-12)
