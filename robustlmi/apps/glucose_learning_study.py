@@ -51,14 +51,14 @@ from robustlmi.options import CriticOptions
 #: (saturation certificate and sign constraints on).
 LEARNING = ControllerSettings(critic_options=CriticOptions.paper(kind="off-policy"),
                               probing="sines", probing_amplitude=2.0)
-MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex
+MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex, entrywise
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
 OUTCOME_HOURS = 4.0
 
 #: Variants: label -> (controllers, settings overrides, insulin-action reading).
 VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
-    "no sign constraints": (("robust", "robust-frequent", "robust-vertex"),
+    "no sign constraints": (("robust", "robust-frequent", "robust-vertex", "robust-entrywise"),
                             {"sign_constraints": False}, "deviation"),
     "model checks": (("robust",), {"holdout": 0.3, "min_fit_pvalue": 0.01}, "deviation"),
     "no probing": (("robust",), {"probing": "none"}, "deviation"),
@@ -67,7 +67,7 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "absolute reading": (("robust",), {}, "absolute"),
     # the library's default critic (errata E20, E21) in place of the paper's box: its values
     # of the fields the paper's box sets
-    "default critic": (("robust", "robust-frequent", "robust-vertex"),
+    "default critic": (("robust", "robust-frequent", "robust-vertex", "robust-entrywise"),
                        {name: getattr(CriticOptions(), name) for name in PAPER_CRITIC},
                        "deviation"),
 }

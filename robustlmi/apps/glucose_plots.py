@@ -46,6 +46,7 @@ def _label(run, by: str) -> str:
             "robust": "robust RL",
             "robust-frequent": "robust RL (frequent)",
             "robust-vertex": "robust RL (vertex)",
+            "robust-entrywise": "robust RL (entrywise)",
             "optimal": "optimal RL",
             "fixed": "fixed K0",
         }.get(run.controller, run.controller)

@@ -9,6 +9,8 @@ controller:
   it (errata E10);
 * ``"robust-vertex"`` — robust RL, vertex mode: the exact Lyapunov decrease at every vertex of
   the critic's box (:class:`robustlmi.lmi.VertexLMI`, this library's extension);
+* ``"robust-entrywise"`` — robust RL, entrywise mode: the decrease made robust over the box with
+  one multiplier per uncertain entry (:class:`robustlmi.lmi.EntrywiseLMI`, errata E22);
 * ``"optimal"`` — the optimal-RL baseline of Vrabie et al., ``K = R^{-1} B^T P_hat``;
 * ``"fixed"`` — the initial policy ``K0`` throughout.
 
@@ -76,10 +78,12 @@ __all__ = [
     "postprandial_peaks",
 ]
 
-CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "optimal", "fixed")
+CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "robust-entrywise", "optimal",
+               "fixed")
 
 #: Robust update mode of each robust controller.
-ROBUST_MODES = {"robust": "general", "robust-frequent": "frequent", "robust-vertex": "vertex"}
+ROBUST_MODES = {"robust": "general", "robust-frequent": "frequent", "robust-vertex": "vertex",
+                "robust-entrywise": "entrywise"}
 
 
 @dataclass(frozen=True)
@@ -745,7 +749,8 @@ def simulate(
     scenario : {"fasting", "meals"} or Scenario
     case : int
         Uncertainty case 1–4 (Table 3).
-    controller : {"robust", "robust-frequent", "robust-vertex", "optimal", "fixed"}
+    controller : str
+        One of :data:`CONTROLLERS`.
     seed : int or None
         Seed of the noise (the same seed gives the same noise to every controller) and of the
         probing signal.

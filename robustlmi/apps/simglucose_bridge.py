@@ -129,7 +129,8 @@ INSTALL_HINT = install_hint("simglucose")
 ADULT_PATIENTS: tuple[str, ...] = tuple(f"adult#{k:03d}" for k in range(1, 11))
 
 #: Controllers of :func:`simulate`.
-CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "basal-bolus")
+CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "robust-entrywise",
+               "basal-bolus")
 
 #: The learning configuration of the glucose study (``examples/glucose_learning_study.py``):
 #: off-policy critic, sum-of-sinusoids probing bounded by 2 µIU/mL, and the robust controllers'
@@ -1109,10 +1110,11 @@ def simulate(
     ----------
     patient_name : str
         A simglucose virtual patient.
-    controller : {"fixed", "robust", "robust-frequent", "robust-vertex", "basal-bolus"}
-        The fixed initial gain ``K0``; robust RL in general or frequent mode
-        (:func:`robustlmi.learning.learn`); or simglucose's ``BBController`` (basal rate, and
-        at each meal a bolus ``CHO / CR`` plus ``(CGM - 140) / CF`` when ``CGM > 150``).
+    controller : str
+        One of :data:`CONTROLLERS`: the fixed initial gain ``K0`` (``"fixed"``); robust RL in
+        general, frequent, vertex or entrywise mode (:func:`robustlmi.learning.learn`); or
+        simglucose's ``BBController`` (basal rate, and at each meal a bolus ``CHO / CR`` plus
+        ``(CGM - 140) / CF`` when ``CGM > 150``).
     seed : int or None
         Seed of the sensor noise and of the probing phases.
     hours : float

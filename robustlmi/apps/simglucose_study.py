@@ -49,12 +49,13 @@ from robustlmi.apps.simglucose_bridge import (
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING
 
 OUTCOME_HOURS = 4.0
-LEARNERS = tuple(ROBUST_MODES)  # robust, robust-frequent, robust-vertex
+LEARNERS = tuple(ROBUST_MODES)  # robust, robust-frequent, robust-vertex, robust-entrywise
 MODES = ROBUST_MODES
 #: Marker of each learner's accepted gains in the figure.
-MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s"}
+MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s", "robust-entrywise": "D"}
 LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
           "robust RL, frequent", "robust-vertex": "robust RL, vertex",
+          "robust-entrywise": "robust RL, entrywise",
           "basal-bolus": "simglucose basal-bolus"}
 
 #: label -> (controllers, learner's origin, sensor noise (None: --sensor-noise), overrides)
