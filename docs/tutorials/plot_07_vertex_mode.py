@@ -116,4 +116,5 @@ plt.show()
 
 # %%
 # The cost is the enumeration: :math:`2^k` LMIs of order :math:`n` (and twice as many per
-# saturating input). For :math:`n \le 4` that is at most 1,024; above, use general mode.
+# saturating input). For :math:`n \le 4` that is at most 1,024; above, entrywise mode (the next
+# tutorial) keeps most of the box's shape at any size.
