@@ -102,6 +102,9 @@ def run_size(n: int, cases: int, seed: int) -> dict:
                 lambda mode=mode, args=args: robust_policy_update(*args, mode=mode))
             row[f"{mode}_alpha"], row[f"{mode}_ms"] = _rate(result), 1e3 * seconds
             row[f"{mode}_status"] = str(result.status)
+            row[f"{mode}_solver_status"] = str(result.solver_status)
+            if mode == "entrywise":
+                row["lifted"] = "->" in result.solver  # the SDP failed: Theorem 1's gain lifted
             if mode == "entrywise" and result.success:
                 scale = np.linalg.norm(case["P"], 2) * (
                     1 + np.linalg.norm(case["A"] - case["B"] @ result.K, 2))
@@ -147,6 +150,7 @@ def summarise_size(n: int, rows: list) -> dict:
         entrywise_only=sum(np.isfinite(r["entrywise_alpha"]) and not np.isfinite(
             r["general_alpha"]) for r in rows),
         below_general=len(below_general),
+        lifted=sum(r["lifted"] for r in rows),
         ratio_general=_quantiles([r["entrywise_alpha"] / r["general_alpha"] for r in general
                                   if r["general_alpha"] > 0]),
         median_ms={mode: statistics.median(r[f"{mode}_ms"] for r in rows)
@@ -158,11 +162,13 @@ def summarise_size(n: int, rows: list) -> dict:
     if n <= VERTEX_LIMIT:
         vertex = accepted("vertex")
         summary["accepted_vertex"] = len(vertex)
-        summary["above_vertex"] = sum(
-            np.isfinite(r["entrywise_alpha"]) and not (
-                np.isfinite(r["vertex_alpha"])
-                and r["entrywise_alpha"] <= r["vertex_alpha"] * (1 + RTOL) + ATOL)
-            for r in rows)
+        above = [r for r in rows if np.isfinite(r["entrywise_alpha"]) and not (
+            np.isfinite(r["vertex_alpha"])
+            and r["entrywise_alpha"] <= r["vertex_alpha"] * (1 + RTOL) + ATOL)]
+        # where vertex mode's own solve failed or was inaccurate, its rate is no reference: the
+        # entrywise gain is checked at every box vertex instead (box_vertex_failures)
+        summary["above_vertex"] = sum(r["vertex_solver_status"] == "optimal" for r in above)
+        summary["above_vertex_unsolved"] = len(above) - summary["above_vertex"]
         summary["ratio_vertex"] = _quantiles([r["entrywise_alpha"] / r["vertex_alpha"]
                                               for r in vertex if r["vertex_alpha"] > 0
                                               and np.isfinite(r["entrywise_alpha"])])
@@ -199,10 +205,11 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
         setting=f"{report['cases']} random cases per size, box families "
                 f"{', '.join(FAMILIES)} in turn; default gain bound; CPU time with "
                 f"OPENBLAS_NUM_THREADS={BLAS_THREADS['OPENBLAS_NUM_THREADS']}"),
-        "| n | cases | accepted: general / entrywise / vertex | entrywise only | "
-        "entrywise < general | entrywise > vertex | entrywise / vertex: median, 5 %, min | "
-        "entrywise / general: median, 5 % | median ms: general / entrywise / vertex |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        "| n | cases | accepted: general / entrywise / vertex | entrywise only | SDP failed, "
+        "Theorem 1's gain lifted | entrywise < general | entrywise > vertex | entrywise / "
+        "vertex: median, 5 %, min | entrywise / general: median, 5 % | median ms: general / "
+        "entrywise / vertex |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in report["sizes"]:
         vertex = s.get("ratio_vertex")
         ratio_vertex = ("–" if vertex is None else
@@ -210,11 +217,17 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
         times = s["median_ms"]
         lines.append(
             f"| {s['n']} | {s['cases']} | {s['accepted_general']} / {s['accepted_entrywise']} / "
-            f"{s.get('accepted_vertex', '–')} | {s['entrywise_only']} | {s['below_general']} | "
-            f"{s.get('above_vertex', '–')} | {ratio_vertex} | "
+            f"{s.get('accepted_vertex', '–')} | {s['entrywise_only']} | {s['lifted']} | "
+            f"{s['below_general']} | "
+            f"{_above(s)} | {ratio_vertex} | "
             f"{_fmt(s['ratio_general']['median'])}, {_fmt(s['ratio_general']['q05'])} | "
             f"{_fmt(times['general'])} / {_fmt(times['entrywise'])} / "
             f"{_fmt(times.get('vertex'))} |")
+    lines += ["", "*SDP failed, Theorem 1's gain lifted*: Clarabel returned no certified point "
+              "and the update certified general mode's gain with multipliers lifted from "
+              "Theorem 1's bound (errata E22). Where vertex mode's own solve failed or was "
+              "inaccurate its rate is no reference; those cases are counted apart, and the "
+              "entrywise gain is checked at every box vertex in any case."]
     lines += ["", "Every accepted entrywise gain was checked on the true plant (the decrease for "
               "the true `P`): " + ", ".join(f"{s['true_failures']} failures at n = {s['n']}"
                                             for s in report["sizes"]) + "; and at every box "
@@ -234,6 +247,16 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
                          f"{c['ratio']['q05']:.4f}, {c['ratio']['min']:.4f} | "
                          f"{_fmt(c['time_ratio'])} |")
     return "\n".join(lines) + "\n"
+
+
+def _above(summary: dict) -> str:
+    """``entrywise > vertex`` cell: the count where vertex mode solved, and the cases where its
+    solve failed or was inaccurate."""
+    if "above_vertex" not in summary:
+        return "–"
+    unsolved = summary["above_vertex_unsolved"]
+    return f"{summary['above_vertex']}" + (f" (+{unsolved} where vertex mode's solve failed or "
+                                           "was inaccurate)" if unsolved else "")
 
 
 def main(argv=None) -> int:
@@ -256,6 +279,7 @@ def main(argv=None) -> int:
         vertex = summary.get("ratio_vertex")
         print(f"n={n:3d}: accepted general {summary['accepted_general']}, entrywise "
               f"{summary['accepted_entrywise']}, vertex {summary.get('accepted_vertex', '-')}; "
+              f"lifted {summary['lifted']}; "
               f"below general {summary['below_general']}, above vertex "
               f"{summary.get('above_vertex', '-')}; entrywise/general median "
               f"{_fmt(summary['ratio_general']['median'])}"

@@ -660,7 +660,8 @@ class EntrywiseLMI(_GainBoundLMI):
         + (β / λ) V_Θ^T V_Θ`` (see the class notes), the isotropic Young bound of Theorem 1
         applied to the whole ``V_Θ``. ``λ`` of each sector vertex is the one that maximises the
         certified rate (it is concave in ``λ``: the set of ``(alpha, λ)`` with the LMI is
-        convex), by golden section on ``log λ`` over four decades around ``||V_Θ||_2``. This
+        convex), by a grid of decades from ``1e-8 ||V_Θ||_2`` to ``100 ||V_Θ||_2`` and golden
+        section between the best point's neighbours. This
         gives a certificate of this relaxation to any gain Theorem 1 certifies, and is what
         :func:`robustlmi.robust_policy_update` returns when the SDP fails.
 
@@ -701,7 +702,12 @@ class EntrywiseLMI(_GainBoundLMI):
                 value = rate(trial)
                 return value if np.isfinite(value) else -1e300
 
-            a, b = logs[v] - 2.0 * np.log(10.0), logs[v] + 2.0 * np.log(10.0)
+            # a coarse grid of decades first (the certified rates can be -inf on both sides of
+            # a narrow window), then golden section between the best point's neighbours
+            grid = logs[v] + np.log(10.0) * np.arange(-8.0, 3.0)
+            values = [at(x) for x in grid]
+            best = int(np.argmax(values))
+            a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
             c, d = b - ratio * (b - a), a + ratio * (b - a)
             fc, fd = at(c), at(d)
             for _ in range(30):
