@@ -1,9 +1,13 @@
-r"""The matrix-cube robust counterpart over the box, one multiplier per entry (private).
+r"""Robust counterparts over the box with one multiplier per uncertain entry (private).
 
-:class:`~robustlmi.lmi.EntrywiseLMI` makes the exact decrease condition of vertex mode robust
-over the box ``|P - P_hat| <= D`` with one matrix multiplier per uncertain entry of ``D``
-(the matrix-cube relaxation of Ben-Tal & Nemirovski), so it keeps the box's shape at sizes
-where the ``2^(n(n+1)/2)`` vertices cannot be enumerated.
+Both make the exact decrease condition of vertex mode robust over the box ``|P - P_hat| <= D``
+at sizes where its ``2^(n(n+1)/2)`` vertices cannot be enumerated, keeping the box's shape:
+
+* :class:`~robustlmi.lmi.EntrywiseLMI` (entrywise mode, errata E22): one scalar Young
+  multiplier per ordered pair ``(i, j)``, collected into one LMI of order ``n + |J|`` with
+  second-order cones;
+* :class:`~robustlmi.lmi.MatrixCubeLMI`: the matrix-cube relaxation of Ben-Tal & Nemirovski,
+  one free matrix multiplier per entry, at least as tight and much larger (for comparison).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from .._vectorize import svec, svec_indices, unsvec
 from ..exceptions import InvalidInputError
 from ..intervals import worst_case_norm
 from ._gain import GainConstraints, _GainBoundLMI, saturation_vertices
+from ._vertex import kernel_congruence
 
 __all__ = ["EntrywiseLMI", "MatrixCubeLMI"]
 
@@ -163,10 +168,7 @@ class MatrixCubeLMI(_GainBoundLMI):
         """Diagonal ``s`` with ``s_i = 1 / sqrt(P_hat_ii)``: the backend solves every LMI
         after the congruence ``diag(s) (.) diag(s)``, equivalent and balanced when the kernel's
         entries have very different scales (ones if a diagonal entry is not positive)."""
-        diagonal = np.diag(self.P_hat)
-        if np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
-            return 1.0 / np.sqrt(diagonal)
-        return np.ones(self.n)
+        return kernel_congruence(self.P_hat)
 
     def variable_scale(self) -> np.ndarray:
         """Typical magnitudes of ``z``: ``gain_bound / sqrt(m)`` for ``K``, 1 for ``alpha``

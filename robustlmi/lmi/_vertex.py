@@ -17,6 +17,15 @@ from ._gain import GainConstraints, _GainBoundLMI, saturation_vertices
 __all__ = ["VertexLMI"]
 
 
+def kernel_congruence(P_hat) -> np.ndarray:
+    """``s_i = 1 / sqrt(P_hat_ii)``, the diagonal congruence that balances an LMI in the
+    kernel's units (ones if a diagonal entry is not positive or finite)."""
+    diagonal = np.diag(P_hat)
+    if np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
+        return 1.0 / np.sqrt(diagonal)
+    return np.ones(diagonal.size)
+
+
 @dataclass(frozen=True)
 class VertexLMI(_GainBoundLMI):
     r"""The exact robust policy-update LMI over the box: one LMI per box and sector vertex.
@@ -160,10 +169,7 @@ class VertexLMI(_GainBoundLMI):
         """Diagonal ``s`` with ``s_i = 1 / sqrt(P_hat_ii)``: the backends solve
         ``diag(s) F diag(s) ⪯ 0``, equivalent to ``F ⪯ 0`` and balanced when the kernel's
         entries have very different scales (ones if a diagonal entry is not positive)."""
-        diagonal = np.diag(self.P_hat)
-        if np.all(diagonal > 0) and np.all(np.isfinite(diagonal)):
-            return 1.0 / np.sqrt(diagonal)
-        return np.ones(self.n)
+        return kernel_congruence(self.P_hat)
 
     def affine_form(self):
         """Coefficients of ``F_j(z) = F0_j + sum z_k F_{j,k}`` and ``G(z) = G0 + sum z_k G_k``,
