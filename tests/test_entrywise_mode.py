@@ -7,7 +7,6 @@ and the true plant (the decrease for the true ``P``, and for every box vertex).
 
 from __future__ import annotations
 
-import control
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -15,14 +14,11 @@ import pytest
 from robustlmi import analysis, robust_policy_update
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.intervals import box_vertices
-from robustlmi.learning import learn
 from robustlmi.lmi import EntrywiseLMI, MatrixCubeLMI
-from robustlmi.options import DataOptions, UpdateOptions
-from robustlmi.simulate import PlantEnvironment
 from robustlmi.solvers import solve_lmi
 
 from .test_update import instances
-from .test_vertex_mode import lyapunov_derivative
+from .test_vertex_mode import learning_keeps_every_certificate, lyapunov_derivative
 
 
 def cvxpy_entrywise_alpha(B, K_i, P_hat, D, Q, R, gain_bound):
@@ -305,31 +301,7 @@ def test_entrywise_multipliers_must_match_the_sector_vertices():
 
 
 def test_learning_in_entrywise_mode_keeps_every_certificate():
-    """The loop on a known plant (noisy data, random restarts): entrywise updates fire and every
-    accepted gain keeps its certificate for the true P of the gain it replaced."""
-    A = np.array([[0.0, 1.0], [1.0, -1.0]])
-    B = np.array([[0.0], [1.0]])
-    env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [3.0, 0.0], rng=1,
-                           measurement_noise=0.01)
-    rng = np.random.default_rng(3)
-
-    def restart(iteration):
-        angle = rng.uniform(0, 2 * np.pi, 12)
-        return 3.0 * np.c_[np.cos(angle), np.sin(angle)]
-
-    history = learn(env, np.array([[3.0, 2.0]]), np.eye(2), np.eye(1), n_iterations=6,
-                    n_intervals=6, T=0.2, update_options=UpdateOptions(mode="entrywise"),
-                    data_options=DataOptions(restart=restart))
-    accepted = [r for r in history.records if r.accepted]
-    assert accepted and all(r.mode == "entrywise" for r in history.records)
-    covered = 0
-    for record in accepted:
-        assert record.status == "certified" and record.true_stable
-        if record.box_covered:
-            assert record.certificate_residual <= 1e-7 * max(1.0, np.abs(record.P_hat).max())
-            covered += 1
-    assert covered >= 1
-
+    learning_keeps_every_certificate("entrywise")
 
 
 def test_lifted_theorem_1_gain_is_certified_at_least_at_its_own_rate(rng):

@@ -72,7 +72,8 @@ def test_entrywise_lmis_implement_the_protocol(data, cls):
     # EntrywiseLMI and MatrixCubeLMI only: their cones are assembled sparse by the problem
     ("solvers/clarabel_backend.py", {"conic_form"}),
     ("solvers/__init__.py", set()),
-    ("update.py", {"open_loop_rate"}),  # VertexLMI only, read in vertex mode
+    # VertexLMI only, read in vertex mode; EntrywiseLMI only, when its SDP fails
+    ("update.py", {"open_loop_rate", "lift"}),
     ("solvers/picos_backend.py", set(POLICY_LMI_DATA)),
     ("solvers/structured.py", set(POLICY_LMI_DATA)),
 ])

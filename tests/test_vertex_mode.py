@@ -340,8 +340,8 @@ def test_vertex_mode_bad_inputs_name_the_argument(plant2):
                              np.eye(n), np.eye(1), mode="vertex")
 
 
-def test_learning_in_vertex_mode_keeps_every_certificate():
-    """The loop on a known plant (noisy data, random restarts): vertex-mode updates fire and
+def learning_keeps_every_certificate(mode: str) -> None:
+    """The loop on a known plant (noisy data, random restarts) in ``mode``: updates fire and
     every accepted gain keeps its certificate for the true P of the gain it replaced."""
     A = np.array([[0.0, 1.0], [1.0, -1.0]])
     B = np.array([[0.0], [1.0]])
@@ -354,10 +354,10 @@ def test_learning_in_vertex_mode_keeps_every_certificate():
         return 3.0 * np.c_[np.cos(angle), np.sin(angle)]
 
     history = learn(env, np.array([[3.0, 2.0]]), np.eye(2), np.eye(1), n_iterations=6,
-                    n_intervals=6, T=0.2, update_options=UpdateOptions(mode="vertex"),
+                    n_intervals=6, T=0.2, update_options=UpdateOptions(mode=mode),
                     data_options=DataOptions(restart=restart))
     accepted = [r for r in history.records if r.accepted]
-    assert accepted and all(r.mode == "vertex" for r in history.records)
+    assert accepted and all(r.mode == mode for r in history.records)
     covered = 0
     for record in accepted:
         assert record.status == "certified" and record.true_stable
@@ -365,3 +365,7 @@ def test_learning_in_vertex_mode_keeps_every_certificate():
             assert record.certificate_residual <= 1e-7 * max(1.0, np.abs(record.P_hat).max())
             covered += 1
     assert covered >= 1
+
+
+def test_learning_in_vertex_mode_keeps_every_certificate():
+    learning_keeps_every_certificate("vertex")

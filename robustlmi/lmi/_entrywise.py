@@ -37,7 +37,53 @@ class Multipliers(NamedTuple):
 
 
 @dataclass(frozen=True)
-class MatrixCubeLMI(_GainBoundLMI):
+class _BoxLMI(_GainBoundLMI):
+    """The data both relaxations share: the problem, its sector vertices, ``beta`` and
+    ``F_Θ(P_hat)`` at ``K = 0``, ``alpha = 0`` (Lemma 1)."""
+
+    B: np.ndarray
+    K_current: np.ndarray
+    P_hat: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    gain_bound: float = 1.0
+    saturating: np.ndarray | None = None
+    constraints: GainConstraints | None = None
+    mode: str = field(default="entrywise", init=False)
+    vertices: tuple = field(init=False, repr=False)
+    beta: float = field(init=False)
+    sign_pattern: None = field(default=None, init=False)
+    M0: np.ndarray = field(init=False, repr=False)
+
+    uses_gamma1 = False
+    variable_names = ("alpha",)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beta", worst_case_norm(self.D))
+        saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
+                      else np.asarray(self.saturating, dtype=bool))
+        object.__setattr__(self, "vertices", saturation_vertices(saturating))
+        # -Q - K_i^T R K_i + P_hat B K_i + (.)^T (Lemma 1)
+        PBKi = self.P_hat @ self.B @ self.K_current
+        M0 = -self.Q - self.K_current.T @ self.R @ self.K_current + PBKi + PBKi.T
+        object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
+
+    def congruence(self) -> np.ndarray:
+        """Diagonal ``s`` with ``s_i = 1 / sqrt(P_hat_ii)``: the backend solves every LMI
+        after the congruence ``diag(s) (.) diag(s)``, equivalent and balanced when the kernel's
+        entries have very different scales (ones if a diagonal entry is not positive)."""
+        return kernel_congruence(self.P_hat)
+
+    def nominal(self, K, alpha, theta) -> np.ndarray:
+        """``F_Θ(P_hat) = M0 - P_hat B Θ K - (.)^T + alpha P_hat``."""
+        PBK = self.P_hat @ self.B @ (theta[:, None] * np.asarray(K, float).reshape(self.m,
+                                                                                  self.n))
+        return self.M0 - PBK - PBK.T + float(alpha) * self.P_hat
+
+
+@dataclass(frozen=True)
+class MatrixCubeLMI(_BoxLMI):
     r"""The matrix-cube relaxation of the robust decrease condition over the box.
 
     Parameters
@@ -101,31 +147,14 @@ class MatrixCubeLMI(_GainBoundLMI):
     Ngo & Godtliebsen, Lemma 1 and Theorem 1.
     """
 
-    B: np.ndarray
-    K_current: np.ndarray
-    P_hat: np.ndarray
-    D: np.ndarray
-    Q: np.ndarray
-    R: np.ndarray
-    gain_bound: float = 1.0
-    saturating: np.ndarray | None = None
-    constraints: GainConstraints | None = None
-    mode: str = field(default="entrywise", init=False)
     relaxation: str = field(default="cube", init=False)
-    vertices: tuple = field(init=False, repr=False)
     entries: tuple = field(init=False, repr=False)
     radii: np.ndarray = field(init=False, repr=False)
     E: np.ndarray = field(init=False, repr=False)
-    beta: float = field(init=False)
-    sign_pattern: None = field(default=None, init=False)
-    M0: np.ndarray = field(init=False, repr=False)
-
-    uses_gamma1 = False
-    variable_names = ("alpha",)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         n = self.n
-        object.__setattr__(self, "beta", worst_case_norm(self.D))
         rows, cols = np.triu_indices(n)
         keep = self.D[rows, cols] > 0
         rows, cols = rows[keep], cols[keep]
@@ -135,13 +164,6 @@ class MatrixCubeLMI(_GainBoundLMI):
         E[np.arange(rows.size), rows, cols] = 1.0
         E[np.arange(rows.size), cols, rows] = 1.0
         object.__setattr__(self, "E", E)
-        saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
-                      else np.asarray(self.saturating, dtype=bool))
-        object.__setattr__(self, "vertices", saturation_vertices(saturating))
-        # F_Θ(P_hat) at K = 0, alpha = 0: -Q - K_i^T R K_i + P_hat B K_i + (.)^T (Lemma 1)
-        PBKi = self.P_hat @ self.B @ self.K_current
-        M0 = -self.Q - self.K_current.T @ self.R @ self.K_current + PBKi + PBKi.T
-        object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
 
     # --- sizes and layout -------------------------------------------------------------------
 
@@ -163,12 +185,6 @@ class MatrixCubeLMI(_GainBoundLMI):
     def n_variables(self) -> int:
         """Length of ``z = (vec K, alpha, svec X_{Θ,k} ...)``."""
         return self.m * self.n + 1 + len(self.vertices) * self.n_entries * self._svec_size
-
-    def congruence(self) -> np.ndarray:
-        """Diagonal ``s`` with ``s_i = 1 / sqrt(P_hat_ii)``: the backend solves every LMI
-        after the congruence ``diag(s) (.) diag(s)``, equivalent and balanced when the kernel's
-        entries have very different scales (ones if a diagonal entry is not positive)."""
-        return kernel_congruence(self.P_hat)
 
     def variable_scale(self) -> np.ndarray:
         """Typical magnitudes of ``z``: ``gain_bound / sqrt(m)`` for ``K``, 1 for ``alpha``
@@ -219,12 +235,6 @@ class MatrixCubeLMI(_GainBoundLMI):
     def _W(self, K, theta) -> np.ndarray:
         """``W_Θ = B (K_i - Θ K)``."""
         return self.B @ (self.K_current - theta[:, None] * K)
-
-    def nominal(self, K, alpha, theta) -> np.ndarray:
-        """``F_Θ(P_hat) = M0 - P_hat B Θ K - (.)^T + alpha P_hat``."""
-        PBK = self.P_hat @ self.B @ (theta[:, None] * np.asarray(K, float).reshape(self.m,
-                                                                                  self.n))
-        return self.M0 - PBK - PBK.T + float(alpha) * self.P_hat
 
     def terms(self, K, alpha, theta) -> np.ndarray:
         """The stack ``F_{Θ,k} = D_k (E_k W_Θ + W_Θ^T E_k + alpha E_k)``, shape
@@ -412,7 +422,7 @@ class MatrixCubeLMI(_GainBoundLMI):
 
 
 @dataclass(frozen=True)
-class EntrywiseLMI(_GainBoundLMI):
+class EntrywiseLMI(_BoxLMI):
     r"""Per-entry multipliers for the robust decrease condition over the box (entrywise mode).
 
     Parameters
@@ -485,43 +495,17 @@ class EntrywiseLMI(_GainBoundLMI):
     Control Theory*, SIAM 1994, Sections 2.6.3 and 5.1; Ngo & Godtliebsen, Lemma 1, Theorem 1.
     """
 
-    B: np.ndarray
-    K_current: np.ndarray
-    P_hat: np.ndarray
-    D: np.ndarray
-    Q: np.ndarray
-    R: np.ndarray
-    gain_bound: float = 1.0
-    saturating: np.ndarray | None = None
-    constraints: GainConstraints | None = None
-    mode: str = field(default="entrywise", init=False)
     relaxation: str = field(default="multipliers", init=False)
-    vertices: tuple = field(init=False, repr=False)
     pairs: tuple = field(init=False, repr=False)
     radii: np.ndarray = field(init=False, repr=False)
     columns: np.ndarray = field(init=False, repr=False)
-    beta: float = field(init=False)
-    sign_pattern: None = field(default=None, init=False)
-    M0: np.ndarray = field(init=False, repr=False)
-
-    uses_gamma1 = False
-    variable_names = ("alpha",)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "beta", worst_case_norm(self.D))
+        super().__post_init__()
         rows, cols = np.nonzero(self.D > 0)  # ordered pairs (i, j), both orders off-diagonal
         object.__setattr__(self, "pairs", (rows, cols))
         object.__setattr__(self, "radii", self.D[rows, cols].astype(float))
         object.__setattr__(self, "columns", np.unique(cols))
-        saturating = (np.zeros(self.m, dtype=bool) if self.saturating is None
-                      else np.asarray(self.saturating, dtype=bool))
-        object.__setattr__(self, "vertices", saturation_vertices(saturating))
-        PBKi = self.P_hat @ self.B @ self.K_current  # F_Θ(P_hat) at K = 0, alpha = 0 (Lemma 1)
-        M0 = -self.Q - self.K_current.T @ self.R @ self.K_current + PBKi + PBKi.T
-        object.__setattr__(self, "M0", 0.5 * (M0 + M0.T))
-
-    nominal = MatrixCubeLMI.nominal
-    congruence = MatrixCubeLMI.congruence
 
     @property
     def n_pairs(self) -> int:
