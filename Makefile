@@ -83,9 +83,11 @@ docs-results: $(VENV)/.full
 	$(PY) examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
 
 ## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json
-## and docs/results/performance.md (the tables docs/performance.md includes). About 4 min
+## and docs/results/performance.md (the tables docs/performance.md includes), then entrywise
+## mode against general and vertex mode (docs/results/entrywise.md). About 4 + 10 min
 bench: $(VENV)/.demo
 	$(PY) benchmarks/bench.py --json out/bench.json --docs docs/results
+	$(PY) benchmarks/entrywise.py --json out/bench_entrywise.json --docs docs/results
 
 lint: $(VENV)/.full
 	$(PY) -m ruff check robustlmi tests examples benchmarks docs
