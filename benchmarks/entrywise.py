@@ -6,7 +6,8 @@ default gain bound (``gain_bound=None``, the same bound for every mode). The scr
 every case, the two orderings a relaxation between them must obey:
 
 * ``alpha(entrywise) >= alpha(general) - tol``: the per-entry multipliers contain Theorem 1's
-  isotropic Young bound;
+  isotropic Young bound (general mode as users run it, with the paper's bound on ``alpha dP``;
+  the ratio to general mode with ``alpha_bound="tight"``, Theorem 1's best, is reported too);
 * ``alpha(entrywise) <= alpha(vertex) + tol``: a relaxation never beats the exact robust
   counterpart.
 
@@ -113,6 +114,9 @@ def run_size(n: int, cases: int, seed: int) -> dict:
                 if n <= VERTEX_LIMIT:
                     row["vertex_residual"] = _vertex_residual(case, result.K,
                                                               result.decay_rate)
+        # Theorem 1 with its tightest alpha bound (alpha beta I), the fairest general-mode rival
+        tight = robust_policy_update(*args, alpha_bound="tight")
+        row["general_tight_alpha"] = _rate(tight)
         if n <= CUBE_LIMIT and k < max(1, cases // 5):
             bound = default_gain_bound(case["K"], case["P_hat"], case["B"], case["R"])
             lmi = MatrixCubeLMI(*args, gain_bound=bound)
@@ -153,12 +157,26 @@ def summarise_size(n: int, rows: list) -> dict:
         lifted=sum(r["lifted"] for r in rows),
         ratio_general=_quantiles([r["entrywise_alpha"] / r["general_alpha"] for r in general
                                   if r["general_alpha"] > 0]),
+        ratio_general_tight=_quantiles([r["entrywise_alpha"] / r["general_tight_alpha"]
+                                        for r in rows if r["general_tight_alpha"] > 0]),
+        below_general_tight=sum(
+            np.isfinite(r["general_tight_alpha"]) and not (
+                r["entrywise_alpha"] >= r["general_tight_alpha"] * (1 - RTOL) - ATOL)
+            for r in rows),
         median_ms={mode: statistics.median(r[f"{mode}_ms"] for r in rows)
                    for mode in ("general", "entrywise", "vertex") if f"{mode}_ms" in rows[0]},
         true_failures=sum(r.get("true_residual", -1.0) > 1e-7 for r in rows),
         statuses={mode: _counts(r[f"{mode}_status"] for r in rows)
                   for mode in ("general", "entrywise", "vertex") if f"{mode}_status" in rows[0]},
     )
+    summary["by_family"] = {
+        family: dict(
+            general=_quantiles([r["entrywise_alpha"] / r["general_alpha"] for r in general
+                                if r["family"] == family and r["general_alpha"] > 0])["median"],
+            tight=_quantiles([r["entrywise_alpha"] / r["general_tight_alpha"] for r in rows
+                              if r["family"] == family and r["general_tight_alpha"] > 0]
+                             )["median"])
+        for family in FAMILIES}
     if n <= VERTEX_LIMIT:
         vertex = accepted("vertex")
         summary["accepted_vertex"] = len(vertex)
@@ -207,9 +225,10 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
                 f"OPENBLAS_NUM_THREADS={BLAS_THREADS['OPENBLAS_NUM_THREADS']}"),
         "| n | cases | accepted: general / entrywise / vertex | entrywise only | SDP failed, "
         "Theorem 1's gain lifted | entrywise < general | entrywise > vertex | entrywise / "
-        "vertex: median, 5 %, min | entrywise / general: median, 5 % | median ms: general / "
-        "entrywise / vertex |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        "vertex: median, 5 %, min | entrywise / general: median, 5 % | entrywise / general "
+        "with `alpha_bound=\"tight\"`: median, 5 %, min | median ms: general / entrywise / "
+        "vertex |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in report["sizes"]:
         vertex = s.get("ratio_vertex")
         ratio_vertex = ("–" if vertex is None else
@@ -221,6 +240,9 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
             f"{s['below_general']} | "
             f"{_above(s)} | {ratio_vertex} | "
             f"{_fmt(s['ratio_general']['median'])}, {_fmt(s['ratio_general']['q05'])} | "
+            f"{_fmt(s['ratio_general_tight']['median'])}, "
+            f"{_fmt(s['ratio_general_tight']['q05'])}, {_fmt(s['ratio_general_tight']['min'])}"
+            f"{_below_tight(s)} | "
             f"{_fmt(times['general'])} / {_fmt(times['entrywise'])} / "
             f"{_fmt(times.get('vertex'))} |")
     lines += ["", "*SDP failed, Theorem 1's gain lifted*: Clarabel returned no certified point "
@@ -234,6 +256,14 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
               "vertex where they can be enumerated: " + ", ".join(
                   f"{s['box_vertex_failures']} at n = {s['n']}" for s in report["sizes"]
                   if "box_vertex_failures" in s) + "."]
+    lines += ["", "**By box family**, median `alpha(entrywise) / alpha(general)` with the paper's "
+              "bound on `alpha dP` / with `alpha_bound=\"tight\"` (the `scaled` family is the "
+              "glucose shape, a kernel whose diagonal spans two decades):", "",
+              "| n | " + " | ".join(FAMILIES) + " |", "| --- |" + " --- |" * len(FAMILIES)]
+    for s in report["sizes"]:
+        cells = [f"{_fmt(s['by_family'][f]['general'])} / {_fmt(s['by_family'][f]['tight'])}"
+                 for f in FAMILIES]
+        lines.append(f"| {s['n']} | " + " | ".join(cells) + " |")
     cube = [s for s in report["sizes"] if "cube" in s]
     if cube:
         lines += ["", "**Per-entry multipliers against the matrix cube** (the choice of "
@@ -247,6 +277,13 @@ def fragment(report: dict, command: str, wall_time: float) -> str:
                          f"{c['ratio']['q05']:.4f}, {c['ratio']['min']:.4f} | "
                          f"{_fmt(c['time_ratio'])} |")
     return "\n".join(lines) + "\n"
+
+
+def _below_tight(summary: dict) -> str:
+    """A note on the cases below Theorem 1 with the tight alpha bound (the multipliers contain
+    its bound too, so any is a solver shortfall)."""
+    count = summary["below_general_tight"]
+    return f" ({count} below it)" if count else ""
 
 
 def _above(summary: dict) -> str:
