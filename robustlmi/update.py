@@ -329,13 +329,16 @@ def robust_policy_update(
     Q, R : array_like
         Cost weights (``Q ⪰ 0`` of shape ``(n, n)``, ``R ≻ 0`` of shape ``(m, m)``), the same
         used by the critic.
-    mode : {"general", "frequent", "vertex"}, optional
+    mode : {"general", "frequent", "vertex", "entrywise"}, optional
         ``"general"`` (Theorem 1, any sign pattern), ``"frequent"`` (Theorem 2, valid while
-        the state stays in the closed orthant of ``x``) or ``"vertex"`` (this library's exact
+        the state stays in the closed orthant of ``x``), ``"vertex"`` (this library's exact
         robust counterpart: the Lyapunov decrease at every vertex of the box, any sign pattern,
         never a smaller ``alpha`` than ``"general"``; at most
         :data:`~robustlmi.intervals.MAX_BOX_VERTEX_ENTRIES` uncertain entries of ``D`` on and
-        above the diagonal, solved by Clarabel).
+        above the diagonal, solved by Clarabel) or ``"entrywise"`` (the same decrease made
+        robust over the box with one multiplier per uncertain entry, errata E22: any size,
+        never a smaller ``alpha`` than ``"general"`` nor a larger one than ``"vertex"``, solved
+        by Clarabel).
     gain_bound : float, optional
         Bound on ``||K_{i+1}||_2``; the LMI ``[[gain_bound² I, K^T], [K, I]] ⪰ 0``. Default
         :func:`default_gain_bound`.
@@ -377,7 +380,8 @@ def robust_policy_update(
         For inconsistent shapes, NaN or infinite entries, an asymmetric ``P_hat`` or ``D``, a
         negative entry of ``D``, an unknown ``mode``, ``solver`` or ``alpha_bound``,
         ``gain_bound <= 0``, a missing ``x`` in frequent mode, or, in vertex mode, a backend
-        other than Clarabel or too many uncertain entries of ``D``.
+        other than Clarabel or too many uncertain entries of ``D`` (in entrywise mode, a
+        backend other than Clarabel).
     NotPositiveDefiniteError
         If ``P_hat`` is not positive definite: it cannot be the value kernel of a stabilising
         gain.
@@ -421,6 +425,16 @@ def robust_policy_update(
     generalised eigenvalue of ``(-F_v(K, 0), P_v)`` over the vertices. When every input
     saturates, the vertex ``Θ = 0`` (the open loop) does not contain ``K``; its exact rate
     caps ``alpha`` for every gain, and a cap ``<= alpha_tol`` is refused before any solve.
+    Entrywise mode bounds the same condition over the box with a Young multiplier ``λ_ij`` per
+    uncertain entry (:class:`robustlmi.lmi.EntrywiseLMI`):
+
+    .. math::
+        F_Θ(\hat P) + \operatorname{diag}(a) + V_Θ^T \operatorname{diag}(b) V_Θ \preceq 0,
+        \quad V_Θ = B(K_i - Θ K) + \tfrac{\alpha}{2} I, \quad
+        a_i = \sum_j D_{ij}\lambda_{ij}, \quad b_j = \sum_i D_{ij}/\lambda_{ij} ;
+
+    when its SDP fails, general mode's gain is certified with multipliers lifted from
+    Theorem 1's bound.
     Before solving, every ``P`` in the box must be positive definite (errata E8):
     ``λ_min(P_hat) > beta`` is tried first and, when it fails, the exact vertex test of
     :func:`robustlmi.intervals.box_min_eigenvalue` decides. After solving, the decay rate
