@@ -1,6 +1,8 @@
 """Small dense linear-algebra helpers (private).
 
 * :func:`solve_triangular`: triangular solves that avoid threaded BLAS for small systems;
+* :func:`largest_eigenvalue` and :func:`spectral_norm`: the verification's eigenvalue and the
+  2-norms of one policy update, without the call overhead of the general numpy routines;
 * :func:`integral_gramian`: ``∫_0^T e^{F^T s} W e^{F s} ds`` by Van Loan's block exponential on a
   short sub-step, doubled back up exactly.
 
@@ -10,6 +12,12 @@ those threads wait for each other and a 2 x 2 solve was measured at several mill
 (both through ``scipy.linalg.solve_triangular`` and LAPACK ``trtrs``). Small systems are
 therefore solved by substitution in numpy, row by row, which touches no threaded BLAS;
 larger ones call LAPACK.
+
+At ``n = 16`` the arithmetic of these small problems costs less than the call around it:
+:func:`numpy.linalg.norm` with ``ord=2`` spends half its time outside the SVD, and the full
+spectrum of the ``3n x 3n`` stability LMI costs twice its largest eigenvalue alone. The search
+of :mod:`robustlmi.solvers.structured` keeps numpy's eigensolvers: its path is tuned on them,
+and another LAPACK build changes it at the rounding level.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
-__all__ = ["solve_triangular", "integral_gramian"]
+__all__ = ["solve_triangular", "integral_gramian", "largest_eigenvalue", "spectral_norm"]
 
 #: Largest order solved by substitution rather than LAPACK.
 _SUBSTITUTION_MAX = 64
@@ -60,6 +68,51 @@ def solve_triangular(T: np.ndarray, B: np.ndarray, *, lower: bool, trans: bool =
             X[i] -= T[i, i + 1 :] @ X[i + 1 :]
         X[i] /= diagonal[i]
     return X[:, 0] if vector else X
+
+
+def _checked(info: int, what: str) -> None:
+    if info != 0:
+        raise np.linalg.LinAlgError(f"{what} did not converge (LAPACK info {info})")
+
+
+def largest_eigenvalue(a: np.ndarray) -> float:
+    """The largest eigenvalue of a symmetric ``a``, alone (LAPACK ``syevr``, lower triangle).
+
+    ``syevr`` reduces to tridiagonal form as ``syevd`` does and then computes only the one
+    eigenvalue asked for, to the same accuracy (``abstol = 0``: LAPACK's default,
+    ``eps ||T||_1``); for the ``3n x 3n`` stability LMI this halves the cost of the check.
+
+    A matrix with a non-finite entry is passed to :func:`numpy.linalg.eigvalsh`, so that it
+    gives numpy's answer (``nan`` for an infinite entry).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the algorithm fails (for instance on NaN entries).
+    """
+    if not np.isfinite(a.sum()):  # a non-finite entry: numpy's answer (nan, or its error)
+        return float(np.linalg.eigvalsh(a)[-1])
+    k = a.shape[0]
+    values, _, found, _, info = lapack.dsyevr(a, compute_v=0, range="I", il=k, iu=k, lower=1)
+    _checked(info, "largest_eigenvalue")
+    if found != 1:
+        raise np.linalg.LinAlgError("largest_eigenvalue: syevr found no eigenvalue")
+    return float(values[0])
+
+
+def spectral_norm(a: np.ndarray) -> float:
+    """``||a||_2``, the largest singular value: ``numpy.linalg.norm(a, 2)`` without its
+    ``moveaxis`` and reduction around :func:`numpy.linalg.svd` (the same value, bit for bit);
+    ``0`` for an empty matrix.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the SVD does not converge.
+    """
+    if a.size == 0:
+        return 0.0
+    return float(np.linalg.svd(a, compute_uv=False)[0])
 
 
 def integral_gramian(F: np.ndarray, W: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:

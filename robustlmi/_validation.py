@@ -30,14 +30,20 @@ def as_float_array(name: str, value, *, ndim: int | None = None) -> np.ndarray:
         raise InputTypeError(f"{name} must be a numeric array: {exc}") from None
     if ndim is not None and array.ndim != ndim:
         raise ShapeError(f"{name} must be {ndim}-dimensional, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    # a finite sum proves every entry finite (NaN and infinity propagate through a sum); only
+    # when it is not (an overflow of finite entries, or a bad entry) are the entries tested
+    if not np.isfinite(array.sum()) and not np.isfinite(array).all():
         raise NonFiniteError(f"{name} contains NaN or infinite entries")
     return array
 
 
 def as_matrix(name: str, value, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
     """A finite 2-D float array; a 1-D input is read as one row. ``None`` in ``shape`` is free."""
-    array = as_float_array(name, value)
+    return _shaped_matrix(name, as_float_array(name, value), shape)
+
+
+def _shaped_matrix(name: str, array: np.ndarray, shape=None) -> np.ndarray:
+    """The shape checks of :func:`as_matrix` on an array :func:`as_float_array` returned."""
     if array.ndim == 0:
         array = array.reshape(1, 1)
     elif array.ndim == 1:
@@ -64,8 +70,8 @@ def as_symmetric(
     matrix = as_matrix(name, value, (n, n))
     if matrix.shape[0] != matrix.shape[1]:
         raise ShapeError(f"{name} must be square, got shape {matrix.shape}")
-    scale = max(1.0, float(np.max(np.abs(matrix))))
-    asymmetry = float(np.max(np.abs(matrix - matrix.T)))
+    scale = max(1.0, float(np.abs(matrix).max()))
+    asymmetry = float(np.abs(matrix - matrix.T).max())
     if asymmetry > rtol * scale:
         raise InvalidInputError(
             f"{name} must be symmetric (max |{name} - {name}^T| = {asymmetry:.3g})"
@@ -135,5 +141,4 @@ def _matrix_argument(plant) -> np.ndarray:
     B = as_float_array("plant", plant)
     if B.ndim == 1:
         B = B.reshape(-1, 1)
-    B = as_matrix("plant", B)
-    return as_matrix("plant.B", B)
+    return _shaped_matrix("plant", B)

@@ -19,7 +19,13 @@ import numpy as np
 
 from ._validation import as_float_array, as_matrix, as_positive_scalar
 from .exceptions import InvalidInputError, ShapeError
-from .intervals import maximize, sign_pattern, symmetric_product_radius
+from .intervals import (
+    _check_radius,
+    _maximize,
+    _symmetric_product_radius,
+    maximize,
+    sign_pattern,
+)
 
 __all__ = [
     "young_bound",
@@ -348,9 +354,19 @@ def theorem2_bounds(P_hat, BK_i, D, x, alpha_bound: str = "paper"):
     """
     _check_alpha_bound(alpha_bound)
     identity = np.eye(P_hat.shape[0])
-    C, CCt = orthant_product_bound(D, x)  # ΔP_max, Theorem 2
-    radius = symmetric_product_radius(D, BK_i)
-    H_i = lemma3_bound(-radius, radius, x)
+    # the checks of orthant_product_bound, once; then its C, Lemma 3 and the radius of
+    # symmetric_product_radius on the checked arrays, all on the orthant s = sign_pattern(x)
+    D = as_matrix("D", D)
+    s = sign_pattern(x)
+    if D.shape != (s.size, s.size):
+        raise ShapeError(f"D must have shape ({s.size}, {s.size}), got {D.shape}")
+    if np.shape(BK_i) != D.shape:
+        raise ShapeError(f"G must have shape {D.shape}, got {np.shape(BK_i)}")
+    _check_radius(D)
+    C = _maximize(-D, D, s)  # ΔP_max, Theorem 2 (orthant_product_bound)
+    CCt = C @ C.T
+    radius = _symmetric_product_radius(D, BK_i)
+    H_i = _maximize(-radius, radius, s)  # lemma3_bound(-radius, radius, x)
     if alpha_bound == "paper":  # alpha (P_hat + ½ C C^T + I), Theorem 2
         H = P_hat + 0.5 * CCt + identity
     elif alpha_bound == "young":

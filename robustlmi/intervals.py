@@ -201,8 +201,12 @@ def maximize(lower, upper, x) -> np.ndarray:
     x = as_float_array("x", x, ndim=1)
     if x.shape != (n,):
         raise ShapeError(f"x must have shape ({n},), got {x.shape}")
-    same_sign = np.outer(x, x) >= 0
-    return np.where(same_sign, box.upper, box.lower)
+    return _maximize(box.lower, box.upper, x)
+
+
+def _maximize(lower: np.ndarray, upper: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """:func:`maximize` on validated arrays (the bounds of Theorem 2 call it with checked data)."""
+    return np.where(np.outer(x, x) >= 0, upper, lower)
 
 
 def linear_image_bounds(
@@ -316,6 +320,11 @@ def symmetric_product_radius(D, G) -> np.ndarray:
     n = D.shape[0]
     G = as_matrix("G", G, (n, n))
     _check_radius(D)
+    return _symmetric_product_radius(D, G)
+
+
+def _symmetric_product_radius(D: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """:func:`symmetric_product_radius` on validated arrays."""
     absG = np.abs(G)
     R = D @ absG + absG.T @ D
     g = np.diag(G)
@@ -368,9 +377,15 @@ def worst_case_norm(D) -> float:
     if D.shape[0] != D.shape[1]:
         raise ShapeError(f"D must be square, got {D.shape}")
     _check_radius(D)
-    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
-        raise InvalidInputError("D must be symmetric")
+    _check_symmetric_radius(D)
     return float(np.linalg.eigvalsh(0.5 * (D + D.T))[-1])
+
+
+def _check_symmetric_radius(D: np.ndarray) -> None:
+    """``numpy.allclose(D, D.T, rtol=1e-10, atol=0)`` on a finite ``D``, written out (the
+    test is elementwise: ``|D - D^T| <= 1e-10 |D^T|``)."""
+    if not (np.abs(D - D.T) <= 1e-10 * np.abs(D.T)).all():
+        raise InvalidInputError("D must be symmetric")
 
 
 def _as_box(P_hat, D) -> tuple[np.ndarray, np.ndarray]:
@@ -380,8 +395,7 @@ def _as_box(P_hat, D) -> tuple[np.ndarray, np.ndarray]:
     if P_hat.shape[0] != P_hat.shape[1]:
         raise ShapeError(f"P_hat must be square, got {P_hat.shape}")
     _check_radius(D)
-    if not np.allclose(D, D.T, rtol=1e-10, atol=0):
-        raise InvalidInputError("D must be symmetric")
+    _check_symmetric_radius(D)
     return 0.5 * (P_hat + P_hat.T), 0.5 * (D + D.T)
 
 

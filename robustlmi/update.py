@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import config
+from ._linalg import largest_eigenvalue, spectral_norm
 from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
 from .enums import Status
 from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
@@ -167,7 +168,7 @@ def default_gain_bound(K, P_hat, B, R) -> float:
     True
     """
     nominal = np.linalg.solve(R, B.T @ P_hat)
-    size = max(np.linalg.norm(K, 2), np.linalg.norm(nominal, 2))
+    size = max(spectral_norm(np.asarray(K, dtype=float)), spectral_norm(nominal))
     return 2.0 * size if size > 0 else 1.0
 
 
@@ -563,7 +564,7 @@ def _validate(plant, P_hat, R, *, K=None, D=None, Q=None):
     P_hat = as_symmetric("P_hat", P_hat, n)
     if D is not None:
         D = as_symmetric("D", D, n)
-        if np.any(D < 0):
+        if (D < 0).any():
             raise InvalidInputError(f"D must be elementwise non-negative (min {D.min():.3g})")
     if Q is not None:
         Q = as_symmetric("Q", Q, n, psd="psd")
@@ -678,17 +679,17 @@ def _verify(lmi: UpdateLMI, outcome, gain_bound: float, constraints) -> _Verific
     # it: Eq. 22 / errata E6 must hold exactly, whatever the size of the bound, and everything
     # below (the exact decay rate, the LMI eigenvalues) is verified for the scaled gain, so the
     # certificate is that of the gain returned
-    gain_norm = float(np.linalg.norm(K_new, 2))
+    gain_norm = spectral_norm(K_new)
     if gain_norm > gain_bound:
         K_new = K_new * (gain_bound / gain_norm)
-        gain_norm = float(np.linalg.norm(K_new, 2))
+        gain_norm = spectral_norm(K_new)
     gain_ok = gain_norm <= gain_bound * (1.0 + 4.0 * np.finfo(float).eps)
     alpha_exact = lmi.exact_decay_rate(K_new, gamma1, gamma2, extra=pairs[1:])
     alpha = alpha_exact - config.defaults["update.alpha_backoff"] * max(1.0, abs(alpha_exact))
     if np.isfinite(alpha):
         matrices = lmi.stability_matrices(lmi.pack(K_new, alpha, gamma1, gamma2, pairs[1:]))
-        scale = max(1.0, max(float(np.max(np.abs(F))) for F in matrices))
-        max_eig = max(float(np.linalg.eigvalsh(F)[-1]) for F in matrices)
+        scale = max(1.0, max(float(np.abs(F).max()) for F in matrices))
+        max_eig = max(largest_eigenvalue(F) for F in matrices)
     else:
         scale, max_eig = 1.0, float("inf")
     verify_tol = factor * tol * scale

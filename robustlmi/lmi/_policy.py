@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._linalg import solve_triangular
+from .._linalg import solve_triangular, spectral_norm
 from ..bounds import theorem1_bounds, theorem2_bounds
 from ..exceptions import InvalidInputError
 from ..intervals import sign_pattern, worst_case_norm
@@ -146,12 +146,12 @@ class PolicyLMI(_GainBoundLMI):
         the interior-point methods stop early on the flat objective.
         """
         tiny = np.finfo(float).tiny
-        b_norm = max(float(np.linalg.norm(self.B, 2)), tiny)
+        b_norm = max(spectral_norm(self.B), tiny)
         gain_scale = max(self.gain_bound, tiny)
-        spread = self.beta if self.mode == "general" else float(np.linalg.norm(self.C, 2))
+        spread = self.beta if self.mode == "general" else spectral_norm(self.C)
         gamma2 = b_norm * gain_scale / spread if spread > 0 else 1.0
         gamma2 = float(np.clip(gamma2, 1e-6, 1e6))
-        bki = float(np.linalg.norm(self.B @ self.K_current, 2))
+        bki = spectral_norm(self.B @ self.K_current)
         gamma1 = float(np.clip(self.beta / bki, 1e-6, 1e6)) if bki > 0 and self.beta > 0 else 1.0
         per_vertex = [gamma1, gamma2] if self.uses_gamma1 else [gamma2]
         tail = [1.0] + per_vertex * self.n_vertices

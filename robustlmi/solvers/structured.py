@@ -43,6 +43,7 @@ import numpy as np
 from scipy import linalg, optimize
 
 from .. import config
+from .._linalg import spectral_norm
 from .._vectorize import svec, unsvec
 from . import SolverOutcome, feasibility_tol
 
@@ -79,8 +80,8 @@ class _Reduced:
         # C with C^T C = B^T B (m x m): ||B dK x|| = ||C dK x|| in the optimal-set test
         self.C = None if saturated_vertex else singular[:, None] * Vt
         # spectral norms used by the starting point and the gain cap, computed once
-        self.W_norm = float(np.linalg.norm(self.W, 2))
-        self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
+        self.W_norm = spectral_norm(self.W)
+        self.K_norm = spectral_norm(lmi.K_current)
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
         self.L_inverse = lmi.H_factor_inverse  # H = L L^T, shared with the verification
@@ -105,7 +106,7 @@ class _Reduced:
     @property
     def PB_norm(self) -> float:
         """``||P_hat B||`` (only the certificate's gain ceiling needs it)."""
-        return float(np.linalg.norm(self.lmi.P_hat @ self.lmi.B, 2))
+        return spectral_norm(self.lmi.P_hat @ self.lmi.B)
 
     def _transform(self, X):
         """``L^{-1} X L^{-T}`` with the cached inverse factor (plain matrix products)."""
@@ -851,7 +852,7 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
             low, high = _smallest_passing(exact, low, high, 8)
     lam = np.exp(high)
     K = (KV * (lam / (sigma + lam))) @ V.T
-    if float(np.linalg.norm(K, 2)) > gain_bound:
+    if spectral_norm(K) > gain_bound:
         return None
     return K
 
@@ -921,7 +922,7 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
             upper = min(upper, upper_sat)
         K, member = gamma2 * reduced.W, "K*"
         target = min(alpha, alpha_sat)
-        if float(np.linalg.norm(K, 2)) > lmi.gain_bound:
+        if spectral_norm(K) > lmi.gain_bound:
             # K* is one member of the optimal set; look for one inside the gain bound
             slack = 1e-3 * gap_rtol * max(1.0, abs(target))
             bounded = _bounded_member(reduced, gamma1, gamma2, target - slack, lmi.gain_bound)
