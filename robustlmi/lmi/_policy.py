@@ -304,6 +304,22 @@ class PolicyLMI(_GainBoundLMI):
         undefined). ``extra`` holds the ``(gamma1, gamma2)`` of the saturated vertices.
         """
         pairs = [(gamma1, gamma2), *list(extra)]
+        # the verification asks again for the rate of the point a backend computed it for (the
+        # structured backend's bounded member): the last answer is kept, keyed on the exact
+        # bits of every input it depends on (gamma1 enters general mode only)
+        K_array = np.asarray(K, dtype=float)
+        key = (K_array.tobytes(), K_array.shape,
+               tuple((float(g1) if self.mode == "general" else None, float(g2))
+                     for g1, g2 in pairs))
+        last = self.__dict__.get("_last_exact_rate")
+        if last is not None and last[0] == key:
+            return last[1]
+        rate = self._exact_decay_rate(K_array, pairs)
+        object.__setattr__(self, "_last_exact_rate", (key, rate))
+        return rate
+
+    def _exact_decay_rate(self, K, pairs) -> float:
+        gamma1, gamma2 = pairs[0]
         rates = []
         for vertex in range(self.n_vertices):
             g1, g2 = pairs[vertex] if vertex < len(pairs) else (gamma1, gamma2)

@@ -102,6 +102,12 @@ class _Reduced:
         # d(-N)/d gamma2 is constant in the H = I coordinates
         self._d_gamma2 = (self.Jt - self.beta**2 * self.Et) if self.general else self.Dt
         self._last = None  # (gamma1, gamma2, values, vectors) of the last full decomposition
+        self.exact_ceiling = None  # _gamma2_ceiling(exact=True), computed when first needed
+        # the rows of M0, J and G (general) or C C^T (frequent): the certificate's traces
+        # tr(Z X) are one matrix-vector product with them
+        third = self.G if self.general else self.CCt
+        self.trace_rows = np.stack([self.M0.ravel(), self.J.ravel(),
+                                    (third if third is not None else np.zeros((n, n))).ravel()])
 
     @property
     def PB_norm(self) -> float:
@@ -450,12 +456,12 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     ``None`` when it has no solution (the answer then goes to the gap test with a diagonal
     ``Y`` from non-negative least squares).
     """
-    import clarabel
-    from scipy import sparse
-
     r = vectors.shape[1]
     if r == 1:
         return np.ones((1, 1))
+    import clarabel
+    from scipy import sparse
+
     derivatives = []
     for k, gamma in ((0, gamma1), (1, gamma2)):
         if k == 0 and not reduced.uses_gamma1:
@@ -508,14 +514,15 @@ def _dual_terms(reduced, Z):
     or ``tr(Z (J - C C^T))``.
     """
     lmi = reduced.lmi
-    value = -float(np.sum(Z * reduced.M0))
-    trace_jz = float(np.sum(Z * reduced.J))
+    # tr(Z M0), tr(Z J) and tr(Z G) or tr(Z C C^T) in one matrix-vector product
+    traces = reduced.trace_rows @ Z.ravel()
+    value, trace_jz = -float(traces[0]), float(traces[1])
     if reduced.general:
         trace_z = float(np.trace(Z))
         if reduced.uses_gamma1:
-            value -= 2.0 * lmi.beta * np.sqrt(max(float(np.sum(Z * reduced.G)), 0.0) * trace_z)
+            value -= 2.0 * lmi.beta * np.sqrt(max(float(traces[2]), 0.0) * trace_z)
         return value, trace_jz - lmi.beta**2 * trace_z
-    return value, trace_jz - float(np.sum(Z * reduced.CCt))
+    return value, trace_jz - float(traces[2])
 
 
 def _gamma2_ceiling(reduced, *, exact: bool = True):
@@ -529,6 +536,8 @@ def _gamma2_ceiling(reduced, *, exact: bool = True):
     looser ceiling in ``O(n^2)``, enough to bound the search).
     """
     lmi = reduced.lmi
+    if exact and reduced.exact_ceiling is not None:  # a property of the problem: once
+        return reduced.exact_ceiling
     if exact:
         PB_norm = reduced.PB_norm
     else:
@@ -540,16 +549,19 @@ def _gamma2_ceiling(reduced, *, exact: bool = True):
             eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
         else:
             eig_min = float(np.min(np.diag(-reduced.M0)))
-        return max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
-    if exact:
-        top_value, top_vector = np.linalg.eigh(reduced.CCt)
-        top, x = float(top_value[-1]), top_vector[:, -1]
+        ceiling = max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
     else:
-        j = int(np.argmax(np.diag(reduced.CCt)))
-        top, x = float(reduced.CCt[j, j]), np.eye(lmi.n)[j]
-    if top <= 0:
-        return np.inf
-    return max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top)
+        if exact:
+            top_value, top_vector = np.linalg.eigh(reduced.CCt)
+            top, x = float(top_value[-1]), top_vector[:, -1]
+        else:
+            j = int(np.argmax(np.diag(reduced.CCt)))
+            top, x = float(reduced.CCt[j, j]), np.eye(lmi.n)[j]
+        ceiling = (np.inf if top <= 0 else
+                   max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top))
+    if exact:
+        reduced.exact_ceiling = ceiling
+    return ceiling
 
 
 def _certificate(reduced, gamma1, gamma2, alpha):
@@ -574,8 +586,13 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     value, violation = _dual_terms(reduced, Z)
     best = bound(value, violation)
     if violation > 0 and best - value > 1e-10 * max(1.0, abs(value)):
-        # the penalty is not negligible: mix in the dual matrix of a point just beyond
-        for relative in (1e-10, 1e-8, 1e-6, 1e-4):
+        # the penalty is not negligible: mix in the dual matrix of a point just beyond, first
+        # at twice the distance Newton's model puts the maximiser at, then ever farther
+        predicted = _beyond_maximiser(reduced, gamma1, gamma2)
+        steps = (1e-10, 1e-8, 1e-6, 1e-4)
+        if predicted is not None:
+            steps = (predicted, *(step for step in steps if step > predicted))
+        for relative in steps:
             Z_far = _dual_matrix(reduced, gamma1, gamma2 * (1 + relative))
             value_far, violation_far = _dual_terms(reduced, Z_far)
             best = min(best, bound(value_far, violation_far))  # any Z is a valid bound
@@ -587,6 +604,32 @@ def _certificate(reduced, gamma1, gamma2, alpha):
                 best = min(best, bound(*_dual_terms(reduced, Z_mix)))
                 break
     return float(best)
+
+
+def _beyond_maximiser(reduced, gamma1, gamma2):
+    """The relative step in ``gamma2`` (``gamma1`` held) to twice the distance of the
+    maximiser along it by Newton's model at the point, or ``None`` where the model does not
+    predict one (``alpha`` not increasing there, or not strictly concave along ``gamma2``).
+
+    Uses the full decomposition at the point, which its dual matrix has just computed
+    (``n <= 64``; above, where only a few eigenpairs are computed, it returns ``None``): the
+    first and second derivatives of the smallest eigenvalue along ``gamma2`` are those of
+    :meth:`_Reduced.local_model` for the ``log gamma2`` coordinate alone.
+    """
+    if reduced.lmi.n > 64:
+        return None
+    values, vectors = reduced.evaluate(gamma1, gamma2, reduced.lmi.n)
+    if values.size < 2 or values[1] - values[0] <= 1e-9 * max(1.0, abs(values[0]),
+                                                             abs(values[-1])):
+        return None
+    coupling = vectors.T @ (reduced._d_gamma2 @ vectors[:, 0])
+    slope = gamma2 * float(coupling[0])
+    curvature = (gamma2**2 * 2.0 * float(np.sum(coupling[1:] ** 2 / (values[0] - values[1:])))
+                 + slope)
+    if not (slope > 0 and curvature < 0):
+        return None
+    relative = float(np.expm1(2.0 * slope / -curvature))
+    return relative if 1e-16 < relative < 1e-4 else None
 
 
 def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
@@ -656,6 +699,24 @@ def _smallest_passing(test, low, high, steps):
             high = middle
         else:
             low = middle
+    return low, high
+
+
+def _smallest_passing_grid(passes, low, high, steps, bits):
+    """:func:`_smallest_passing` for a test of an array of points: the grid of ``2^steps``
+    cells of ``[low, high]`` is searched ``bits`` levels at a time, one call of ``passes`` on
+    the ``2^bits - 1`` inner points of the current cell per stage, in place of ``bits``
+    bisections. For a monotone test the answer is the bisection's: the cell of the grid
+    whose upper end is the first point that passes (``high`` always passes)."""
+    while steps > 0:
+        level = min(bits, steps)
+        count = 2**level
+        points = low + (high - low) * (np.arange(1, count) / count)
+        passed = np.flatnonzero(passes(points))
+        first = int(passed[0]) if passed.size else count - 1  # index of the cell's upper end
+        low, high = (float(points[first - 1]) if first > 0 else low,
+                     float(points[first]) if first < count - 1 else high)
+        steps -= level
     return low, high
 
 
@@ -820,21 +881,23 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     m = A.shape[0]
     column_squares = np.einsum("ij,ij->j", A, A)  # ||a_j||^2: tr(A W A^T) = w . these
 
-    def weights(log_lambda):
-        lam = np.exp(log_lambda)
+    def weights(log_lambda):  # one row of sigma_j / (sigma_j + lambda)^2 per point
+        lam = np.exp(np.asarray(log_lambda, dtype=float))[..., None]
         return sigma / (sigma + lam) ** 2
 
     def exact(log_lambda):  # one input: the m x m matrix is the scalar trace
         w = weights(log_lambda)
-        largest = (float(w @ column_squares) if m == 1
-                   else float(np.linalg.eigvalsh((A * w) @ A.T)[-1]))
+        if m == 1:
+            largest = w @ column_squares
+        else:  # the stack of m x m matrices A diag(w) A^T, one per point
+            largest = np.linalg.eigvalsh((A * w[..., None, :]) @ A.T)[..., -1]
         return largest <= limit
 
     def sufficient(log_lambda):  # lambda_max <= trace
-        return float(weights(log_lambda) @ column_squares) <= limit
+        return weights(log_lambda) @ column_squares <= limit
 
     def necessary(log_lambda):  # lambda_max >= trace / m
-        return float(weights(log_lambda) @ column_squares) <= m * limit
+        return weights(log_lambda) @ column_squares <= m * limit
 
     top = np.log(max(float(sigma[-1]), np.finfo(float).tiny))
     low, high = top - 80.0, top + 40.0
@@ -845,11 +908,12 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     else:
         # the trace tests bracket the answer without an eigenvalue problem (lambda_max lies
         # between tr / m and tr; they coincide for one input), the exact test then bisects
-        # the bracket; 14 halvings of 120 leave under 0.01 in log lambda
-        high = _smallest_passing(sufficient, low, high, 14)[1]
-        low = max(low, _smallest_passing(necessary, low, high, 14)[0])
+        # the bracket; 2^14 cells of 120 leave under 0.01 in log lambda. Each grid is searched
+        # a few levels at a time, all the points of a level in one vectorised test.
+        high = _smallest_passing_grid(sufficient, low, high, 14, 7)[1]
+        low = max(low, _smallest_passing_grid(necessary, low, high, 14, 7)[0])
         if m > 1:
-            low, high = _smallest_passing(exact, low, high, 8)
+            low, high = _smallest_passing_grid(exact, low, high, 8, 4)
     lam = np.exp(high)
     K = (KV * (lam / (sigma + lam))) @ V.T
     if spectral_norm(K) > gain_bound:
