@@ -1,6 +1,7 @@
 """Small dense linear-algebra helpers (private).
 
 * :func:`solve_triangular`: triangular solves that avoid threaded BLAS for small systems;
+* :func:`triangular_inverse`: the inverse of a triangular factor (LAPACK ``trtri``);
 * :func:`largest_eigenvalue` and :func:`spectral_norm`: the verification's eigenvalue and the
   2-norms of one policy update, without the call overhead of the general numpy routines;
 * :func:`integral_gramian`: ``∫_0^T e^{F^T s} W e^{F s} ds`` by Van Loan's block exponential on a
@@ -28,7 +29,8 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
-__all__ = ["solve_triangular", "integral_gramian", "largest_eigenvalue", "spectral_norm"]
+__all__ = ["solve_triangular", "triangular_inverse", "integral_gramian", "largest_eigenvalue",
+           "spectral_norm"]
 
 #: Largest order solved by substitution rather than LAPACK.
 _SUBSTITUTION_MAX = 64
@@ -68,6 +70,26 @@ def solve_triangular(T: np.ndarray, B: np.ndarray, *, lower: bool, trans: bool =
             X[i] -= T[i, i + 1 :] @ X[i + 1 :]
         X[i] /= diagonal[i]
     return X[:, 0] if vector else X
+
+
+def triangular_inverse(T: np.ndarray, *, lower: bool) -> np.ndarray:
+    """``T^{-1}`` for a triangular ``T`` (LAPACK ``trtri``), triangular like ``T``.
+
+    Below LAPACK's block size (64) ``trtri`` runs its unblocked form, column by column with
+    the level-2 ``trmv``, which OpenBLAS keeps on one thread at these sizes: none of the
+    thread waits of ``trsm`` described above, and some 40 times faster than the substitution
+    of :func:`solve_triangular` against the identity at ``n = 16``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``T`` is singular.
+    """
+    inverse, info = lapack.dtrtri(np.asarray(T, dtype=float), lower=int(lower))
+    if info > 0:
+        raise np.linalg.LinAlgError("triangular inverse failed: singular matrix")
+    _checked(info, "triangular_inverse")
+    return inverse
 
 
 def _checked(info: int, what: str) -> None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._linalg import solve_triangular, spectral_norm
+from .._linalg import spectral_norm, triangular_inverse
 from ..bounds import theorem1_bounds, theorem2_bounds
 from ..exceptions import InvalidInputError
 from ..intervals import sign_pattern, worst_case_norm
@@ -337,6 +337,6 @@ class PolicyLMI(_GainBoundLMI):
         works in these coordinates, so its answer and the verification share one factor)."""
         factor = self.__dict__.get("_H_cholesky_inverse")
         if factor is None:
-            factor = solve_triangular(np.linalg.cholesky(self.H), np.eye(self.n), lower=True)
+            factor = triangular_inverse(np.linalg.cholesky(self.H), lower=True)
             object.__setattr__(self, "_H_cholesky_inverse", factor)
         return factor
