@@ -123,7 +123,7 @@ class _Reduced:
         """``-N(gamma)`` in the coordinates where ``H = I``."""
         if not self.general:
             return self.A0 + gamma2 * self.Dt
-        S = self.A0 + gamma2 * (self.Jt - self.beta**2 * self.Et)
+        S = self.A0 + gamma2 * self._d_gamma2  # d(-N)/d gamma2 = Jt - beta^2 Et
         if self.uses_gamma1:
             S = S - gamma1 * self.Gt - (self.beta**2 / gamma1) * self.Et
         return S
@@ -169,24 +169,26 @@ class _Reduced:
         values, vectors = self._decompose(gamma1, gamma2)
         u0 = vectors[:, 0]
         d2 = self._d_gamma2 @ u0
+        lam0 = float(values[0])
         if self.uses_gamma1:
-            gammas = np.array([gamma1, gamma2])
-            d1 = -(self.Gt @ u0) + (self.beta**2 / gamma1**2) * (self.Et @ u0)
-            coupling = vectors.T @ np.column_stack([d1, d2])  # (j, k)
-            coupling = coupling.T
+            gammas = np.array((gamma1, gamma2))
+            Et_u0 = self.Et @ u0
+            d1 = (self.beta**2 / gamma1**2) * Et_u0 - self.Gt @ u0
+            coupling = np.array((d1, d2)) @ vectors  # (k, j): u_j^T A_k u_0
         else:
-            gammas = np.array([gamma2])
-            coupling = (vectors.T @ d2)[None, :]
-        first = coupling[:, 0]
-        gradient = gammas * first
-        spread = values[1:] - values[0] if values.size > 1 else np.array([np.inf])
-        if spread[0] <= 1e-9 * max(1.0, abs(values[0]), abs(values[-1])):
-            return float(values[0]), gradient, None
-        second = 2.0 * (coupling[:, 1:] / (values[0] - values[1:])) @ coupling[:, 1:].T
+            gammas = np.array((gamma2,))
+            coupling = (d2 @ vectors)[None, :]
+        gradient = gammas * coupling[:, 0]
+        if values.size > 1 and (values[1] - lam0
+                                <= 1e-9 * max(1.0, abs(lam0), abs(float(values[-1])))):
+            return lam0, gradient, None
+        tail = coupling[:, 1:]
+        second = 2.0 * (tail / (lam0 - values[1:])) @ tail.T
         if self.uses_gamma1:  # d^2 A / d gamma1^2 = -2 beta^2 / gamma1^3 E
-            second[0, 0] += float(u0 @ ((-2.0 * self.beta**2 / gamma1**3) * self.Et) @ u0)
-        hessian = np.outer(gammas, gammas) * second + np.diag(gradient)
-        return float(values[0]), gradient, hessian
+            second[0, 0] += (-2.0 * self.beta**2 / gamma1**3) * float(u0 @ Et_u0)
+        hessian = (gammas[:, None] * gammas) * second
+        hessian.flat[:: gammas.size + 1] += gradient
+        return lam0, gradient, hessian
 
     def smooth_model(self, t, tau):
         """Value, gradient and Hessian in ``t = log gamma`` of the soft minimum
@@ -325,7 +327,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
     for _ in range(max_iter):
         held = t[-1] >= log_cap - 1e-12 and gradient[-1] > 0  # held at the cap
         g = gradient[:-1] if held else gradient
-        if g.size == 0 or np.max(np.abs(g)) <= 1e-10 * max(1.0, abs(value)):
+        if g.size == 0 or float(np.abs(g).max()) <= 1e-10 * max(1.0, abs(value)):
             return t, True
         if hessian is None:
             return t, False
@@ -334,7 +336,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
             step[:-1] = _ascent_direction(hessian[:-1, :-1], g)
         else:
             step[:] = _ascent_direction(hessian, g)
-        step_length = float(np.max(np.abs(step)))
+        step_length = float(np.abs(step).max())
         if step_length > 2.0:
             step *= 2.0 / step_length
         for _ in range(2 if tau is None else 40):
@@ -346,7 +348,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
             step *= 0.5
         else:
             return t, False
-        if np.max(np.abs(candidate - t)) <= 1e-15:
+        if float(np.abs(candidate - t).max()) <= 1e-15:
             return candidate, False
         t, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
     return t, False
