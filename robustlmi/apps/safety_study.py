@@ -293,17 +293,18 @@ def orthant_max_rayleigh(W, s=None) -> float:
     M = 0.5 * (W + W.T) * np.outer(s, s)
     best = -np.inf
     for size in range(1, n + 1):
-        for support in combinations(range(n), size):
-            sub = M[np.ix_(support, support)]
-            vectors = np.linalg.eigh(sub)[1]
-            candidates = np.hstack([np.clip(vectors, 0.0, None), np.clip(-vectors, 0.0, None)])
-            norms = np.einsum("ik,ik->k", candidates, candidates)
-            keep = norms > 0.25  # a candidate of a true maximiser keeps its unit norm
-            if not np.any(keep):
-                continue
-            candidates = candidates[:, keep]
-            values = np.einsum("ik,ij,jk->k", candidates, sub, candidates) / norms[keep]
-            best = max(best, float(values.max()))
+        # every support of this size at once: a stack of principal submatrices, one eigh
+        supports = np.array(list(combinations(range(n), size)))
+        subs = M[supports[:, :, None], supports[:, None, :]]
+        vectors = np.linalg.eigh(subs)[1]
+        candidates = np.concatenate([np.clip(vectors, 0.0, None), np.clip(-vectors, 0.0, None)],
+                                    axis=2)
+        norms = np.einsum("cik,cik->ck", candidates, candidates)
+        keep = norms > 0.25  # a candidate of a true maximiser keeps its unit norm
+        if not np.any(keep):
+            continue
+        values = np.einsum("cik,cij,cjk->ck", candidates, subs, candidates)
+        best = max(best, float((values[keep] / norms[keep]).max()))
     return best
 
 

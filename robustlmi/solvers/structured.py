@@ -40,7 +40,7 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import linalg, optimize
+from scipy import linalg
 
 from .. import config
 from .._linalg import spectral_norm
@@ -283,6 +283,8 @@ def _maximise_1d(func, start, lower_limit, upper_limit):
         return a, "interior"
     if fb == 0:
         return b, "interior"
+    from scipy import optimize  # the fallbacks only (scipy.optimize takes 0.25 s to import)
+
     return optimize.brentq(func, a, b, xtol=1e-13, rtol=4 * np.finfo(float).eps), "interior"
 
 
@@ -502,6 +504,8 @@ def _dual_matrix(reduced, gamma1, gamma2):
         scaled = gradients * np.array([gamma1, gamma2])
         weight_row = 1e3 * max(1.0, float(np.abs(scaled).max()))
         system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
+        from scipy import optimize
+
         weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
         Y = np.diag(weights / weights.sum())
     V = reduced.L_inverse.T @ vectors  # L^{-T} U
