@@ -547,24 +547,26 @@ def _gamma2_ceiling(reduced, *, exact: bool = True):
     if exact:
         PB_norm = reduced.PB_norm
     else:
-        PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B))
+        PB = lmi.P_hat @ lmi.B
+        PB_norm = float(np.sqrt(np.vdot(PB, PB)))  # Frobenius
     if reduced.general:
         if lmi.beta == 0:
             return np.inf
         if exact:
             eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
         else:
-            eig_min = float(np.min(np.diag(-reduced.M0)))
+            eig_min = -float(reduced.M0.diagonal().max())
         ceiling = max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
     else:
         if exact:
             top_value, top_vector = np.linalg.eigh(reduced.CCt)
-            top, x = float(top_value[-1]), top_vector[:, -1]
+            x = top_vector[:, -1]
+            top, quadratic = float(top_value[-1]), float(x @ reduced.M0 @ x)
         else:
-            j = int(np.argmax(np.diag(reduced.CCt)))
-            top, x = float(reduced.CCt[j, j]), np.eye(lmi.n)[j]
+            j = int(reduced.CCt.diagonal().argmax())  # x = e_j: x^T M0 x = M0_jj
+            top, quadratic = float(reduced.CCt[j, j]), float(reduced.M0[j, j])
         ceiling = (np.inf if top <= 0 else
-                   max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top))
+                   max(0.0, (-quadratic + 2.0 * PB_norm * lmi.gain_bound) / top))
     if exact:
         reduced.exact_ceiling = ceiling
     return ceiling
