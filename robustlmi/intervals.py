@@ -47,7 +47,7 @@ MAX_BOX_VERTEX_ENTRIES = 10
 
 
 def _check_radius(D: np.ndarray, name: str = "D") -> None:
-    if np.any(D < 0):
+    if (D < 0).any():
         raise InvalidInputError(f"{name} must be elementwise non-negative (min {D.min():.3g})")
 
 
