@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._linalg import solve_triangular
+from .._linalg import spectral_norm, triangular_inverse
 from ..bounds import theorem1_bounds, theorem2_bounds
 from ..exceptions import InvalidInputError
 from ..intervals import sign_pattern, worst_case_norm
@@ -146,12 +146,12 @@ class PolicyLMI(_GainBoundLMI):
         the interior-point methods stop early on the flat objective.
         """
         tiny = np.finfo(float).tiny
-        b_norm = max(float(np.linalg.norm(self.B, 2)), tiny)
+        b_norm = max(spectral_norm(self.B), tiny)
         gain_scale = max(self.gain_bound, tiny)
-        spread = self.beta if self.mode == "general" else float(np.linalg.norm(self.C, 2))
+        spread = self.beta if self.mode == "general" else spectral_norm(self.C)
         gamma2 = b_norm * gain_scale / spread if spread > 0 else 1.0
         gamma2 = float(np.clip(gamma2, 1e-6, 1e6))
-        bki = float(np.linalg.norm(self.B @ self.K_current, 2))
+        bki = spectral_norm(self.B @ self.K_current)
         gamma1 = float(np.clip(self.beta / bki, 1e-6, 1e6)) if bki > 0 and self.beta > 0 else 1.0
         per_vertex = [gamma1, gamma2] if self.uses_gamma1 else [gamma2]
         tail = [1.0] + per_vertex * self.n_vertices
@@ -304,6 +304,22 @@ class PolicyLMI(_GainBoundLMI):
         undefined). ``extra`` holds the ``(gamma1, gamma2)`` of the saturated vertices.
         """
         pairs = [(gamma1, gamma2), *list(extra)]
+        # the verification asks again for the rate of the point a backend computed it for (the
+        # structured backend's bounded member): the last answer is kept, keyed on the exact
+        # bits of every input it depends on (gamma1 enters general mode only)
+        K_array = np.asarray(K, dtype=float)
+        key = (K_array.tobytes(), K_array.shape,
+               tuple((float(g1) if self.mode == "general" else None, float(g2))
+                     for g1, g2 in pairs))
+        last = self.__dict__.get("_last_exact_rate")
+        if last is not None and last[0] == key:
+            return last[1]
+        rate = self._exact_decay_rate(K_array, pairs)
+        object.__setattr__(self, "_last_exact_rate", (key, rate))
+        return rate
+
+    def _exact_decay_rate(self, K, pairs) -> float:
+        gamma1, gamma2 = pairs[0]
         rates = []
         for vertex in range(self.n_vertices):
             g1, g2 = pairs[vertex] if vertex < len(pairs) else (gamma1, gamma2)
@@ -321,6 +337,6 @@ class PolicyLMI(_GainBoundLMI):
         works in these coordinates, so its answer and the verification share one factor)."""
         factor = self.__dict__.get("_H_cholesky_inverse")
         if factor is None:
-            factor = solve_triangular(np.linalg.cholesky(self.H), np.eye(self.n), lower=True)
+            factor = triangular_inverse(np.linalg.cholesky(self.H), lower=True)
             object.__setattr__(self, "_H_cholesky_inverse", factor)
         return factor

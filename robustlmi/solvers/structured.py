@@ -40,9 +40,10 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import linalg, optimize
+from scipy import linalg
 
 from .. import config
+from .._linalg import spectral_norm
 from .._vectorize import svec, unsvec
 from . import SolverOutcome, feasibility_tol
 
@@ -79,8 +80,8 @@ class _Reduced:
         # C with C^T C = B^T B (m x m): ||B dK x|| = ||C dK x|| in the optimal-set test
         self.C = None if saturated_vertex else singular[:, None] * Vt
         # spectral norms used by the starting point and the gain cap, computed once
-        self.W_norm = float(np.linalg.norm(self.W, 2))
-        self.K_norm = float(np.linalg.norm(lmi.K_current, 2))
+        self.W_norm = spectral_norm(self.W)
+        self.K_norm = spectral_norm(lmi.K_current)
         J = lmi.P_hat @ B @ self.W
         self.J = 0.5 * (J + J.T)
         self.L_inverse = lmi.H_factor_inverse  # H = L L^T, shared with the verification
@@ -101,11 +102,17 @@ class _Reduced:
         # d(-N)/d gamma2 is constant in the H = I coordinates
         self._d_gamma2 = (self.Jt - self.beta**2 * self.Et) if self.general else self.Dt
         self._last = None  # (gamma1, gamma2, values, vectors) of the last full decomposition
+        self.exact_ceiling = None  # _gamma2_ceiling(exact=True), computed when first needed
+        # the rows of M0, J and G (general) or C C^T (frequent): the certificate's traces
+        # tr(Z X) are one matrix-vector product with them
+        third = self.G if self.general else self.CCt
+        self.trace_rows = np.stack([self.M0.ravel(), self.J.ravel(),
+                                    (third if third is not None else np.zeros((n, n))).ravel()])
 
     @property
     def PB_norm(self) -> float:
         """``||P_hat B||`` (only the certificate's gain ceiling needs it)."""
-        return float(np.linalg.norm(self.lmi.P_hat @ self.lmi.B, 2))
+        return spectral_norm(self.lmi.P_hat @ self.lmi.B)
 
     def _transform(self, X):
         """``L^{-1} X L^{-T}`` with the cached inverse factor (plain matrix products)."""
@@ -116,7 +123,7 @@ class _Reduced:
         """``-N(gamma)`` in the coordinates where ``H = I``."""
         if not self.general:
             return self.A0 + gamma2 * self.Dt
-        S = self.A0 + gamma2 * (self.Jt - self.beta**2 * self.Et)
+        S = self.A0 + gamma2 * self._d_gamma2  # d(-N)/d gamma2 = Jt - beta^2 Et
         if self.uses_gamma1:
             S = S - gamma1 * self.Gt - (self.beta**2 / gamma1) * self.Et
         return S
@@ -162,24 +169,26 @@ class _Reduced:
         values, vectors = self._decompose(gamma1, gamma2)
         u0 = vectors[:, 0]
         d2 = self._d_gamma2 @ u0
+        lam0 = float(values[0])
         if self.uses_gamma1:
-            gammas = np.array([gamma1, gamma2])
-            d1 = -(self.Gt @ u0) + (self.beta**2 / gamma1**2) * (self.Et @ u0)
-            coupling = vectors.T @ np.column_stack([d1, d2])  # (j, k)
-            coupling = coupling.T
+            gammas = np.array((gamma1, gamma2))
+            Et_u0 = self.Et @ u0
+            d1 = (self.beta**2 / gamma1**2) * Et_u0 - self.Gt @ u0
+            coupling = np.array((d1, d2)) @ vectors  # (k, j): u_j^T A_k u_0
         else:
-            gammas = np.array([gamma2])
-            coupling = (vectors.T @ d2)[None, :]
-        first = coupling[:, 0]
-        gradient = gammas * first
-        spread = values[1:] - values[0] if values.size > 1 else np.array([np.inf])
-        if spread[0] <= 1e-9 * max(1.0, abs(values[0]), abs(values[-1])):
-            return float(values[0]), gradient, None
-        second = 2.0 * (coupling[:, 1:] / (values[0] - values[1:])) @ coupling[:, 1:].T
+            gammas = np.array((gamma2,))
+            coupling = (d2 @ vectors)[None, :]
+        gradient = gammas * coupling[:, 0]
+        if values.size > 1 and (values[1] - lam0
+                                <= 1e-9 * max(1.0, abs(lam0), abs(float(values[-1])))):
+            return lam0, gradient, None
+        tail = coupling[:, 1:]
+        second = 2.0 * (tail / (lam0 - values[1:])) @ tail.T
         if self.uses_gamma1:  # d^2 A / d gamma1^2 = -2 beta^2 / gamma1^3 E
-            second[0, 0] += float(u0 @ ((-2.0 * self.beta**2 / gamma1**3) * self.Et) @ u0)
-        hessian = np.outer(gammas, gammas) * second + np.diag(gradient)
-        return float(values[0]), gradient, hessian
+            second[0, 0] += (-2.0 * self.beta**2 / gamma1**3) * float(u0 @ Et_u0)
+        hessian = (gammas[:, None] * gammas) * second
+        hessian.flat[:: gammas.size + 1] += gradient
+        return lam0, gradient, hessian
 
     def smooth_model(self, t, tau):
         """Value, gradient and Hessian in ``t = log gamma`` of the soft minimum
@@ -274,6 +283,8 @@ def _maximise_1d(func, start, lower_limit, upper_limit):
         return a, "interior"
     if fb == 0:
         return b, "interior"
+    from scipy import optimize  # the fallbacks only (scipy.optimize takes 0.25 s to import)
+
     return optimize.brentq(func, a, b, xtol=1e-13, rtol=4 * np.finfo(float).eps), "interior"
 
 
@@ -318,7 +329,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
     for _ in range(max_iter):
         held = t[-1] >= log_cap - 1e-12 and gradient[-1] > 0  # held at the cap
         g = gradient[:-1] if held else gradient
-        if g.size == 0 or np.max(np.abs(g)) <= 1e-10 * max(1.0, abs(value)):
+        if g.size == 0 or float(np.abs(g).max()) <= 1e-10 * max(1.0, abs(value)):
             return t, True
         if hessian is None:
             return t, False
@@ -327,7 +338,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
             step[:-1] = _ascent_direction(hessian[:-1, :-1], g)
         else:
             step[:] = _ascent_direction(hessian, g)
-        step_length = float(np.max(np.abs(step)))
+        step_length = float(np.abs(step).max())
         if step_length > 2.0:
             step *= 2.0 / step_length
         for _ in range(2 if tau is None else 40):
@@ -339,7 +350,7 @@ def _newton(reduced, t, log_cap, *, max_iter: int = 60, tau: float | None = None
             step *= 0.5
         else:
             return t, False
-        if np.max(np.abs(candidate - t)) <= 1e-15:
+        if float(np.abs(candidate - t).max()) <= 1e-15:
             return candidate, False
         t, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
     return t, False
@@ -449,12 +460,12 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
     ``None`` when it has no solution (the answer then goes to the gap test with a diagonal
     ``Y`` from non-negative least squares).
     """
-    import clarabel
-    from scipy import sparse
-
     r = vectors.shape[1]
     if r == 1:
         return np.ones((1, 1))
+    import clarabel
+    from scipy import sparse
+
     derivatives = []
     for k, gamma in ((0, gamma1), (1, gamma2)):
         if k == 0 and not reduced.uses_gamma1:
@@ -493,6 +504,8 @@ def _dual_matrix(reduced, gamma1, gamma2):
         scaled = gradients * np.array([gamma1, gamma2])
         weight_row = 1e3 * max(1.0, float(np.abs(scaled).max()))
         system = np.vstack([scaled.T, np.full(vectors.shape[1], weight_row)])
+        from scipy import optimize
+
         weights = optimize.nnls(system, np.r_[0.0, 0.0, weight_row])[0]
         Y = np.diag(weights / weights.sum())
     V = reduced.L_inverse.T @ vectors  # L^{-T} U
@@ -507,14 +520,15 @@ def _dual_terms(reduced, Z):
     or ``tr(Z (J - C C^T))``.
     """
     lmi = reduced.lmi
-    value = -float(np.sum(Z * reduced.M0))
-    trace_jz = float(np.sum(Z * reduced.J))
+    # tr(Z M0), tr(Z J) and tr(Z G) or tr(Z C C^T) in one matrix-vector product
+    traces = reduced.trace_rows @ Z.ravel()
+    value, trace_jz = -float(traces[0]), float(traces[1])
     if reduced.general:
         trace_z = float(np.trace(Z))
         if reduced.uses_gamma1:
-            value -= 2.0 * lmi.beta * np.sqrt(max(float(np.sum(Z * reduced.G)), 0.0) * trace_z)
+            value -= 2.0 * lmi.beta * np.sqrt(max(float(traces[2]), 0.0) * trace_z)
         return value, trace_jz - lmi.beta**2 * trace_z
-    return value, trace_jz - float(np.sum(Z * reduced.CCt))
+    return value, trace_jz - float(traces[2])
 
 
 def _gamma2_ceiling(reduced, *, exact: bool = True):
@@ -528,27 +542,34 @@ def _gamma2_ceiling(reduced, *, exact: bool = True):
     looser ceiling in ``O(n^2)``, enough to bound the search).
     """
     lmi = reduced.lmi
+    if exact and reduced.exact_ceiling is not None:  # a property of the problem: once
+        return reduced.exact_ceiling
     if exact:
         PB_norm = reduced.PB_norm
     else:
-        PB_norm = float(np.linalg.norm(lmi.P_hat @ lmi.B))
+        PB = lmi.P_hat @ lmi.B
+        PB_norm = float(np.sqrt(np.vdot(PB, PB)))  # Frobenius
     if reduced.general:
         if lmi.beta == 0:
             return np.inf
         if exact:
             eig_min = float(np.linalg.eigvalsh(-reduced.M0)[0])
         else:
-            eig_min = float(np.min(np.diag(-reduced.M0)))
-        return max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
-    if exact:
-        top_value, top_vector = np.linalg.eigh(reduced.CCt)
-        top, x = float(top_value[-1]), top_vector[:, -1]
+            eig_min = -float(reduced.M0.diagonal().max())
+        ceiling = max(0.0, (eig_min + 2.0 * PB_norm * lmi.gain_bound) / lmi.beta**2)
     else:
-        j = int(np.argmax(np.diag(reduced.CCt)))
-        top, x = float(reduced.CCt[j, j]), np.eye(lmi.n)[j]
-    if top <= 0:
-        return np.inf
-    return max(0.0, (-(x @ reduced.M0 @ x) + 2.0 * PB_norm * lmi.gain_bound) / top)
+        if exact:
+            top_value, top_vector = np.linalg.eigh(reduced.CCt)
+            x = top_vector[:, -1]
+            top, quadratic = float(top_value[-1]), float(x @ reduced.M0 @ x)
+        else:
+            j = int(reduced.CCt.diagonal().argmax())  # x = e_j: x^T M0 x = M0_jj
+            top, quadratic = float(reduced.CCt[j, j]), float(reduced.M0[j, j])
+        ceiling = (np.inf if top <= 0 else
+                   max(0.0, (-quadratic + 2.0 * PB_norm * lmi.gain_bound) / top))
+    if exact:
+        reduced.exact_ceiling = ceiling
+    return ceiling
 
 
 def _certificate(reduced, gamma1, gamma2, alpha):
@@ -573,8 +594,13 @@ def _certificate(reduced, gamma1, gamma2, alpha):
     value, violation = _dual_terms(reduced, Z)
     best = bound(value, violation)
     if violation > 0 and best - value > 1e-10 * max(1.0, abs(value)):
-        # the penalty is not negligible: mix in the dual matrix of a point just beyond
-        for relative in (1e-10, 1e-8, 1e-6, 1e-4):
+        # the penalty is not negligible: mix in the dual matrix of a point just beyond, first
+        # at twice the distance Newton's model puts the maximiser at, then ever farther
+        predicted = _beyond_maximiser(reduced, gamma1, gamma2)
+        steps = (1e-10, 1e-8, 1e-6, 1e-4)
+        if predicted is not None:
+            steps = (predicted, *(step for step in steps if step > predicted))
+        for relative in steps:
             Z_far = _dual_matrix(reduced, gamma1, gamma2 * (1 + relative))
             value_far, violation_far = _dual_terms(reduced, Z_far)
             best = min(best, bound(value_far, violation_far))  # any Z is a valid bound
@@ -586,6 +612,32 @@ def _certificate(reduced, gamma1, gamma2, alpha):
                 best = min(best, bound(*_dual_terms(reduced, Z_mix)))
                 break
     return float(best)
+
+
+def _beyond_maximiser(reduced, gamma1, gamma2):
+    """The relative step in ``gamma2`` (``gamma1`` held) to twice the distance of the
+    maximiser along it by Newton's model at the point, or ``None`` where the model does not
+    predict one (``alpha`` not increasing there, or not strictly concave along ``gamma2``).
+
+    Uses the full decomposition at the point, which its dual matrix has just computed
+    (``n <= 64``; above, where only a few eigenpairs are computed, it returns ``None``): the
+    first and second derivatives of the smallest eigenvalue along ``gamma2`` are those of
+    :meth:`_Reduced.local_model` for the ``log gamma2`` coordinate alone.
+    """
+    if reduced.lmi.n > 64:
+        return None
+    values, vectors = reduced.evaluate(gamma1, gamma2, reduced.lmi.n)
+    if values.size < 2 or values[1] - values[0] <= 1e-9 * max(1.0, abs(values[0]),
+                                                             abs(values[-1])):
+        return None
+    coupling = vectors.T @ (reduced._d_gamma2 @ vectors[:, 0])
+    slope = gamma2 * float(coupling[0])
+    curvature = (gamma2**2 * 2.0 * float(np.sum(coupling[1:] ** 2 / (values[0] - values[1:])))
+                 + slope)
+    if not (slope > 0 and curvature < 0):
+        return None
+    relative = float(np.expm1(2.0 * slope / -curvature))
+    return relative if 1e-16 < relative < 1e-4 else None
 
 
 def _solve_reduced(reduced, gamma2_cap, lmi, *, gain_capped: bool = False,
@@ -655,6 +707,24 @@ def _smallest_passing(test, low, high, steps):
             high = middle
         else:
             low = middle
+    return low, high
+
+
+def _smallest_passing_grid(passes, low, high, steps, bits):
+    """:func:`_smallest_passing` for a test of an array of points: the grid of ``2^steps``
+    cells of ``[low, high]`` is searched ``bits`` levels at a time, one call of ``passes`` on
+    the ``2^bits - 1`` inner points of the current cell per stage, in place of ``bits``
+    bisections. For a monotone test the answer is the bisection's: the cell of the grid
+    whose upper end is the first point that passes (``high`` always passes)."""
+    while steps > 0:
+        level = min(bits, steps)
+        count = 2**level
+        points = low + (high - low) * (np.arange(1, count) / count)
+        passed = np.flatnonzero(passes(points))
+        first = int(passed[0]) if passed.size else count - 1  # index of the cell's upper end
+        low, high = (float(points[first - 1]) if first > 0 else low,
+                     float(points[first]) if first < count - 1 else high)
+        steps -= level
     return low, high
 
 
@@ -819,21 +889,23 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     m = A.shape[0]
     column_squares = np.einsum("ij,ij->j", A, A)  # ||a_j||^2: tr(A W A^T) = w . these
 
-    def weights(log_lambda):
-        lam = np.exp(log_lambda)
+    def weights(log_lambda):  # one row of sigma_j / (sigma_j + lambda)^2 per point
+        lam = np.exp(np.asarray(log_lambda, dtype=float))[..., None]
         return sigma / (sigma + lam) ** 2
 
     def exact(log_lambda):  # one input: the m x m matrix is the scalar trace
         w = weights(log_lambda)
-        largest = (float(w @ column_squares) if m == 1
-                   else float(np.linalg.eigvalsh((A * w) @ A.T)[-1]))
+        if m == 1:
+            largest = w @ column_squares
+        else:  # the stack of m x m matrices A diag(w) A^T, one per point
+            largest = np.linalg.eigvalsh((A * w[..., None, :]) @ A.T)[..., -1]
         return largest <= limit
 
     def sufficient(log_lambda):  # lambda_max <= trace
-        return float(weights(log_lambda) @ column_squares) <= limit
+        return weights(log_lambda) @ column_squares <= limit
 
     def necessary(log_lambda):  # lambda_max >= trace / m
-        return float(weights(log_lambda) @ column_squares) <= m * limit
+        return weights(log_lambda) @ column_squares <= m * limit
 
     top = np.log(max(float(sigma[-1]), np.finfo(float).tiny))
     low, high = top - 80.0, top + 40.0
@@ -844,14 +916,15 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     else:
         # the trace tests bracket the answer without an eigenvalue problem (lambda_max lies
         # between tr / m and tr; they coincide for one input), the exact test then bisects
-        # the bracket; 14 halvings of 120 leave under 0.01 in log lambda
-        high = _smallest_passing(sufficient, low, high, 14)[1]
-        low = max(low, _smallest_passing(necessary, low, high, 14)[0])
+        # the bracket; 2^14 cells of 120 leave under 0.01 in log lambda. Each grid is searched
+        # a few levels at a time, all the points of a level in one vectorised test.
+        high = _smallest_passing_grid(sufficient, low, high, 14, 7)[1]
+        low = max(low, _smallest_passing_grid(necessary, low, high, 14, 7)[0])
         if m > 1:
-            low, high = _smallest_passing(exact, low, high, 8)
+            low, high = _smallest_passing_grid(exact, low, high, 8, 4)
     lam = np.exp(high)
     K = (KV * (lam / (sigma + lam))) @ V.T
-    if float(np.linalg.norm(K, 2)) > gain_bound:
+    if spectral_norm(K) > gain_bound:
         return None
     return K
 
@@ -921,7 +994,7 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
             upper = min(upper, upper_sat)
         K, member = gamma2 * reduced.W, "K*"
         target = min(alpha, alpha_sat)
-        if float(np.linalg.norm(K, 2)) > lmi.gain_bound:
+        if spectral_norm(K) > lmi.gain_bound:
             # K* is one member of the optimal set; look for one inside the gain bound
             slack = 1e-3 * gap_rtol * max(1.0, abs(target))
             bounded = _bounded_member(reduced, gamma1, gamma2, target - slack, lmi.gain_bound)
