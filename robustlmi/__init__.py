@@ -8,6 +8,8 @@ this library departs from the printed formulas, and why.
 
 from . import analysis, bounds, config, exceptions, intervals, lmi
 from .critic import ValueFunctionEstimate, fit_value_function, quadratic_basis
+from .direct import direct_policy_update
+from .identification import StateMatrixEstimate, identify_state_matrix
 from .intervals import IntervalMatrix, maximize, sign_pattern, worst_case_norm
 from .update import PolicyUpdateResult, optimal_policy_update, robust_policy_update
 
@@ -30,5 +32,8 @@ __all__ = [
     "PolicyUpdateResult",
     "robust_policy_update",
     "optimal_policy_update",
+    "direct_policy_update",
+    "identify_state_matrix",
+    "StateMatrixEstimate",
     "__version__",
 ]

@@ -69,7 +69,8 @@ class PolicyUpdateResult:
     solver : str
         Backend that produced the candidate (``"closed-form"`` for the baseline).
     mode : str
-        ``"general"``, ``"frequent"``, ``"vertex"`` or ``"optimal"``.
+        ``"general"``, ``"frequent"``, ``"vertex"``, ``"entrywise"``, ``"optimal"`` or
+        ``"direct"``.
     sign_pattern : ndarray or None
         Frequent mode: the orthant ``s`` (``±1``) on which the certificate holds.
     K_previous : ndarray
@@ -99,6 +100,11 @@ class PolicyUpdateResult:
         ``-inf`` without constraints).
     solve_time : float
         Seconds in the backend.
+    lyapunov : ndarray or None
+        The kernel ``P`` of the Lyapunov function the certificate uses when it is not the
+        value kernel of ``K_previous``: the direct design's ``P = X^{-1}``
+        (:func:`robustlmi.direct.direct_policy_update`); ``None`` for robust RL, whose
+        ``P`` is the unknown true value kernel in the box.
     """
 
     K: np.ndarray
@@ -125,6 +131,7 @@ class PolicyUpdateResult:
     saturating: np.ndarray | None = None
     constraint_violation: float = float("-inf")
     solve_time: float = 0.0
+    lyapunov: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def certified(self) -> bool:
