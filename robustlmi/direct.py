@@ -143,7 +143,13 @@ def _vertex_rate(closed, X, L, rho, hint=None) -> tuple[float, float]:
     centre = np.log(np.linalg.norm(X, 2) / rho)  # balances mu rho^2 against ||X||^2 / mu
     found = optimize.minimize_scalar(top, bounds=(centre - 30.0, centre + 30.0),
                                      method="bounded", options={"xatol": 1e-10})
-    best_t, best = float(found.x), float(found.fun)
+    # Brent's tolerance grows with |t| (sqrt(eps) |t|), and the maximum often sits on a kink
+    # (two eigenvalues meet), where that error enters linearly: refine around the point found
+    first = float(found.x)
+    refined = optimize.minimize_scalar(lambda s: top(first + s), bounds=(-1e-3, 1e-3),
+                                       method="bounded", options={"xatol": 1e-13})
+    best_t, best = min(((first, float(found.fun)), (first + float(refined.x),
+                                                     float(refined.fun))), key=lambda p: p[1])
     if hint is not None and np.isfinite(hint) and hint > 0 and top(np.log(hint)) < best:
         best_t, best = float(np.log(hint)), top(np.log(hint))
     return -best, float(np.exp(best_t))
