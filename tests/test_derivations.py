@@ -136,7 +136,7 @@ def test_registry_order_follows_the_sections():
     assert sorted(set(modules), key=sections.index) == sections
     assert modules == sorted(modules, key=sections.index)
     assert dv.CHECKS[0].name == "lemma1_lyapunov_derivative"
-    assert dv.CHECKS[-1].name == "matrix_cube_bounds_the_box"
+    assert dv.CHECKS[-1].name == "direct_change_of_variables"
 
 
 # --------------------------------------------------------------------------------------

@@ -36,7 +36,8 @@ module), so the derivations can be audited independently of the implementation. 
   :mod:`~robustlmi.derivations.lemma3`, :mod:`~robustlmi.derivations.theorem2`,
   :mod:`~robustlmi.derivations.alpha_bounds`, :mod:`~robustlmi.derivations.completing_square`,
   :mod:`~robustlmi.derivations.critic_errata`, :mod:`~robustlmi.derivations.glucose_sign`,
-  :mod:`~robustlmi.derivations.saturation`, :mod:`~robustlmi.derivations.vertex_mode`;
+  :mod:`~robustlmi.derivations.saturation`, :mod:`~robustlmi.derivations.vertex_mode`,
+  :mod:`~robustlmi.derivations.entrywise_mode`, :mod:`~robustlmi.derivations.direct_design`;
 * :mod:`~robustlmi.derivations.registry` (:data:`CHECKS` in that order, :func:`run_all`),
   :mod:`~robustlmi.derivations.markdown` (the page ``docs/derivations.md``) and
   :mod:`~robustlmi.derivations.cli` (the command line).

@@ -29,6 +29,7 @@ SECTIONS: tuple[str, ...] = (
     "saturation",
     "vertex_mode",
     "entrywise_mode",
+    "direct_design",
 )
 
 
