@@ -21,7 +21,6 @@ import sympy as sp
 from .framework import (
     KIND_CERTIFICATE,
     KIND_IDENTITY,
-    KIND_SCHUR,
     KIND_TERMWISE,
     Statement,
     Verdict,
@@ -121,8 +120,8 @@ def _v_box_bound() -> Verdict:
         for s in itertools.product((1, -1), repeat=rows + cols):
             y = [s[i] * a[i] for i in range(rows)]
             x = [s[rows + j] * b[j] for j in range(cols)]
-            delta = sp.Matrix(rows, cols, lambda i, j: s[i] * s[rows + j]
-                              * (1 - 2 * w[i, j]) * D[i, j])
+            delta = sp.Matrix([[s[i] * s[rows + j] * (1 - 2 * w[i, j]) * D[i, j]
+                                for j in range(cols)] for i in range(rows)])
             gap = (sum(a[i] * D[i, j] * b[j] for i in range(rows) for j in range(cols))
                    - sum(y[i] * delta[i, j] * x[j] for i in range(rows) for j in range(cols)))
             verdict = verify_nonnegative(gap)
@@ -143,7 +142,6 @@ def _petersen_symbols():
 def _st_petersen() -> tuple[Statement, ...]:
     n, Delta, X, M, mu, rho, alpha = _petersen_symbols()
     I = sp.Identity(n)
-    G = sp.sqrt(mu) * Delta - X / sp.sqrt(mu)
     return (
         Statement(Delta * X + X * Delta.T, "⪯", mu * rho**2 * I + X * X / mu,
                   r"certificate $G G^T + \mu(\rho^2 I - \Delta\Delta^T)$, "
