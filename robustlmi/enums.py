@@ -126,6 +126,10 @@ class Method(_StrEnum):
         ``"optimal"``: The optimal-RL baseline (Vrabie et al.).
     FIXED
         ``"fixed"``: The initial gain throughout.
+    DIRECT
+        ``"direct"``: The direct data-driven design (:func:`robustlmi.direct_policy_update`):
+        ``A`` identified from each window with a confidence ball, and a gain certified with
+        a free Lyapunov matrix over it (errata E23).
 
     Examples
     --------
@@ -136,6 +140,7 @@ class Method(_StrEnum):
     ROBUST = "robust"
     OPTIMAL = "optimal"
     FIXED = "fixed"
+    DIRECT = "direct"
 
 
 class Critic(_StrEnum):

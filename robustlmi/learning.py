@@ -39,8 +39,11 @@ from . import analysis
 from ._optional import import_optional
 from ._validation import as_matrix, as_symmetric
 from .critic import fit_value_function
+from .direct import _solver_settings as _direct_solver_settings
+from .direct import direct_policy_update
 from .enums import Critic, Method, Mode, Status
 from .exceptions import InvalidInputError, RobustLMIError
+from .identification import identify_state_matrix
 from .intervals import sign_pattern
 from .offpolicy import fit_value_function_offpolicy
 from .options import (
@@ -146,7 +149,7 @@ class IterationRecord:
         Intervals used, and intervals dropped because the input saturated.
     mode : str
         Update mode actually used (``"general"``, ``"frequent"``, ``"vertex"``, ``"optimal"``,
-        ``"fixed"``).
+        ``"fixed"``, ``"direct"``).
     sign_pattern : ndarray or None
         Orthant of a frequent-mode certificate.
     orthant_exit : bool
@@ -155,10 +158,12 @@ class IterationRecord:
         Eigenvalues of ``A - B K_next`` where ``A`` is known.
     true_stable : bool or None
     box_covered : bool or None
-        Whether ``P_hat ± D`` contained the true value kernel of ``K``.
+        Whether ``P_hat ± D`` contained the true value kernel of ``K`` (direct design: whether
+        the ball ``||A - A_hat||_2 <= rho`` contained the true ``A``).
     certificate_residual : float or None
         ``λ_max(P(A - B K_next) + (A - B K_next)^T P + alpha P)`` for the true ``P`` of ``K``
-        (``<= 0`` means the certificate holds on the true plant).
+        (direct design: for ``P = lyapunov``); ``<= 0`` means the certificate holds on the
+        true plant.
     critic : str
         ``"on-policy"`` or ``"off-policy"``.
     saturated_share : float
@@ -172,6 +177,11 @@ class IterationRecord:
     error_type : str
         Class name of the exception behind a critic or actor refusal (for example
         ``"InsufficientExcitationError"``), empty otherwise.
+    lyapunov : ndarray or None
+        Direct design: the kernel ``P = X^{-1}`` of the certificate's Lyapunov function
+        (``None`` for robust RL, whose ``P`` is the true value kernel of ``K``).
+    gain_bound : float
+        Direct design: the bound on ``||K_next||_2`` the update used (``nan`` otherwise).
     """
 
     iteration: int
@@ -203,6 +213,8 @@ class IterationRecord:
     lack_of_fit_pvalue: float = float("nan")
     variance_pvalue: float = float("nan")
     error_type: str = ""
+    lyapunov: np.ndarray | None = None
+    gain_bound: float = float("nan")
 
 
 @dataclass
@@ -300,7 +312,7 @@ def learn(
     callback=None,
     resume: LearningHistory | None = None,
 ) -> LearningHistory:
-    r"""Run robust RL, optimal RL or a fixed policy on an environment.
+    r"""Run robust RL, optimal RL, a fixed policy or the direct design on an environment.
 
     Parameters
     ----------
@@ -369,7 +381,12 @@ def learn(
     -----
     Iteration ``i`` applies ``K_i`` for ``n_intervals`` intervals, fits ``P_hat ± D`` by IRL
     least squares (paper Eq. 11, corrected), and updates the gain (Theorem 1 or 2, or the
-    baseline). A refused update keeps ``K_i``.
+    baseline). A refused update keeps ``K_i``. With ``UpdateOptions(method="direct")`` the
+    window instead identifies ``A`` (:func:`robustlmi.identification.identify_state_matrix`,
+    at the critic's ``confidence``, every interval used) and the gain is designed with a free
+    Lyapunov matrix over the ball (:func:`robustlmi.direct.direct_policy_update`,
+    errata E23); the record keeps its ``lyapunov`` ``P = X^{-1}``, ``beta`` is the ball's
+    radius, and an unset ``gain_bound`` is fixed at the first design.
 
     References
     ----------
@@ -407,7 +424,9 @@ def learn(
     R = as_symmetric("R", R, m, psd="pd")
     if int(n_iterations) < 1 or int(n_intervals) < 1:
         raise InvalidInputError("n_iterations and n_intervals must be >= 1")
-    if update.solver_options:  # a misspelt option fails here, not as a refusal at every update
+    if update.solver_options and method == Method.DIRECT:
+        _direct_solver_settings(update.solver_options)  # the direct design's own options
+    elif update.solver_options:  # a misspelt option fails here, not at every update
         check_solver_options(update.solver, n, update.solver_options)
     true_A = getattr(env, "true_A", None)
     if resume is not None:
@@ -454,6 +473,9 @@ def learn(
                               update_options=update, data_options=data, gain_bound=gain_bound)
             history.records.append(record)
             buffer, buffer_gain = ([window], K.copy()) if not record.accepted else ([], None)
+            if gain_bound is None and method == "direct" and np.isfinite(record.gain_bound):
+                gain_bound = record.gain_bound  # fixed at the first design, as for robust RL
+                history.gain_bound = gain_bound
             if gain_bound is None and record.P_hat is not None and method == "robust":
                 # Fix the default bound once, from K0 and the first estimate, so that it does
                 # not compound (a per-call default could double the gain at every update).
@@ -594,6 +616,9 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, critic_options: Critic
     now = float(env.time())
     base = dict(iteration=iteration, time=now, K=K.copy(), orthant_exit=orthant_exit,
                 critic=critic)
+    if method == Method.DIRECT:
+        return _direct_iterate(base, B, K, Q, R, data, true_A, confidence=critic_options.confidence,
+                               update_options=update_options, gain_bound=gain_bound)
     true_P = None
     if true_A is not None and analysis.is_stabilizing(true_A, B, K):
         true_P = analysis.value_kernel(true_A, B, K, Q, R)
@@ -677,6 +702,43 @@ def _iterate(iteration, env, B, K, Q, R, data, true_A, *, critic_options: Critic
         **_true_fields(true_A, B, K, true_P, covered,
                        result.decay_rate if result.success else float("nan"), result.K),
     )
+
+
+def _direct_iterate(base, B, K, Q, R, data, true_A, *, confidence, update_options,
+                    gain_bound) -> IterationRecord:
+    """One identification → direct design step on the window (errata E23): every interval is
+    used, saturated or not, since the data equation holds for any input."""
+    refused = dict(K_next=K.copy(), accepted=False, mode=Method.DIRECT,
+                   **_true_fields(true_A, B, K, None, None, float("nan"), None))
+    try:
+        estimate = identify_state_matrix(data, B, confidence=confidence)
+    except RobustLMIError as exc:
+        return IterationRecord(**base, **refused, status=Status.CRITIC_REFUSED, message=str(exc),
+                               error_type=type(exc).__name__, n_samples=len(data),
+                               rank=getattr(exc, "rank", -1))
+    fit = dict(beta=estimate.rho, n_samples=estimate.n_samples,
+               condition_number=estimate.condition_number)
+    try:
+        result = direct_policy_update(B, estimate, Q, R, K=K, gain_bound=gain_bound,
+                                      saturation=update_options.saturation,
+                                      gain_constraints=update_options.gain_constraints,
+                                      solver_options=update_options.solver_options)
+    except RobustLMIError as exc:
+        return IterationRecord(**base, **refused, status=Status.ACTOR_REFUSED, message=str(exc),
+                               error_type=type(exc).__name__, **fit)
+    truth = {}
+    if true_A is not None:
+        eigenvalues = analysis.closed_loop_eigenvalues(true_A, B, result.K)
+        residual = (analysis.certificate_residual(true_A, B, result.K, result.lyapunov,
+                                                  result.decay_rate)
+                    if result.success else None)
+        truth = dict(true_eigenvalues=eigenvalues,
+                     true_stable=bool(np.max(eigenvalues.real) < 0),
+                     box_covered=estimate.covers(true_A), certificate_residual=residual)
+    return IterationRecord(
+        **base, K_next=result.K, accepted=result.success, status=result.status,
+        message=result.message, decay_rate=result.decay_rate, mode=Method.DIRECT,
+        lyapunov=result.lyapunov, gain_bound=result.gain_bound, **fit, **truth)
 
 
 def _true_fields(true_A, B, K, true_P, covered, alpha, K_next):

@@ -198,7 +198,11 @@ class UpdateOptions:
         Update rule: certified robust RL, the optimal-RL baseline, or none. ``"robust"``: the
         certified update :func:`robustlmi.robust_policy_update` (Theorems 1
         and 2); ``"optimal"``: the optimal-RL baseline :func:`robustlmi.optimal_policy_update`;
-        ``"fixed"``: keep the initial gain (the critic still runs, for diagnostics).
+        ``"fixed"``: keep the initial gain (the critic still runs, for diagnostics);
+        ``"direct"``: the direct design :func:`robustlmi.direct_policy_update` on each window
+        (``A`` identified at the critic's ``confidence``; ``saturation``, ``gain_bound`` and
+        ``solver_options`` of the direct design apply, ``mode``, ``solver`` and
+        ``alpha_bound`` do not, and ``gain_constraints`` must be None).
     mode : Mode, default "general"
         Robust update mode: ``"general"`` (Theorem 1), ``"frequent"`` (Theorem 2, local to the
         orthant of the state, errata E10) or ``"vertex"``.
@@ -225,7 +229,7 @@ class UpdateOptions:
     Traceback (most recent call last):
     ...
     robustlmi.exceptions.InvalidInputError: UpdateOptions.method must be one of ('robust', \
-'optimal', 'fixed'), got 'greedy'
+'optimal', 'fixed', 'direct'), got 'greedy'
     """
 
     method: Method = Method.ROBUST

@@ -281,3 +281,59 @@ def test_robust_rl_results_keep_their_fields_and_no_lyapunov():
     P = analysis.value_kernel(A, B, K0, Q, R)
     res = robust_policy_update(B, K0, P, 0.01 * np.abs(P), Q, R)
     assert res.certified and res.lyapunov is None
+
+
+# ------------------------------------------------------------------ the learning loop
+def test_learn_direct_keeps_every_certificate_where_the_ball_covers_A():
+    from robustlmi.learning import learn
+    from robustlmi.options import DataOptions, UpdateOptions
+    from robustlmi.simulate import PlantEnvironment
+
+    covered = 0
+    for seed in range(3):
+        env = PlantEnvironment(PLANT, [3.0, 0.0], measurement_noise=0.01, rng=seed)
+        starts = 2 * np.random.default_rng(seed).standard_normal((8, 2))
+        history = learn(env, K0, Q, R, n_iterations=3, n_intervals=6, T=0.2,
+                        update_options=UpdateOptions(method="direct"),
+                        data_options=DataOptions(restart=lambda iteration, s=starts: s))
+        assert history.method == "direct" and np.isfinite(history.gain_bound)
+        for record in history.records:
+            assert record.mode == "direct" and record.status == "certified" and record.accepted
+            assert record.decay_rate > 0 and record.gain_bound == history.gain_bound
+            assert np.all(np.linalg.eigvalsh(record.lyapunov) > 0) and record.true_stable
+            if record.box_covered:
+                covered += 1
+                assert record.certificate_residual <= 1e-9
+                assert analysis.certificate_residual(A, B, record.K_next, record.lyapunov,
+                                                     record.decay_rate) <= 1e-9
+    assert covered >= 6
+
+
+def test_learn_direct_refuses_windows_without_integrals_as_a_record():
+    from robustlmi.learning import learn
+    from robustlmi.options import UpdateOptions
+
+    class NoIntegrals:
+        """An environment whose data lack x_integral."""
+
+        def __init__(self):
+            from robustlmi.simulate import PlantEnvironment
+
+            self.inner = PlantEnvironment(PLANT, [1.0, 0.0])
+            self.B, self.true_A = B, A
+
+        def state(self):
+            return self.inner.state()
+
+        def time(self):
+            return self.inner.time()
+
+        def run(self, K, n_intervals, T, Q, R):
+            data = self.inner.run(K, n_intervals, T, Q, R)
+            return data.__class__(**{**data.__dict__, "x_integral": None})
+
+    history = learn(NoIntegrals(), K0, Q, R, n_iterations=1, n_intervals=8, T=0.2,
+                    update_options=UpdateOptions(method="direct"))
+    record = history.records[0]
+    assert record.status == "critic_refused" and not record.accepted
+    assert "x_integral" in record.message and np.array_equal(record.K_next, K0)
