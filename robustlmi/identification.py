@@ -232,7 +232,7 @@ def identify_state_matrix(
     confidence: float = 0.95,
     estimator: str = "auto",
     covariance: str = "auto",
-    quantile: str = "normal",
+    quantile: str = "t",
     episodes=None,
     block_length: int | None = None,
     rounding: float = ROUNDING_PRECISION,
@@ -260,9 +260,11 @@ def identify_state_matrix(
         ``Σ_e ⊗ (H^T H)^{-1}`` for independent, equal-variance rows. ``"auto"`` (default):
         the jackknife when every fit without a block keeps more rows than ``n``, else
         ``"ols"``.
-    quantile : {"normal", "t"}, optional
-        Standard normal (default) or Student's t (``G - 1`` degrees of freedom for the
-        jackknife over ``G`` blocks, ``N - n`` for ``"ols"``).
+    quantile : {"t", "normal"}, optional
+        Student's t (default; ``G - 1`` degrees of freedom for the jackknife over ``G``
+        blocks, ``N - n`` for ``"ols"``) or the standard normal. With the normal quantile the
+        box undercovers when there are few blocks (measured in errata E23: 0.76 with 4
+        episodes, 0.88 with 12, against 0.95 and 0.94 with t).
     episodes : array_like of shape (N,), optional
         Episode labels; default :func:`robustlmi.critic.chained_episodes`.
     block_length : int, optional

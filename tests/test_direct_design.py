@@ -96,15 +96,21 @@ def test_iv_estimate_is_consistent_and_its_errors_match_the_jackknife():
 
 def test_confidence_set_covers_the_true_A_at_its_level_over_100_seeds():
     """The ball ||A - A_hat||_2 <= rho contains the joint box, so it covers at least as often:
-    at least the nominal 0.95 over 100 seeds; the box itself within a 4-sigma band."""
-    reps, ball, box = 100, 0, 0
+    at least the nominal 0.95 over 100 seeds; the box itself within a 4-sigma band of it (or
+    above). With the normal quantile instead of t the box falls below the band here (about
+    0.88 over 300 seeds, errata E23), which this test also shows on its seeds."""
+    reps, ball, box, normal_box = 100, 0, 0, 0
     for seed in range(reps):
-        est = identify_state_matrix(_data(1000 + seed), B)
+        data = _data(1000 + seed)
+        est = identify_state_matrix(data, B)
+        assert est.estimator == "iv" and est.covariance == "jackknife"
         ball += est.covers(A)
         box += est.in_box(A)
+        normal_box += identify_state_matrix(data, B, quantile="normal").in_box(A)
     band = 4.0 * np.sqrt(0.95 * 0.05 / reps)
     assert ball / reps >= 0.95, ball / reps
     assert box / reps >= 0.95 - band, box / reps
+    assert normal_box < box
 
 
 def test_identification_from_saturated_probed_data_uses_the_applied_input():
