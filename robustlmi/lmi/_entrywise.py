@@ -480,8 +480,9 @@ class EntrywiseLMI(_BoxLMI):
     ``B K`` and ``alpha I``. It is contained in the matrix cube (:class:`MatrixCubeLMI`): the
     terms of entry ``k`` form a feasible ``X_k``. Its LMI has order ``n + |J|`` instead of the
     cube's ``1 + 2 n(n+1)/2`` LMIs of order ``n``. The symbolic checks are
-    ``entrywise_young_bound`` and ``entrywise_collects_rows_and_columns`` in
-    :mod:`robustlmi.derivations`.
+    ``entrywise_splits_the_box``, ``entrywise_young_bound``,
+    ``entrywise_collects_rows_and_columns`` and ``entrywise_harmonic_cone`` in
+    :mod:`robustlmi.derivations` (errata E22).
 
     :meth:`stability_matrices` returns the proved form ``F_Θ(P_hat) + diag(a) + V^T diag(b) V``
     with ``a``, ``b`` computed from ``λ`` (no Schur complement, no ``τ`` or ``c``), one per
