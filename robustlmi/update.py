@@ -35,7 +35,7 @@ from .lmi import (
     UpdateLMI,
     VertexLMI,
 )
-from .solvers import SOLVERS, _exact_rate, default_solver, solve_lmi
+from .solvers import SOLVERS, default_solver, solve_lmi
 
 __all__ = [
     "PolicyUpdateResult",
@@ -479,21 +479,28 @@ def robust_policy_update(
     if refusal is not None:
         return refusal
     outcome = solve_lmi(lmi, backend, **(solver_options or {}))
-    if args.mode == "entrywise" and not np.isfinite(_exact_rate(lmi, outcome)):
-        outcome = _entrywise_from_theorem1(args, lmi, outcome)
-    return _certify(args, lmi, outcome, common)
+    result = _certify(args, lmi, outcome, common)
+    # no certified point at all (no point, or its exact rate is -inf, so the verification's
+    # largest eigenvalue is inf): entrywise mode falls back on Theorem 1's gain
+    if args.mode == "entrywise" and (outcome.z is None or (
+            result.status == Status.VERIFICATION_FAILED and result.max_eigenvalue == np.inf)):
+        fallback = _entrywise_from_theorem1(args, lmi, outcome)
+        if fallback is not None:
+            result = _certify(args, lmi, fallback, common)
+    return result
 
 
 def _entrywise_from_theorem1(args: _UpdateArgs, lmi: EntrywiseLMI, failed):
     """When the entrywise SDP gives no certified point: general mode's gain (Theorem 1, whose
     bound the per-entry multipliers contain), with multipliers lifted by
-    :meth:`~robustlmi.lmi.EntrywiseLMI.lift`. The point is verified as any other."""
+    :meth:`~robustlmi.lmi.EntrywiseLMI.lift`, to be verified as any other point (None when
+    general mode has no point either)."""
     general = PolicyLMI(args.B, args.K, args.P_hat, args.D, args.Q, args.R, mode="general",
                         gain_bound=args.gain_bound, alpha_bound="tight",
                         saturating=args.saturating, constraints=args.constraints)
     outcome = solve_lmi(general, default_solver(args.B.shape[0]))
     if outcome.z is None:
-        return failed
+        return None
     K, alpha, _, _ = general.unpack(outcome.z)
     return replace(outcome, z=lmi.lift(K, alpha), solver=f"{failed.solver}->{outcome.solver}",
                    solve_time=failed.solve_time + outcome.solve_time,
