@@ -680,7 +680,6 @@ class EntrywiseLMI(_BoxLMI):
             return self.exact_decay_rate(K, extra=extra)
 
         logs = [np.log(scale) for scale in scales]
-        ratio = 0.5 * (np.sqrt(5.0) - 1.0)
         for v in range(len(self.vertices)):  # one vertex at a time, the others fixed
 
             def at(x, v=v):
@@ -695,18 +694,7 @@ class EntrywiseLMI(_BoxLMI):
             values = [at(x) for x in grid]
             best = int(np.argmax(values))
             a, b = grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)]
-            c, d = b - ratio * (b - a), a + ratio * (b - a)
-            fc, fd = at(c), at(d)
-            for _ in range(30):
-                if fc >= fd:
-                    b, d, fd = d, c, fc
-                    c = b - ratio * (b - a)
-                    fc = at(c)
-                else:
-                    a, c, fc = c, d, fd
-                    d = a + ratio * (b - a)
-                    fd = at(d)
-            logs[v] = c if fc >= fd else d
+            logs[v] = _golden_section(lambda x, at=at: -at(x), a, b, 30)[0]
         extra = [Multipliers(np.exp(x) * shape, alpha_hint) for x in logs]
         return self.pack(K, self.exact_decay_rate(K, extra=extra), extra=extra)
 
@@ -874,28 +862,36 @@ def _largest_certified_rate(lmi, K, worst, hint=None) -> float:
 def _certified_point(worst, ceiling: float, hint: float | None) -> float | None:
     """A rate with ``worst <= 0``: ``hint`` and points below it at relative distances 1e-10,
     4e-10, ..., then the minimiser of the convex ``worst`` on ``[ceiling - 10 (|ceiling| + 1),
-    ceiling]`` by golden section (None if none is found)."""
+    ceiling]`` by :func:`_golden_section` (None if none is found)."""
     if hint is not None and hint <= ceiling:
         scale = max(1.0, abs(hint))
         for k in range(-1, 16):
             alpha = hint - (0.0 if k < 0 else 1e-10 * 4.0 ** k * scale)
             if worst(alpha) <= 0:
                 return alpha
-    ratio = 0.5 * (np.sqrt(5.0) - 1.0)
     a, b = ceiling - 10.0 * (abs(ceiling) + 1.0), ceiling
+    alpha, value = _golden_section(worst, a, b, 120, stop=lambda value: value <= 0,
+                                   width=1e-13 * max(1.0, abs(b)))
+    return alpha if value <= 0 else None
+
+
+def _golden_section(f, a: float, b: float, iterations: int, *, stop=None,
+                    width: float = 0.0) -> tuple[float, float]:
+    """Golden-section search for the minimum of a unimodal ``f`` on ``[a, b]``: ``(x, f(x))``
+    of the better of the two inner points after ``iterations`` steps, or as soon as
+    ``stop(f(x))`` holds or the bracket is at most ``width`` wide."""
+    ratio = 0.5 * (np.sqrt(5.0) - 1.0)
     c, d = b - ratio * (b - a), a + ratio * (b - a)
-    fc, fd = worst(c), worst(d)
-    for _ in range(120):
-        if min(fc, fd) <= 0:
-            return c if fc <= fd else d
-        if b - a <= 1e-13 * max(1.0, abs(b)):
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        if (stop is not None and stop(min(fc, fd))) or b - a <= width:
             break
         if fc <= fd:
             b, d, fd = d, c, fc
             c = b - ratio * (b - a)
-            fc = worst(c)
+            fc = f(c)
         else:
             a, c, fc = c, d, fd
             d = a + ratio * (b - a)
-            fd = worst(d)
-    return None
+            fd = f(d)
+    return (c, fc) if fc <= fd else (d, fd)
