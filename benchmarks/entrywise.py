@@ -37,13 +37,14 @@ import json  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from collections import Counter  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench import cpu_time, make_box, make_plant  # noqa: E402
+from bench import _fmt, cpu_time, make_box, make_plant  # noqa: E402
 
 from robustlmi import analysis, robust_policy_update  # noqa: E402
 from robustlmi.intervals import box_vertices  # noqa: E402
@@ -166,7 +167,7 @@ def summarise_size(n: int, rows: list) -> dict:
         median_ms={mode: statistics.median(r[f"{mode}_ms"] for r in rows)
                    for mode in ("general", "entrywise", "vertex") if f"{mode}_ms" in rows[0]},
         true_failures=sum(r.get("true_residual", -1.0) > 1e-7 for r in rows),
-        statuses={mode: _counts(r[f"{mode}_status"] for r in rows)
+        statuses={mode: dict(Counter(r[f"{mode}_status"] for r in rows))
                   for mode in ("general", "entrywise", "vertex") if f"{mode}_status" in rows[0]},
     )
     summary["by_family"] = {
@@ -199,19 +200,6 @@ def summarise_size(n: int, rows: list) -> dict:
             ratio=_quantiles([r["entrywise_alpha"] / r["cube_alpha"] for r in cube]),
             time_ratio=statistics.median(r["cube_ms"] / r["entrywise_solve_ms"] for r in cube))
     return summary
-
-
-def _counts(values) -> dict:
-    counts: dict = {}
-    for value in values:
-        counts[value] = counts.get(value, 0) + 1
-    return counts
-
-
-def _fmt(value, digits=3) -> str:
-    if value is None:
-        return "–"
-    return f"{value:.{digits}g}"
 
 
 def fragment(report: dict, command: str, wall_time: float) -> str:
