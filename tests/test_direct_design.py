@@ -97,8 +97,8 @@ def test_iv_estimate_is_consistent_and_its_errors_match_the_jackknife():
 def test_confidence_set_covers_the_true_A_at_its_level_over_100_seeds():
     """The ball ||A - A_hat||_2 <= rho contains the joint box, so it covers at least as often:
     at least the nominal 0.95 over 100 seeds; the box itself within a 4-sigma band of it (or
-    above). With the normal quantile instead of t the box falls below the band here (about
-    0.88 over 300 seeds, errata E23), which this test also shows on its seeds."""
+    above). With the normal quantile instead of t the box covers less (errata E23), which this
+    test also shows on its seeds."""
     reps, ball, box, normal_box = 100, 0, 0, 0
     for seed in range(reps):
         data = _data(1000 + seed)
