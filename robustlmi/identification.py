@@ -263,8 +263,7 @@ def identify_state_matrix(
     quantile : {"t", "normal"}, optional
         Student's t (default; ``G - 1`` degrees of freedom for the jackknife over ``G``
         blocks, ``N - n`` for ``"ols"``) or the standard normal. With the normal quantile the
-        box undercovers when there are few blocks (measured in errata E23: 0.76 with 4
-        episodes, 0.88 with 12, against 0.95 and 0.94 with t).
+        box undercovers when there are few blocks (errata E23).
     episodes : array_like of shape (N,), optional
         Episode labels; default :func:`robustlmi.critic.chained_episodes`.
     block_length : int, optional
