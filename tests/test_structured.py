@@ -76,7 +76,7 @@ def test_fully_actuated_general_mode_hands_off(rng):
     A, B, K, Q, R, P, P_hat, D = instance(rng, 3, 3)
     lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=10 * np.linalg.norm(K, 2))
     outcome = structured_solve(lmi)
-    assert outcome.status == "handoff" and "gain bound is active" in outcome.info["reason"]
+    assert outcome.status == "handoff" and "gain bound may be active" in outcome.info["reason"]
 
 
 def underactuated_instance(rng, n):
@@ -156,6 +156,45 @@ def test_bounded_member_meets_the_optimal_set_condition(rng):
     gap = S - (member - K_star).T @ B.T @ B @ (member - K_star) / gamma2
     assert np.linalg.eigvalsh(gap)[0] >= -1e-9 * np.abs(S).max()
     assert lmi.exact_decay_rate(member, gamma1, gamma2) >= target - 1e-9
+
+
+def test_ridge_member_in_the_input_metric_is_least_frobenius_norm_for_its_distance(rng):
+    """The ridge member in the input metric minimises ``||K||_F^2 + lambda tr(Delta S^{-1}
+    Delta^T)`` with ``Delta = C (K - K*)``, ``C^T C = B^T B``, so it is the gain of least
+    Frobenius norm among those no farther from ``K*`` in that distance: checked against cvxpy
+    (Clarabel) on plants whose ``B`` has unequal singular values. It is the family the default
+    call falls back on when the member that ignores the metric exceeds the gain bound."""
+    cp = pytest.importorskip("cvxpy")
+    from robustlmi.solvers import structured
+
+    for _ in range(3):
+        A, B, K, Q, R, P, P_hat, D = underactuated_instance(rng, 8)
+        singular = np.linalg.svd(B, compute_uv=False)
+        assert singular[0] > 1.01 * singular[-1]  # the metric matters
+        lmi = PolicyLMI(B, K, P_hat, D, Q, R, gain_bound=1e6)
+        reduced = structured._Reduced(lmi)
+        gamma1, gamma2, alpha, _, _ = structured._solve_reduced(reduced, 1e40, lmi)
+        target = alpha - 1e-4 * max(1.0, abs(alpha))
+        K_star = gamma2 * reduced.W
+        S = reduced.original_matrix(gamma1, gamma2) - target * lmi.H
+        sigma, V = np.linalg.eigh(S)
+        assert sigma[0] > 0
+        member = structured._ridge_member(reduced, sigma, V, reduced.C @ K_star @ V, gamma2,
+                                          reduced.input_metric)
+        assert member is not None
+        gap = S - (member - K_star).T @ B.T @ B @ (member - K_star) / gamma2  # in the ball
+        assert np.linalg.eigvalsh(gap)[0] >= -1e-9 * np.abs(S).max()
+        S_inv_half = (V / np.sqrt(sigma)) @ V.T
+        C = reduced.C
+        distance = float(np.linalg.norm(C @ (member - K_star) @ S_inv_half, "fro"))
+        K_var = cp.Variable(member.shape)
+        problem = cp.Problem(cp.Minimize(cp.norm(K_var, "fro")),
+                             [cp.norm(C @ (K_var - K_star) @ S_inv_half, "fro") <= distance])
+        problem.solve(solver=cp.CLARABEL)
+        least = float(problem.value)
+        ours = float(np.linalg.norm(member, "fro"))
+        assert ours <= least * (1 + 1e-5) + 1e-9
+        assert ours >= least * (1 - 1e-5) - 1e-9  # cvxpy's answer is a feasible point
 
 
 def test_smoothed_model_derivatives_match_finite_differences(rng):

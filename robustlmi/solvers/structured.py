@@ -20,9 +20,12 @@ bracketing on the sign of the (super)gradient in ``log gamma``.
 
 The answer is *proved* optimal for the full SDP, gain bound included, on every call:
 
-* ``gamma2`` is kept at or below ``gain_bound / ||(B^T B)^{-1} B^T P_hat||``, so ``K*`` satisfies
-  the gain bound; if the reduction's maximiser lies beyond, the bound is active and the
-  backend hands off to an SDP solver;
+* the optimal set at the maximiser is a matrix ball around ``K*``: when ``K*`` exceeds the
+  gain bound, a member inside it is looked for along two ridge families (with and without
+  the input metric ``B^T B``) and at the small-``gamma2`` end of a flat ridge of maximisers;
+  if none is found, ``gamma2`` is capped at ``gain_bound / ||(B^T B)^{-1} B^T P_hat||`` so
+  that ``K*`` meets the bound, which gives a feasible point but no proof: the backend hands
+  off to an SDP solver (the bound may cut ``alpha``);
 * a dual certificate ``Z = sum_k w_k v_k v_k^T``, built from the eigenvectors of the smallest
   eigenvalue at the maximiser with weights that cancel the supergradient, gives an upper
   bound on the SDP optimum by weak duality; the answer is accepted only when the gap between
@@ -79,6 +82,9 @@ class _Reduced:
             self.W = Vt.T @ ((U.T @ lmi.P_hat) / singular[:, None])
         # C with C^T C = B^T B (m x m): ||B dK x|| = ||C dK x|| in the optimal-set test
         self.C = None if saturated_vertex else singular[:, None] * Vt
+        # C^{-1} = V_B diag(1/s), and the row weights s_i^2 / max s^2 of the ridge family
+        self.C_inverse = None if saturated_vertex else Vt.T / singular[None, :]
+        self.input_metric = None if saturated_vertex else (singular / singular[0]) ** 2
         # spectral norms used by the starting point and the gain cap, computed once
         self.W_norm = spectral_norm(self.W)
         self.K_norm = spectral_norm(lmi.K_current)
@@ -865,50 +871,97 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
         \qquad S = -N(\gamma) - \alpha H \succeq 0,
 
     a matrix ball around :math:`K^\star`, flat along the eigenvectors of ``S`` whose
-    eigenvalues vanish at the optimum. Its members of least Frobenius norm for a weighted
-    distance to ``K*`` are the ridge family
+    eigenvalues vanish at the optimum. With the thin SVD ``B = U_B diag(s) V_B^T``, ``C = diag(s)
+    V_B^T`` (so ``C^T C = B^T B``) and ``Delta = C (K - K^\star)``, the members of least
+    Frobenius norm for a weighted distance to ``K*`` are the ridge family
 
     .. math::
         K(\lambda) = \arg\min_K \|K\|_F^2 + \lambda \operatorname{tr}
-        \bigl((K - K^\star) S^{-1} (K - K^\star)^T\bigr) = K^\star (I + S / \lambda)^{-1},
+        \bigl(\Delta S^{-1} \Delta^T\bigr), \qquad
+        \Delta(\lambda)_{ij} = -\frac{\sigma_j}{\sigma_j + \lambda s_i^2} A_{ij}
 
-    and with ``S = V diag(sigma) V^T`` and ``C^T C = B^T B`` the membership test is the
-    ``m x m`` condition :math:`\sum_j \frac{\sigma_j}{(\sigma_j + \lambda)^2} a_j a_j^T
-    \preceq \gamma_2 I`, :math:`a_j = C K^\star v_j`, decreasing in ``lambda``. The smallest
-    ``lambda`` that passes it is found by bisection on ``log lambda``, after one ``n x n``
-    eigendecomposition: first between the trace tests ``tr <= gamma2`` (sufficient) and
-    ``tr <= m gamma2`` (necessary), then by the ``m x m`` eigenvalue test. Returns ``None``
-    when that member still exceeds the gain bound (the bound may then cut ``alpha``).
+    in the coordinates ``S = V diag(sigma) V^T`` (columns) and ``V_B`` (rows), with
+    ``A = C K* V`` (the stationarity condition ``C^{-T} C^{-1} Delta + lambda Delta S^{-1} =
+    -C^{-T} K*`` is diagonal there, because ``C C^T = diag(s^2)``). The membership test is the
+    ``m x m`` condition :math:`\lambda_{\max}(\Delta S^{-1} \Delta^T) \preceq \gamma_2`, i.e.
+    :math:`\sum_j \sigma_j a_{ij} a_{kj} / ((\sigma_j + \lambda s_i^2)(\sigma_j + \lambda
+    s_k^2))`, decreasing in ``lambda``. The smallest ``lambda`` that passes it is found by
+    bisection on ``log lambda``, after one ``n x n`` eigendecomposition: first between the
+    trace tests ``tr <= gamma2`` (sufficient) and ``tr <= m gamma2`` (necessary), then by the
+    ``m x m`` eigenvalue test. The family is first tried without the input metric (``s_i``
+    replaced by one: cheaper, and its member often has the smaller spectral norm); with
+    several inputs of unequal ``s_i``, the exact family above is tried when that member
+    exceeds the bound (neither family's member has the least spectral norm in general).
+    Returns ``None`` when no member meets the gain bound (the bound may then cut ``alpha``).
     """
     lmi = reduced.lmi
     sigma, V = np.linalg.eigh(reduced.original_matrix(gamma1, gamma2) - alpha * lmi.H)
     sigma = np.clip(sigma, 0.0, None)
-    KV = (gamma2 * reduced.W) @ V
-    A = reduced.C @ KV
+    A = reduced.C @ ((gamma2 * reduced.W) @ V)  # C K* V
+    metrics = [None]
+    if A.shape[0] > 1 and float(np.ptp(reduced.input_metric)) > 0:
+        metrics.append(reduced.input_metric)
+    for metric in metrics:
+        K = _ridge_member(reduced, sigma, V, A, gamma2, metric)
+        if K is not None and spectral_norm(K) <= gain_bound:
+            return K
+    return None
+
+
+def _ridge_member(reduced, sigma, V, A, gamma2, metric):
+    """The member of :func:`_bounded_member`'s ridge family at the smallest passing
+    ``lambda``, for the row weights ``metric`` (``s_i^2 / max s^2``; ``None``: all one), or
+    ``None`` when even ``K*`` fails the test."""
     limit = gamma2 * (1.0 - 1e-6)
     m = A.shape[0]
-    column_squares = np.einsum("ij,ij->j", A, A)  # ||a_j||^2: tr(A W A^T) = w . these
+    if metric is None:  # one weight per column: the m x m matrix is A diag(w) A^T
+        squares = np.einsum("ij,ij->j", A, A)  # ||a_j||^2: tr(A W A^T) = w . these
 
-    def weights(log_lambda):  # one row of sigma_j / (sigma_j + lambda)^2 per point
-        lam = np.exp(np.asarray(log_lambda, dtype=float))[..., None]
-        return sigma / (sigma + lam) ** 2
+        def weights(log_lambda):  # sigma_j / (sigma_j + lambda)^2, one row per point
+            lam = np.exp(np.asarray(log_lambda, dtype=float))[..., None]
+            return sigma / (sigma + lam) ** 2
 
-    def exact(log_lambda):  # one input: the m x m matrix is the scalar trace
-        w = weights(log_lambda)
+        def trace(log_lambda):
+            return weights(log_lambda) @ squares
+
+        def gram(log_lambda):  # the stack of m x m matrices A diag(w) A^T, one per point
+            return (A * weights(log_lambda)[..., None, :]) @ A.T
+
+        def shrink(log_lambda):  # sigma_j / (sigma_j + lambda): Delta = -A diag(shrink)
+            lam = float(np.exp(log_lambda))
+            return sigma / (sigma + lam)
+    else:  # one weight per entry: Delta_ij = -sigma_j / (sigma_j + lambda s_i^2) a_ij
+        squares = A * A
+
+        def shrink(log_lambda):
+            lam = np.exp(np.asarray(log_lambda, dtype=float))[..., None, None]
+            return sigma / (sigma + lam * metric[:, None])
+
+        def scaled(log_lambda):  # Delta S^{-1/2} in the rotated coordinates
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return A * np.where(sigma > 0, shrink(log_lambda) / np.sqrt(sigma), 0.0)
+
+        def trace(log_lambda):  # tr(Delta S^{-1} Delta^T)
+            return np.sum(scaled(log_lambda) ** 2, axis=(-2, -1))
+
+        def gram(log_lambda):
+            delta = scaled(log_lambda)
+            return delta @ np.swapaxes(delta, -1, -2)
+
+    def exact(log_lambda):
         if m == 1:
-            largest = w @ column_squares
-        else:  # the stack of m x m matrices A diag(w) A^T, one per point
-            largest = np.linalg.eigvalsh((A * w[..., None, :]) @ A.T)[..., -1]
-        return largest <= limit
+            return trace(log_lambda) <= limit
+        return np.linalg.eigvalsh(gram(log_lambda))[..., -1] <= limit
 
     def sufficient(log_lambda):  # lambda_max <= trace
-        return weights(log_lambda) @ column_squares <= limit
+        return trace(log_lambda) <= limit
 
     def necessary(log_lambda):  # lambda_max >= trace / m
-        return weights(log_lambda) @ column_squares <= m * limit
+        return trace(log_lambda) <= m * limit
 
     top = np.log(max(float(sigma[-1]), np.finfo(float).tiny))
-    low, high = top - 80.0, top + 40.0
+    low = top - 80.0
+    high = top + 40.0 - (0.0 if metric is None else float(np.log(metric.min())))
     if not exact(high):
         return None
     if exact(low):
@@ -916,17 +969,14 @@ def _bounded_member(reduced, gamma1, gamma2, alpha, gain_bound):
     else:
         # the trace tests bracket the answer without an eigenvalue problem (lambda_max lies
         # between tr / m and tr; they coincide for one input), the exact test then bisects
-        # the bracket; 2^14 cells of 120 leave under 0.01 in log lambda. Each grid is searched
-        # a few levels at a time, all the points of a level in one vectorised test.
+        # the bracket; 2^14 cells of about 120 leave under 0.01 in log lambda. Each grid is
+        # searched a few levels at a time, all the points of a level in one vectorised test.
         high = _smallest_passing_grid(sufficient, low, high, 14, 7)[1]
         low = max(low, _smallest_passing_grid(necessary, low, high, 14, 7)[0])
         if m > 1:
             low, high = _smallest_passing_grid(exact, low, high, 8, 4)
-    lam = np.exp(high)
-    K = (KV * (lam / (sigma + lam))) @ V.T
-    if spectral_norm(K) > gain_bound:
-        return None
-    return K
+    delta = -(A * shrink(high))  # C (K - K*), rotated: rows by V_B, columns by V
+    return gamma2 * reduced.W + (reduced.C_inverse @ delta) @ V.T
 
 
 def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = None,
@@ -1029,8 +1079,9 @@ def solve(lmi: PolicyLMI, *, tol: float | None = None, gap_rtol: float | None = 
                                                    gamma2, extra)}
             if member == "capped":
                 raise _Handoff(
-                    "the gain bound is active: no member of the reduction's optimal set meets "
-                    f"gain_bound, and the best K* inside it falls short by {gap:.3g}")
+                    "the gain bound may be active: no member of the reduction's optimal set "
+                    "that its ridge families reach meets gain_bound, and the best K* inside "
+                    f"it falls short by {gap:.3g}")
             raise _Handoff(f"duality gap {gap:.3g} above {gap_rtol:g} relative")
         if lmi.constraints is not None and lmi.constraints.violation(K) > 0:
             raise _Handoff("the reduction's optimal gain violates the gain constraints")
