@@ -4,8 +4,9 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 LOCK := requirements.lock
-# every extra: what `make test` and CI install (the simglucose bridge included)
-EXTRAS := test,plot,study,docs,simglucose
+# the extras `make test` and CI install (the simglucose bridge and the dask backend included;
+# `ray` is left out: a large install, tested where it is installed)
+EXTRAS := test,plot,study,docs,simglucose,cluster
 PIP := -m pip install --quiet --disable-pip-version-check
 # bash, so that the demo can time its steps
 SHELL := /bin/bash

@@ -18,6 +18,8 @@ EXTRAS = {
     "tqdm": "study",
     "matplotlib": "plot",
     "simglucose": "simglucose",
+    "dask": "cluster",
+    "ray": "ray",
 }
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "InsufficientDataError",
     "InsufficientExcitationError",
     "SimulationError",
+    "StudyInterruptedError",
 ]
 
 
@@ -149,4 +150,14 @@ class SimulationError(RobustLMIError, RuntimeError):
     ----------
     message : str
         The time and state at which the integration failed.
+    """
+
+
+class StudyInterruptedError(RobustLMIError, RuntimeError):
+    """A study stopped before its last run (a worker died); the finished runs are kept.
+
+    Parameters
+    ----------
+    message : str
+        What stopped it and how to resume.
     """
