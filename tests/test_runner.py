@@ -37,8 +37,9 @@ def suicidal(item):
 
 
 def same(a, b) -> bool:
-    """Bit-identical, NaN included (json text equality)."""
-    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    """Bit-identical, NaN included (equal JSON text; numpy arrays as lists)."""
+    return (json.dumps(json_roundtrip(a), sort_keys=True)
+            == json.dumps(json_roundtrip(b), sort_keys=True))
 
 
 def test_journal_round_trip_is_exact_and_results_keep_key_order(tmp_path):

@@ -8,9 +8,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from robustlmi._optional import import_optional
-from robustlmi.exceptions import InvalidInputError
-
 __all__ = ["json_safe", "format_cell", "parallel_map", "results_fragment_header",
            "FRAGMENT_PACKAGES"]
 
@@ -80,17 +77,21 @@ def format_cell(value, digits: int = 3) -> str:
 
 
 def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs",
-                 progress: bool = True) -> list:
+                 progress: bool = True, backend: str | None = None,
+                 scheduler: str | None = None, journal=None) -> list:
     """``[function(item) for item in items]`` on ``jobs`` workers, with a progress bar.
 
-    The study scripts' one way of running independent jobs: joblib when ``jobs != 1``, a plain
-    loop otherwise, and in both cases a tqdm bar that advances as each job finishes, so that a
-    long run is never silent.
+    The study scripts' one way of running independent jobs, through
+    :func:`robustlmi.apps.runner.run_journaled`: in this process when ``jobs == 1``, on joblib
+    workers, or on a Dask or Ray cluster, and in every case with a tqdm bar that advances as
+    each job finishes, so that a long run is never silent. With a ``journal`` each finished
+    job is appended to it as it finishes, and the jobs it already holds are not run again.
 
     Parameters
     ----------
     function : callable
-        Called once per item; must be picklable when ``jobs != 1``.
+        Called once per item; must be picklable when ``jobs != 1``; with a ``journal`` it
+        must return a JSON-serialisable value (numpy scalars and arrays are converted).
     items : sequence
         Arguments, one per job.
     jobs : int, optional
@@ -99,11 +100,16 @@ def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs"
         Label of the progress bar.
     progress : bool, optional
         Show the bar (default True).
+    backend, scheduler : str, optional
+        As in :func:`~robustlmi.apps.runner.run_journaled`.
+    journal : robustlmi.apps.runner.RunJournal, optional
+        Where each finished job is recorded (keys ``0, 1, ...`` in the order of ``items``).
 
     Returns
     -------
     list
-        The results, in the order of ``items``.
+        The results, in the order of ``items`` (with a ``journal``, as they read back from
+        JSON).
 
     Raises
     ------
@@ -112,25 +118,25 @@ def parallel_map(function, items: Sequence, *, jobs: int = 1, desc: str = "runs"
         names the command that installs the ``study`` extra.
     InvalidInputError
         If ``jobs`` is 0 or not an integer.
+    RuntimeError
+        If a job raised (after every other job has finished and been journaled); the message
+        names the first failed job and its error.
 
     Examples
     --------
     >>> parallel_map(abs, [-3, 1, -2], jobs=2, progress=False)
     [3, 1, 2]
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs == 0:
-        raise InvalidInputError(f"jobs must be a non-zero integer (-1 for all cores), got {jobs!r}")
-    items = list(items)
-    if jobs == 1:
-        stream = (function(item) for item in items)
-    else:
-        joblib = import_optional("joblib", "running jobs in parallel")
-        stream = joblib.Parallel(n_jobs=int(jobs), return_as="generator")(
-            joblib.delayed(function)(item) for item in items)
-    if progress:
-        tqdm = import_optional("tqdm.auto", "a progress bar").tqdm
-        stream = tqdm(stream, total=len(items), desc=desc, unit="run")
-    return list(stream)
+    from robustlmi.apps.runner import run_journaled
+
+    outcome = run_journaled(function, list(items), jobs=jobs, backend=backend,
+                            scheduler=scheduler, journal=journal, progress=progress, desc=desc)
+    if outcome.failures:
+        key = min(outcome.failures)
+        error = outcome.failures[key]
+        raise RuntimeError(f"{len(outcome.failures)} of {len(items)} {desc} failed; job {key}: "
+                           f"{error['type']}: {error['message']}")
+    return outcome.results
 
 
 #: Packages whose versions a results fragment records.

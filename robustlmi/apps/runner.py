@@ -5,9 +5,9 @@ A study is a list of independent runs, each named by a key (its index). :func:`r
 runs them and appends one line per finished run to ``journal`` (a :class:`RunJournal`), so that
 an interrupt (SIGINT), a killed worker or a crash leaves every finished run on disk, and
 ``resume=True`` runs only the ones missing. A run that raises is recorded with its error and
-the others go on. Every result goes through the same JSON round trip whether it was computed
-now or read back, so a resumed study's report equals an uninterrupted one's, bit for bit, and
-neither depends on the backend or the number of workers.
+the others go on. With a journal, every result goes through the same JSON round trip whether
+it was computed now or read back, so a resumed study's report equals an uninterrupted one's,
+bit for bit, and neither depends on the backend or the number of workers.
 
 Backends:
 
@@ -234,10 +234,11 @@ def _error_record(exc: BaseException) -> dict:
             "traceback": "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))}
 
 
-def _call(function, key, item):
+def _call(function, key, item, roundtrip=True):
     """Run one task in a worker; an exception is returned as a record, not raised."""
     try:
-        return key, True, json_roundtrip(function(item))
+        result = function(item)
+        return key, True, json_roundtrip(result) if roundtrip else result
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded and the others go on
         return key, False, _error_record(exc)
 
@@ -249,8 +250,8 @@ class RunOutcome:
     Attributes
     ----------
     results : list
-        The results of the runs that finished, in the order of ``keys`` (after the JSON round
-        trip of :func:`json_roundtrip`).
+        The results of the runs that finished, in the order of ``keys``; with a journal, after
+        the JSON round trip of :func:`json_roundtrip` (the same whether run now or read back).
     keys : list
         Their keys, in the same order.
     failures : dict
@@ -276,8 +277,8 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
     ----------
     function : callable
         One run; must be picklable (a module-level function) for every backend but the
-        in-process one (``jobs=1`` with the default backend). Its result must be
-        JSON-serialisable (numpy scalars and arrays are converted).
+        in-process one (``jobs=1`` with the default backend). With a ``journal`` its result
+        must be JSON-serialisable (numpy scalars and arrays are converted).
     items : sequence
         One argument per run.
     keys : sequence, optional
@@ -339,7 +340,8 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
         tqdm = import_optional("tqdm.auto", "a progress bar").tqdm
         bar = tqdm(total=len(items), initial=len(items) - len(todo), desc=desc, unit="run")
     try:
-        for key, ok, payload in _stream(function, todo, jobs, backend, scheduler):
+        for key, ok, payload in _stream(function, todo, jobs, backend, scheduler,
+                                        journal is not None):
             if ok:
                 done[key] = payload
                 if journal is not None:
@@ -358,23 +360,24 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
                       resumed=len(items) - len(todo))
 
 
-def _stream(function, todo, jobs, backend, scheduler):
+def _stream(function, todo, jobs, backend, scheduler, roundtrip):
     """``(key, ok, payload)`` as each run finishes."""
     if not todo:
         return
     if backend == "dask":
-        yield from _dask_stream(function, todo, jobs, scheduler)
+        yield from _dask_stream(function, todo, jobs, scheduler, roundtrip)
     elif backend == "ray":
-        yield from _ray_stream(function, todo, scheduler)
+        yield from _ray_stream(function, todo, scheduler, roundtrip)
     elif jobs == 1 and backend == "loky":
         for key, item in todo:
-            yield _call(function, key, item)
+            yield _call(function, key, item, roundtrip)
     else:
         joblib = import_optional("joblib", "running jobs in parallel")
         parallel = joblib.Parallel(n_jobs=int(jobs), backend=backend,
                                    return_as="generator_unordered")
         try:
-            yield from parallel(joblib.delayed(_call)(function, key, item) for key, item in todo)
+            yield from parallel(joblib.delayed(_call)(function, key, item, roundtrip)
+                                for key, item in todo)
         except Exception as exc:
             if type(exc).__name__ == "TerminatedWorkerError":
                 raise StudyInterruptedError(
@@ -383,7 +386,7 @@ def _stream(function, todo, jobs, backend, scheduler):
             raise
 
 
-def _dask_stream(function, todo, jobs, scheduler):
+def _dask_stream(function, todo, jobs, scheduler, roundtrip):
     distributed = import_optional("dask.distributed", "the dask backend")
     cluster = None
     if scheduler is None:
@@ -394,7 +397,8 @@ def _dask_stream(function, todo, jobs, scheduler):
     else:
         client = distributed.Client(scheduler)
     try:
-        futures = [client.submit(_call, function, key, item, pure=False) for key, item in todo]
+        futures = [client.submit(_call, function, key, item, roundtrip, pure=False)
+                   for key, item in todo]
         for future in distributed.as_completed(futures):
             yield future.result()
     finally:
@@ -403,14 +407,14 @@ def _dask_stream(function, todo, jobs, scheduler):
             cluster.close()
 
 
-def _ray_stream(function, todo, scheduler):
+def _ray_stream(function, todo, scheduler, roundtrip):
     ray = import_optional("ray", "the ray backend")
     started = not ray.is_initialized()
     if started:
         ray.init(address=scheduler, include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(_call)
-        pending = [remote.remote(function, key, item) for key, item in todo]
+        pending = [remote.remote(function, key, item, roundtrip) for key, item in todo]
         while pending:
             finished, pending = ray.wait(pending, num_returns=1)
             yield ray.get(finished[0])
