@@ -48,7 +48,7 @@ lock:
 	$(PYTHON) -m venv .venv-lock
 	.venv-lock/bin/python $(PIP) -e ".[$(EXTRAS)]"
 	{ echo "# Exact versions that make test, make demo and CI install (pip install -c)."; \
-	  echo "# Written by 'make lock' from a fresh venv with every extra of pyproject.toml:"; \
+	  echo "# Written by 'make lock' from a fresh venv with the extras make test installs ($(EXTRAS)):"; \
 	  echo "# $$(.venv-lock/bin/python --version), $$(date -u +%Y-%m-%d). Do not edit by hand."; \
 	  .venv-lock/bin/python -m pip freeze --exclude-editable --disable-pip-version-check; \
 	} > $(LOCK)
