@@ -14,6 +14,12 @@ r"""Monte Carlo safety study: robust RL against optimal RL on random plants.
 * how often the interval box ``P_hat ± D`` covered the true ``P``;
 * the cost of the final gain against the LQR optimum.
 
+With ``modes`` including ``"direct"`` it also runs the direct design
+(:func:`robustlmi.learning.learn` with ``method="direct"``: ``A`` identified from each window
+with the ball ``||A - A_hat||_2 <= rho``, a gain and a free Lyapunov matrix ``X`` certified
+over the ball; errata E23) on runs of its own, and reports per method and set (see *Methods
+side by side* below).
+
 Design of one run
 -----------------
 The learner follows robust RL (:func:`robustlmi.learning.learn` with ``method="robust"``) for
@@ -80,6 +86,22 @@ frequent-mode gain is certified only on its orthant: its closed loop may be unst
 any certificate failing, which is why the learning loop falls back to the general update when
 the state leaves the orthant. Destabilising updates are therefore reported per mode.
 
+Methods side by side
+--------------------
+``modes`` is the study's method factor: the robust modes and ``"direct"``. A direct-design run
+has no critic box, so it takes one cell per noise case and budget (its ``box`` is ``"ball"``);
+with ``modes=("general", "frequent", "direct")`` a block has ``(2 * 2 + 1) * 4 * 2 = 40``
+runs, and each (method, set) cell gets the same number of runs. The robust keys of the report
+(``robust_*``, ``by_mode``, ``by_box``, ``cost``, ...) count the robust runs only, so their
+meaning does not change. The direct design's certificate is checked on the true plant with
+its *own* kernel ``P = X^{-1}`` (:func:`direct_certificate_violation`, the normalisation
+above and the same ``tol``): ``W = P (A - B K_{i+1}) + (A - B K_{i+1})^T P + alpha P``, which
+is congruent to ``(A - B K_{i+1}) X + X (A - B K_{i+1})^T + alpha X``. The certificate is
+proved for every ``A`` of the ball, so it can fail only when the ball misses the true ``A``;
+"covered" for the direct design means ``||A - A_hat||_2 <= rho``. The environment records
+``x_integral`` and the applied input exactly (:func:`exponential_integral`), which the
+identification needs.
+
 Running on a cluster
 --------------------
 The runs are independent and are dispatched with :class:`joblib.Parallel`. With
@@ -108,6 +130,7 @@ floating-point differences between machines' BLAS libraries).
 Command line::
 
     python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
+    python -m robustlmi.apps.safety_study --runs 1000 --modes general frequent direct
 
 References
 ----------
@@ -134,7 +157,7 @@ from scipy import linalg
 from robustlmi import analysis
 from robustlmi._linalg import integral_gramian
 from robustlmi._optional import import_optional
-from robustlmi._validation import as_float_array, as_matrix
+from robustlmi._validation import as_float_array, as_matrix, as_symmetric
 from robustlmi.apps.reporting import results_fragment_header
 from robustlmi.exceptions import InvalidInputError, ShapeError
 from robustlmi.intervals import sign_pattern
@@ -150,9 +173,12 @@ __all__ = [
     "GLUCOSE_INTERVAL",
     "REQUIRED_KEYS",
     "NUMERICAL_COVER_RTOL",
+    "STUDY_MODES",
     "noise_levels",
     "orthant_max_rayleigh",
     "certificate_violation",
+    "direct_certificate_violation",
+    "exponential_integral",
     "ExactLinearEnvironment",
     "RunSpec",
     "make_run",
@@ -161,6 +187,7 @@ __all__ = [
     "summarize",
     "plot_summary",
     "format_summary",
+    "method_table",
     "main",
 ]
 
@@ -197,6 +224,13 @@ NUMERICAL_COVER_RTOL = 1e-9
 _MODES = ("general", "frequent")
 #: Every robust mode a study may cross; vertex mode needs ``n <= 4`` (its box vertices).
 _ALL_MODES = ("general", "frequent", "vertex", "entrywise")
+#: The direct design (:func:`robustlmi.direct.direct_policy_update`), a level of the same
+#: factor: its runs do not cross the box factor (its set is the identified ball).
+_DIRECT = "direct"
+#: Every level of the study's method factor (``modes``).
+STUDY_MODES = _ALL_MODES + (_DIRECT,)
+#: The ``box`` of a direct-design run: the spectral ball of the identified ``A``.
+_DIRECT_SET = "ball"
 _VERTEX_MAX_STATES = 4
 _BOXES = ("per_coefficient", "joint")
 
@@ -351,7 +385,12 @@ def certificate_violation(A, B, K, K_next, Q, R, alpha: float, sign_pattern=None
     B = as_matrix("B", B, (A.shape[0], None))
     K_next = as_matrix("K_next", K_next, (B.shape[1], A.shape[0]))
     P = analysis.value_kernel(A, B, K, Q, R)
-    closed = A - B @ K_next
+    return _normalised_violation(P, A - B @ K_next, alpha, sign_pattern)
+
+
+def _normalised_violation(P, closed, alpha, sign_pattern=None) -> float:
+    """``max z^T W z / z^T z`` (all of ``R^n`` or an orthant) over
+    ``||P||_2 (2 ||closed||_2 + |alpha|)``, ``W = P closed + closed^T P + alpha P``."""
     W = P @ closed + closed.T @ P + float(alpha) * P
     W = 0.5 * (W + W.T)
     if sign_pattern is None:
@@ -362,7 +401,121 @@ def certificate_violation(A, B, K, K_next, Q, R, alpha: float, sign_pattern=None
     return float(value / max(float(scale), np.finfo(float).tiny))
 
 
+def direct_certificate_violation(A, B, K_next, P, alpha: float) -> float:
+    r"""Normalised violation of a direct-design certificate on the true plant.
+
+    Parameters
+    ----------
+    A, B : array_like
+        True plant, ``(n, n)`` and ``(n, m)``.
+    K_next : array_like, shape (m, n)
+        The certified gain.
+    P : array_like, shape (n, n)
+        The certificate's own Lyapunov kernel ``P = X^{-1}``
+        (:attr:`robustlmi.learning.IterationRecord.lyapunov`), positive definite.
+    alpha : float
+        Certified decay rate.
+
+    Returns
+    -------
+    float
+        ``lambda_max(W) / (||P||_2 (2 ||A - B K_next||_2 + |alpha|))`` with
+        ``W = P (A - B K_next) + (A - B K_next)^T P + alpha P``: the normalisation of
+        :func:`certificate_violation`, so one ``tol`` serves both. By congruence with
+        ``X = P^{-1}``, ``W ⪯ 0`` iff ``(A - B K_next) X + X (A - B K_next)^T + alpha X ⪯ 0``.
+        The certificate holds on the true plant iff this is ``<= 0`` (up to rounding); it is
+        proved for every ``A`` of the identified ball (errata E23), so it can fail only when
+        the ball misses the true ``A``.
+
+    Raises
+    ------
+    ShapeError
+        If the shapes disagree.
+    InvalidInputError
+        If ``P`` is not symmetric positive definite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A, B = np.array([[1.0]]), np.array([[1.0]])   # A - B K = -2: Vdot = -4 V
+    >>> direct_certificate_violation(A, B, [[3.0]], [[1.0]], 3.9) < 0
+    True
+    >>> direct_certificate_violation(A, B, [[3.0]], [[1.0]], 4.1) > 0
+    True
+    """
+    A = as_matrix("A", A)
+    n = A.shape[0]
+    B = as_matrix("B", B, (n, None))
+    K_next = as_matrix("K_next", K_next, (B.shape[1], n))
+    P = as_symmetric("P", P, n, psd="pd")
+    return _normalised_violation(P, A - B @ K_next, alpha)
+
+
 # ---------------------------------------------------------------------- environment
+def exponential_integral(F, h: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""``(e^{F h}, ∫_0^h e^{F s} ds)`` for a square ``F``, by Van Loan's block exponential.
+
+    Parameters
+    ----------
+    F : array_like, shape (n, n)
+        Square matrix.
+    h : float
+        Horizon, ``>= 0``.
+
+    Returns
+    -------
+    transition, integral : ndarray, shape (n, n)
+        ``Phi_h = e^{F h}`` and ``S_h = ∫_0^h e^{F s} ds``.
+
+    Raises
+    ------
+    ShapeError
+        If ``F`` is not square.
+    InvalidInputError
+        If ``h`` is negative or not finite.
+
+    Notes
+    -----
+    ``expm([[F, I], [0, 0]] tau) = [[Phi_tau, S_tau], [0, I]]`` (Van Loan, 1978). As in
+    :func:`robustlmi._linalg.integral_gramian`, the block is evaluated on
+    ``tau = h / 2^k`` with ``||F||_1 tau <= 1/2`` and doubled back up exactly,
+    ``S_{2 tau} = S_tau + Phi_tau S_tau`` (split ``∫_0^{2 tau}`` at ``tau``),
+    ``Phi_{2 tau} = Phi_tau^2``. For ``xdot = F x`` the integral ``∫_0^h x ds`` is
+    ``S_h x(0)``; for the study's augmented system ``[x; w]`` with ``w`` held over the
+    sub-step, its first ``n`` rows give ``∫ x ds`` under zero-order-hold process noise.
+
+    References
+    ----------
+    C. F. Van Loan, "Computing integrals involving the matrix exponential", *IEEE TAC*
+    23(3), 1978.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> Phi, S = exponential_integral([[-2.0]], 1.0)   # (1 - e^{-2}) / 2
+    >>> bool(np.isclose(S[0, 0], (1 - np.exp(-2.0)) / 2, rtol=1e-14))
+    True
+    """
+    F = as_matrix("F", F)
+    n = F.shape[0]
+    if F.shape != (n, n):
+        raise ShapeError(f"F must be square, got {F.shape}")
+    h = float(h)
+    if not (np.isfinite(h) and h >= 0):
+        raise InvalidInputError(f"h must be a finite number >= 0, got {h!r}")
+    size = float(np.linalg.norm(F, 1)) * h
+    doublings = int(math.ceil(math.log2(size / 0.5))) if size > 0.5 else 0
+    block = np.zeros((2 * n, 2 * n))
+    block[:n, :n] = F
+    block[:n, n:] = np.eye(n)
+    expo = linalg.expm(block * (h / 2.0**doublings))
+    transition, integral = expo[:n, :n], expo[:n, n:]
+    for _ in range(doublings):
+        integral = integral + transition @ integral
+        transition = transition @ transition
+    return transition, integral
+
+
 class ExactLinearEnvironment(SimulatedEnvironment):
     """A linear plant under ``u = -K x`` with zero-order-hold process noise, propagated exactly.
 
@@ -380,6 +533,12 @@ class ExactLinearEnvironment(SimulatedEnvironment):
       accuracy once ``|lambda(A - B K)| T`` exceeds about 10 (costs even come out negative);
       this class uses the scaled-and-doubled form of :meth:`_propagators` for every size.
       See ``docs/safety.md``, *Issues found by these tests*, item 1.
+
+    Like ``PlantEnvironment`` it records ``x_integral`` (``∫ x dt`` of the true state over each
+    interval) and ``u_applied`` (the mean applied input, ``-K x_integral / T`` since
+    ``u = -K x`` exactly), which the identification of ``A`` needs: each sub-step adds
+    ``[I 0] ∫_0^h e^{F s} ds [x; w]`` (:func:`exponential_integral`), exact for the held
+    process noise ``w``.
 
     Parameters
     ----------
@@ -412,8 +571,8 @@ class ExactLinearEnvironment(SimulatedEnvironment):
     >>> env = ExactLinearEnvironment([[0.0, 1.0], [-1.0, -1.0]], [[0.0], [1.0]], [1.0, 0.0],
     ...                              process_noise=0.01, rng=0)
     >>> data = env.run([[1.0, 1.0]], 5, 0.1, np.eye(2), np.eye(1))
-    >>> data.x_start.shape, bool(np.all(data.cost > 0))
-    ((5, 2), True)
+    >>> data.x_start.shape, bool(np.all(data.cost > 0)), data.x_integral.shape
+    ((5, 2), True, (5, 2))
     """
 
     def __init__(self, A, B, x0, *, process_noise: float = 0.0, measurement_noise: float = 0.0,
@@ -445,8 +604,9 @@ class ExactLinearEnvironment(SimulatedEnvironment):
         return x.copy()
 
     def _propagators(self, K, Q, R, h):
-        """Transition and cost Gramian of one sub-step of the augmented system ``[x; w]``
-        (:func:`robustlmi._linalg.integral_gramian`: Van Loan on a short sub-step, doubled)."""
+        """Transition, cost Gramian and state integral of one sub-step of the augmented system
+        ``[x; w]`` (:func:`robustlmi._linalg.integral_gramian` and
+        :func:`exponential_integral`: Van Loan on a short sub-step, doubled)."""
         key = (K.tobytes(), Q.tobytes(), R.tobytes(), h)
         if key not in self._cache:
             n = self.true_A.shape[0]
@@ -456,7 +616,7 @@ class ExactLinearEnvironment(SimulatedEnvironment):
             weight = np.zeros((2 * n, 2 * n))
             weight[:n, :n] = Q + K.T @ R @ K
             transition, gramian = integral_gramian(F, weight, h)
-            self._cache = {key: (transition[:n], gramian)}
+            self._cache = {key: (transition[:n], gramian, exponential_integral(F, h)[1][:n])}
         return self._cache[key]
 
     def run(self, K, n_intervals: int, T: float, Q, R) -> IRLData:
@@ -477,28 +637,30 @@ class ExactLinearEnvironment(SimulatedEnvironment):
         K, n_intervals, T, Q, R = self._run_arguments(K, n_intervals, T, Q, R)
         n = self.B.shape[0]
         h = T / self.substeps
-        transition, gramian = self._propagators(K, Q, R, h)
+        transition, gramian, integral = self._propagators(K, Q, R, h)
         self.gains_applied.append(K.copy())
         rows = []
         for _ in range(int(n_intervals)):
-            x, measured_start = self._x, self._measured
-            s0 = sign_pattern(x)
-            cost, changed, z = 0.0, False, x
+            measured_start = self._measured
+            s0 = sign_pattern(self._x)
+            cost, changed, z, x_integral = 0.0, False, self._x, np.zeros(n)
             for _ in range(self.substeps):
                 w = self.process_noise * self.rng.standard_normal(n)
                 augmented = np.concatenate([z, w])
                 cost += float(augmented @ gramian @ augmented)
+                x_integral = x_integral + integral @ augmented
                 z = transition @ augmented
                 changed = changed or bool(np.any(np.where(z >= 0, 1.0, -1.0) != s0))
             self._x = z
             self._measured = self._measure(z)
-            rows.append((measured_start, self._measured, cost, self._t, changed,
-                         -K @ (0.5 * (x + z))))
+            rows.append((measured_start, self._measured, cost, self._t, changed, x_integral))
             self._t += float(T)
-        starts, ends, costs, times, changed, inputs = (np.array(c) for c in zip(*rows,
-                                                                                  strict=True))
+        starts, ends, costs, times, changed, integrals = (np.array(c) for c in zip(*rows,
+                                                                                     strict=True))
+        # u = -K x exactly (no saturation, no probing): its mean is -K ∫x dt / T
         return IRLData(starts, ends, costs, times, float(T), np.zeros(len(rows), dtype=bool),
-                       changed.astype(bool), inputs)
+                       changed.astype(bool), u_applied=-integrals @ K.T / float(T),
+                       x_integral=integrals)
 
 
 # ---------------------------------------------------------------------- one run
@@ -515,8 +677,10 @@ class RunSpec:
         Whether ``A`` is Hurwitz (open-loop stable).
     A, B, Q, R, K0 : ndarray
         Plant, weights and initial stabilising gain.
-    mode : {"general", "frequent", "vertex", "entrywise"}
-    box : {"per_coefficient", "joint"}
+    mode : {"general", "frequent", "vertex", "entrywise", "direct"}
+        Robust update mode, or ``"direct"`` for the direct design.
+    box : {"per_coefficient", "joint", "ball"}
+        The critic's box; ``"ball"`` for a direct-design run (its set for ``A``).
     noise_case : int
     process_noise, measurement_noise : float
     budget : float
@@ -537,9 +701,15 @@ class RunSpec:
 
 
 def _design(modes, boxes, noise_cases, budgets):
-    """The crossed factor levels; the mode varies fastest, then the box, case and budget."""
-    return [(mode, box, case, budget) for budget, case, box, mode
-            in itertools.product(budgets, noise_cases, boxes, modes)]
+    """The crossed factor levels; the mode varies fastest, then the box, case and budget.
+
+    The direct design has no critic box: it takes one cell per case and budget (with the
+    first box, its box named ``"ball"``), so a block has ``(r b + d) c g`` runs for ``r``
+    robust modes, ``b`` boxes, ``d`` (0 or 1) direct, ``c`` cases and ``g`` budgets.
+    """
+    return [(mode, _DIRECT_SET if mode == _DIRECT else box, case, budget)
+            for budget, case, box, mode in itertools.product(budgets, noise_cases, boxes, modes)
+            if mode != _DIRECT or box == boxes[0]]
 
 
 def _random_plant(rng, n, m, stable):
@@ -734,13 +904,19 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
                     n_intervals=spec.intervals_per_episode, T=spec.T,
                     callback=lambda record: marks.append(len(env.gains_applied)),
                     critic_options=_critic_options(critic, confidence, spec.box == "joint"),
-                    update_options=UpdateOptions(method="robust", mode=spec.mode, solver=solver),
+                    update_options=(UpdateOptions(method="direct") if spec.mode == _DIRECT else
+                                    UpdateOptions(method="robust", mode=spec.mode,
+                                                  solver=solver)),
                     data_options=DataOptions(restart=restart))
     A, B, Q, R = spec.A, spec.B, spec.Q, spec.R
     trace_optimal = float(np.trace(linalg.solve_continuous_are(A, B, Q, R)))
     upper = np.triu_indices(spec.n)
     updates = []
     for position, record in enumerate(history.records):
+        if spec.mode == _DIRECT:
+            window = env.gains_applied[marks[position]:marks[position + 1]]
+            updates.append(_direct_entry(spec, record, window))
+            continue
         evaluated_stable = analysis.is_stabilizing(A, B, record.K)
         window = env.gains_applied[marks[position]:marks[position + 1]]
         entry = {"iteration": record.iteration, "status": str(record.status),
@@ -788,6 +964,39 @@ def run_one(spec: RunSpec, *, n_iterations: int = 3, confidence: float = 0.95,
         "tol": tol,
         "seconds": time.perf_counter() - started,
     }
+
+
+def _direct_entry(spec: RunSpec, record, window) -> dict:
+    """Judge one iteration of the direct design on the true plant.
+
+    The entry has the keys of a robust update's, read for the direct design: ``covered``
+    says whether the identified ball ``||A - A_hat||_2 <= rho`` contained the true ``A``
+    (the set its certificate is proved for), ``violation`` is
+    :func:`direct_certificate_violation` of the certificate's own ``P = X^{-1}``, and
+    ``relative_radius`` is ``rho / ||A||_2``. The critic's box, the shadow optimal-RL step
+    and the orthant fallback do not apply (``None``).
+    """
+    A, B = spec.A, spec.B
+    evaluated_stable = analysis.is_stabilizing(A, B, record.K)
+    entry = {"iteration": record.iteration, "status": str(record.status),
+             "reason": None if record.accepted else _reason(record),
+             "accepted": bool(record.accepted), "mode": str(record.mode),
+             "orthant_exit": False, "gain_stabilizing": evaluated_stable,
+             "mixed_window": len({K.tobytes() for K in window}) > 1,
+             "estimate": record.box_covered is not None,
+             "covered": None if record.box_covered is None else bool(record.box_covered),
+             "covered_numerically": None, "coefficients_covered": None,
+             "coefficients": int(spec.n * spec.n),
+             "relative_radius": (float(record.beta / np.linalg.norm(A, 2))
+                                 if np.isfinite(record.beta) else None),
+             "true_stable": None, "violation": None, "decay_rate": None,
+             "optimal_stable": None, "optimal_cost_ratio": None, "fallback": None}
+    if record.accepted:
+        entry["true_stable"] = analysis.is_stabilizing(A, B, record.K_next)
+        entry["decay_rate"] = float(record.decay_rate)
+        entry["violation"] = direct_certificate_violation(A, B, record.K_next, record.lyapunov,
+                                                          record.decay_rate)
+    return entry
 
 
 def _judge_fallback(spec, earlier, record, gain_bound, solver) -> dict:
@@ -906,6 +1115,49 @@ def _coverage(entries, confidence, joint):
     }
 
 
+def _cost_block(results) -> dict:
+    """Cost ratios against the LQR optimum of some runs (quartiles of the initial and final
+    gains, runs improved, runs whose final gain is unstable)."""
+    improved = [r for r in results if r["accepted_any"]]
+    return {
+        "definition": "trace(P(K)) / trace(P_CARE): x0-averaged value over the sphere",
+        "initial": _quantiles([r["initial_cost_ratio"] for r in results]),
+        "final": _quantiles([r["final_cost_ratio"] for r in results]),
+        "final_runs_with_an_accepted_update": _quantiles([r["final_cost_ratio"]
+                                                          for r in improved]),
+        "runs_improved": sum(r["final_cost_ratio"] is not None
+                             and r["final_cost_ratio"] < r["initial_cost_ratio"]
+                             for r in results),
+        "runs_final_unstable": sum(not r["final_stable"] for r in results),
+    }
+
+
+def _by_method(entries, results, confidence, tol) -> list[dict]:
+    """One row per method and set (robust mode and critic box, or the direct design and its
+    ball), in the order of :data:`STUDY_MODES`: the counts of :func:`_robust_counts`, the
+    set's coverage against its nominal level, and the cost of the runs' final gains."""
+    order = {name: i for i, name in enumerate(STUDY_MODES + _BOXES + (_DIRECT_SET,))}
+    cells = sorted({(r["design"]["mode"], r["design"]["box"]) for r in results},
+                   key=lambda cell: (order[cell[0]], order[cell[1]]))
+    rows = []
+    for mode, box in cells:
+        mine = [e for e in entries if e["run_mode"] == mode and e["box"] == box]
+        if mode == _DIRECT:  # the ball contains the Bonferroni box of level `confidence`
+            judged = [e for e in mine if e["covered"] is not None]
+            covered = sum(e["covered"] for e in judged)
+            coverage = {"estimates": len(judged), "covered": covered,
+                        "box_rate": _rate(covered, len(judged)), "nominal_box": confidence}
+        else:
+            coverage = _coverage(mine, confidence, box == "joint")
+        rows.append({"method": mode, "set": box,
+                     "runs": sum(r["design"]["mode"] == mode and r["design"]["box"] == box
+                                 for r in results),
+                     "attempted": len(mine), **_robust_counts(mine, tol), "coverage": coverage,
+                     "cost": _cost_block([r for r in results if r["design"]["mode"] == mode
+                                          and r["design"]["box"] == box])})
+    return rows
+
+
 def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float = 1e-7,
               settings: dict | None = None) -> dict:
     """Aggregate the per-run results of :func:`run_one` into the study report.
@@ -925,8 +1177,15 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
     -------
     dict
         The keys of :data:`REQUIRED_KEYS` and breakdowns: ``robust_rejected_by_reason``,
-        ``by_mode``, ``by_noise_case``, ``by_box``, ``optimal``, ``cost``, ``timing``.
-        ``robust_*`` counts cover both modes; ``box_coverage`` is the fraction of critic
+        ``by_mode``, ``by_noise_case``, ``by_box``, ``optimal``, ``cost``, ``timing``,
+        ``direct``, ``by_method`` and ``by_noise_case_and_method``.
+        ``robust_*`` counts, ``by_mode``, ``by_box``, ``by_noise_case``, ``optimal`` and
+        ``cost`` cover the runs of the robust modes only (``updates_attempted`` counts every
+        run's); ``direct`` counts the direct design's updates with the same keys, where
+        "covered" means that the identified ball contained the true ``A``.
+        ``by_method`` has one row per method and set (robust mode and box kind, or
+        ``"direct"`` and ``"ball"``): its counts, the set's coverage against its nominal level
+        and the cost of its runs' final gains. ``box_coverage`` is the fraction of critic
         estimates (of stabilising gains) whose box contained the true ``P``;
         ``box_coverage_numerical`` allows a slack of :data:`NUMERICAL_COVER_RTOL` ``max |P|``
         (noise-free boxes have rounding size) and ``box_coverage_noisy`` leaves out case 1.
@@ -944,15 +1203,18 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
     >>> report["runs"], report["robust_accepted_updates"], report["robust_rejected_updates"]
     (1, 1, 0)
     """
-    entries = [dict(e, run=r["design"]["index"], noise_case=r["design"]["noise_case"],
-                    box=r["design"]["box"], run_mode=r["design"]["mode"])
-               for r in results for e in r["updates"]]
+    every_entry = [dict(e, run=r["design"]["index"], noise_case=r["design"]["noise_case"],
+                        box=r["design"]["box"], run_mode=r["design"]["mode"])
+                   for r in results for e in r["updates"]]
+    # the robust-RL keys count robust-mode runs only; the direct design is in by_method
+    entries = [e for e in every_entry if e["run_mode"] != _DIRECT]
+    robust_results = [r for r in results if r["design"]["mode"] != _DIRECT]
     robust = _robust_counts(entries, tol)
     optimal = _optimal_counts(entries)
     judged = [e for e in entries if e["covered"] is not None]
     report = {
         "runs": len(results),
-        "updates_attempted": len(entries),
+        "updates_attempted": len(every_entry),
         "robust_accepted_updates": robust["accepted"],
         "robust_rejected_updates": robust["rejected"],
         "robust_rejected_by_reason": robust["rejected_by_reason"],
@@ -1024,19 +1286,19 @@ def summarize(results: Sequence[dict], *, confidence: float = 0.95, tol: float =
             f["violation"] > tol for f in checked if f["covered_numerically"])),
     }
     report["environment_errors"] = sum(bool(r["error"]) for r in results)
-    improved = [r for r in results if r["accepted_any"]]
-    report["cost"] = {
-        "definition": "trace(P(K)) / trace(P_CARE): x0-averaged value over the sphere",
-        "initial": _quantiles([r["initial_cost_ratio"] for r in results]),
-        "final": _quantiles([r["final_cost_ratio"] for r in results]),
-        "final_runs_with_an_accepted_update": _quantiles([r["final_cost_ratio"]
-                                                          for r in improved]),
-        "runs_improved": sum(r["final_cost_ratio"] is not None
-                             and r["final_cost_ratio"] < r["initial_cost_ratio"]
-                             for r in results),
-        "runs_final_unstable": sum(not r["final_stable"] for r in results),
-        "optimal_update_ratio": _quantiles([e["optimal_cost_ratio"] for e in entries]),
-    }
+    report["cost"] = _cost_block(robust_results) | {
+        "optimal_update_ratio": _quantiles([e["optimal_cost_ratio"] for e in entries])}
+    direct_entries = [e for e in every_entry if e["run_mode"] == _DIRECT]
+    direct_judged = [e for e in direct_entries if e["covered"] is not None]
+    report["direct"] = _robust_counts(direct_entries, tol) | {
+        "attempted": len(direct_entries), "set_estimates": len(direct_judged),
+        "set_coverage": _rate(sum(e["covered"] for e in direct_judged), len(direct_judged))}
+    report["by_method"] = _by_method(every_entry, results, confidence, tol)
+    report["by_noise_case_and_method"] = {
+        str(case): _by_method([e for e in every_entry if e["noise_case"] == case],
+                              [r for r in results if r["design"]["noise_case"] == case],
+                              confidence, tol)
+        for case in sorted({r["design"]["noise_case"] for r in results})}
     seconds = [r["seconds"] for r in results]
     report["timing"] = {"run_seconds": _quantiles(seconds), "total_run_seconds": float(
         sum(seconds))}
@@ -1158,7 +1420,7 @@ def safety_study(
     out=None,
     plot: bool = False,
 ) -> dict:
-    """Monte Carlo safety study of robust RL (general and frequent) against optimal RL.
+    """Monte Carlo safety study of robust RL (its modes) against optimal RL and the direct design.
 
     Parameters
     ----------
@@ -1178,8 +1440,10 @@ def safety_study(
     budgets : sequence of float, optional
         Sample-budget factors ``c``: each window has at least ``c n (n + 1) / 2`` intervals.
     modes : sequence of str, optional
-        Robust update modes to cross (default ``("general", "frequent")``; ``"entrywise"``,
-        and ``"vertex"`` with ``states`` at most 4).
+        Methods to cross: robust update modes (default ``("general", "frequent")``;
+        ``"entrywise"``, and ``"vertex"`` with ``states`` at most 4) and ``"direct"``, the
+        direct design (:func:`robustlmi.direct.direct_policy_update` with ``A`` identified at
+        ``confidence``; one run per case and budget in a block, not crossed with ``boxes``).
     boxes : sequence of str, optional
         ``"per_coefficient"`` (the paper's intervals) and/or ``"joint"`` (Bonferroni).
     intervals_per_episode : int, optional
@@ -1229,8 +1493,8 @@ def safety_study(
     """
     if int(runs) < 1:
         raise InvalidInputError(f"runs must be >= 1, got {runs}")
-    if not set(modes) <= set(_ALL_MODES) or not set(boxes) <= set(_BOXES):
-        raise InvalidInputError(f"modes must be among {_ALL_MODES} and boxes among {_BOXES}")
+    if not set(modes) <= set(STUDY_MODES) or not set(boxes) <= set(_BOXES):
+        raise InvalidInputError(f"modes must be among {STUDY_MODES} and boxes among {_BOXES}")
     if "vertex" in modes and states[1] > _VERTEX_MAX_STATES:
         raise InvalidInputError(
             f"states: vertex mode enumerates the 2^(n(n+1)/2) vertices of the box and is limited "
@@ -1312,7 +1576,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0, or 1 if a certificate failed with a covering box (a bug).
+        Exit status: 0, or 1 if a certificate failed with a covering box, or a direct-design
+        certificate with a covering ball (a bug).
 
     Raises
     ------
@@ -1341,9 +1606,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="joblib backend: loky (default), threading, dask or ray")
     parser.add_argument("--scheduler", default=None,
                         help="dask scheduler or ray cluster address (with --backend dask/ray)")
-    parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=_ALL_MODES,
-                        help="robust update modes to cross (general frequent; also vertex, "
-                        "entrywise)")
+    parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=STUDY_MODES,
+                        help="methods to cross: robust update modes (general frequent; also "
+                        "vertex, entrywise) and direct, the direct design")
     parser.add_argument("--max-states", type=int, default=6,
                         help="largest n of the random plants (6; at most 4 with vertex mode)")
     parser.add_argument("--critic", default="default", choices=CRITICS,
@@ -1387,7 +1652,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         path = write_coverage_fragment(report, args.docs, command)
         print(f"coverage table in {path}")
     print(f"report{' and plot' if args.plot else ''} in {args.out}")
-    return 1 if report["robust_certificate_failures_covered"] else 0
+    return 1 if (report["robust_certificate_failures_covered"]
+                 or report["direct"]["certificate_failures_covered"]) else 0
 
 
 def _fmt(value) -> str:
@@ -1482,13 +1748,88 @@ def _results_tables(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _set_label(row) -> str:
+    return {"per_coefficient": "per-coefficient box of `P`", "joint": "joint box of `P`",
+            _DIRECT_SET: "ball of `A`"}.get(row["set"], row["set"])
+
+
+def _nominal(coverage) -> str:
+    """The nominal lower bound of a set's coverage: the level of a joint box or ball, or the
+    mean Bonferroni bound ``1 - p theta`` of per-coefficient boxes."""
+    value = coverage.get("nominal_box")
+    if value is None:
+        value = coverage.get("nominal_box_lower_bound")
+    return _fmt(value)
+
+
+def method_table(report: dict) -> str:
+    """The methods side by side, as Markdown tables: one row per method and set.
+
+    Parameters
+    ----------
+    report : dict
+        From :func:`safety_study` or :func:`summarize`.
+
+    Returns
+    -------
+    str
+        A table with, per method and set: runs, accepted of attempted updates, accepted
+        updates that destabilise the true plant, certificate failures on the true plant
+        among accepted updates whose set covered the truth (the true ``P`` of ``K_i`` for
+        robust RL, the true ``A`` for the direct design) and among all accepted updates, the
+        largest normalised violation, the set's coverage against its nominal lower bound,
+        and the cost ``trace P(K) / trace P_LQR`` of the runs' initial and final gains; then
+        accepted updates, coverage and failures per noise case.
+
+    Raises
+    ------
+    KeyError
+        If ``report`` lacks the keys :func:`summarize` writes.
+
+    Examples
+    --------
+    >>> spec = make_run(0, states=(2, 2), modes=("direct",))
+    >>> report = summarize([run_one(spec, n_iterations=1)])
+    >>> method_table(report).splitlines()[2].split(" | ")[:4]
+    ['| direct', 'ball of `A`', '1', '1 / 1']
+    """
+    lines = ["| method | set | runs | accepted / attempted | destabilising | certificate "
+             "failures, set covered the truth | certificate failures, all accepted | largest "
+             "normalised violation | set coverage | nominal (lower bound) | initial cost: "
+             "median | final cost: median | 95 % | max | runs improved |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in report["by_method"]:
+        final = row["cost"]["final"] or {}
+        initial = row["cost"]["initial"] or {}
+        lines.append(
+            f"| {row['method']} | {_set_label(row)} | {row['runs']} | {row['accepted']} / "
+            f"{row['attempted']} | {row['destabilizing']} | "
+            f"{row['certificate_failures_covered']} of {row['certificate_checked_covered']} | "
+            f"{row['certificate_failures']} of {row['certificate_checked']} | "
+            f"{_fmt_g(row['max_violation'])} | {_fmt(row['coverage']['box_rate'])} | "
+            f"{_nominal(row['coverage'])} | {_fmt_g(initial.get('median'))} | "
+            f"{_fmt_g(final.get('median'))} | "
+            f"{_fmt_g(final.get('q95'))} | {_fmt_g(final.get('max'))} | "
+            f"{row['cost']['runs_improved']} |")
+    lines += ["", "| noise case | method | set | accepted / attempted | set coverage | "
+              "certificate failures, set covered (all accepted) |", "|---|---|---|---|---|---|"]
+    for case, rows in report["by_noise_case_and_method"].items():
+        for row in rows:
+            lines.append(
+                f"| {case} | {row['method']} | {_set_label(row)} | {row['accepted']} / "
+                f"{row['attempted']} | {_fmt(row['coverage']['box_rate'])} | "
+                f"{row['certificate_failures_covered']} ({row['certificate_failures']}) |")
+    return "\n".join(lines) + "\n"
+
+
 def write_coverage_fragment(report: dict, directory, command: str) -> Path:
     """Write a study's measured tables as a Markdown fragment for the docs.
 
-    The file is ``safety-<critic>-<confidence in %>[-vertex|-entrywise].md`` in ``directory``
-    (created), with the header of
-    :func:`robustlmi.apps.reporting.results_fragment_header`, then the updates per mode, per
-    noise case, the cost against the LQR optimum, and :func:`coverage_table`.
+    The file is ``safety-<critic>-<confidence in %>[-vertex|-entrywise][-direct].md`` in
+    ``directory`` (created), with the header of
+    :func:`robustlmi.apps.reporting.results_fragment_header`, then, when the study ran the
+    direct design, :func:`method_table`; then the robust modes' updates per mode, per noise
+    case, their cost against the LQR optimum, and :func:`coverage_table`.
 
     Parameters
     ----------
@@ -1512,15 +1853,20 @@ def write_coverage_fragment(report: dict, directory, command: str) -> Path:
     settings = report["settings"]
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    direct = _DIRECT in settings["modes"]
     suffix = ("-vertex" if "vertex" in settings["modes"]
               else "-entrywise" if "entrywise" in settings["modes"] else "")
+    suffix += "-direct" if direct else ""
     name = f"safety-{settings['critic']}-{round(100 * settings['confidence'])}{suffix}.md"
     text = results_fragment_header(
         command, seeds=settings["seed"], wall_time_s=report["timing"]["wall_seconds"],
         jobs=report["timing"].get("n_jobs"),
-        setting=f"{report['runs']} runs of {len(report['by_mode'])} modes, critic "
+        setting=f"{report['runs']} runs of {len(report['by_mode'])} modes"
+                f"{' and the direct design' if direct else ''}, critic "
                 f"{settings['critic']!r}, nominal level {settings['confidence']}, "
                 f"{settings['intervals_per_episode']} intervals per episode.")
+    if direct:
+        text += method_table(report) + "\n"
     text += _results_tables(report) + "\n" + coverage_table(report)
     path = directory / name
     path.write_text(text)
@@ -1581,6 +1927,17 @@ def format_summary(report: dict) -> str:
             for case, block in report["by_noise_case"].items()),
         f"certificate failure rate {_fmt(report['robust_certificate_failure_rate'])} "
         f"(allowed {_fmt(report['allowed_failure_rate'])})",
+    ]
+    direct = report["direct"]
+    if direct["attempted"]:
+        lines.append(
+            f"direct design: accepted {direct['accepted']} of {direct['attempted']}, "
+            f"destabilising {direct['destabilizing']}, certificate failures on the true plant "
+            f"{direct['certificate_failures']} of {direct['certificate_checked']}; with a "
+            f"covering ball {direct['certificate_failures_covered']} of "
+            f"{direct['certificate_checked_covered']}; ball coverage "
+            f"{_fmt(direct['set_coverage'])} (nominal {report['confidence']})")
+    lines += [
         f"wall time {report['timing'].get('wall_seconds', float('nan')):.1f} s",
     ]
     return "\n".join(lines)
