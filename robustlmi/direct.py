@@ -247,7 +247,12 @@ def _solve_at(problem: _Direct, form, alpha: float, settings: dict):
     cones = [clarabel.PSDTriangleConeT(size) for size in sizes]
     solver = clarabel.DefaultSolver(sparse.csc_matrix((q.size, q.size)), q,
                                     sparse.csc_matrix(A0 + alpha * A1), b, cones, options)
-    solution = solver.solve()
+    try:
+        solution = solver.solve()
+    except BaseException as exc:  # a Rust panic reaches Python as pyo3's PanicException,
+        if type(exc).__name__ != "PanicException":  # a BaseException: only that one is kept
+            raise
+        return None, "SolverPanic"  # no point: the bisection treats alpha as infeasible
     raw = str(solution.status).split(".")[-1]
     z = np.array(solution.x, dtype=float) if raw == "Solved" else None
     if z is not None and not np.all(np.isfinite(z)):

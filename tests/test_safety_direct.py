@@ -204,3 +204,74 @@ def test_cli_runs_the_direct_design_and_writes_its_fragment(tmp_path):
     assert [row["method"] for row in report["by_method"]] == ["general", "general", "direct"]
     with pytest.raises(InvalidInputError, match="modes must be among"):
         safety_study(1, modes=("oracle",), progress=False)
+
+
+# ---------------------------------------------------------------------- coverage of the set
+def test_identification_coverage_study_rows_and_fragment(tmp_path):
+    """Every configuration and quantile has a row; the ball contains the box, so it covers
+    whenever the box does (per data set, hence in every row); the same seeds give the same
+    rows whatever the number of seeds before them; the fragment has the generated header."""
+    from robustlmi.apps import identification_coverage as study
+
+    report = study.coverage_study(3, progress=False)
+    rows = report["rows"]
+    assert len(rows) == len(study.CONFIGURATIONS) * len(study.QUANTILES)
+    assert all(row["ball_coverage"] >= row["box_coverage"] for row in rows)
+    for c in range(len(study.CONFIGURATIONS)):
+        for i in range(3):
+            cell = study.coverage_of_seed(i, c)
+            for q in study.QUANTILES:
+                assert not (cell[q]["box"] and not cell[q]["ball"])
+            # the t quantile exceeds the normal one, so its set is larger
+            assert cell["t"]["rho"] > cell["normal"]["rho"]
+    assert study.coverage_of_seed(2, 1) == study.coverage_of_seed(2, 1)
+    assert study.main(["--seeds", "2", "--no-progress", "--docs", str(tmp_path)]) == 0
+    text = (tmp_path / "identification-coverage.md").read_text()
+    assert text.startswith("<!-- written by: python -m robustlmi.apps.identification_coverage")
+    assert text.count("| normal |") == len(study.CONFIGURATIONS)
+    with pytest.raises(InvalidInputError, match="seeds must be"):
+        study.coverage_study(0, progress=False)
+
+
+def test_a_clarabel_panic_in_the_direct_design_is_a_refusal_not_a_crash(monkeypatch):
+    """Clarabel can panic inside a solve (seen in the safety study: "Eigval error" in its PSD
+    cone step); pyo3 raises that as PanicException, a BaseException that ``learn`` would not
+    catch. The direct design treats the solve as giving no point: refused at its first
+    solve, and a panic in the bisection only lowers the rate (the result is still verified)."""
+    import clarabel
+
+    from robustlmi import direct_policy_update
+    from robustlmi.identification import StateMatrixEstimate
+
+    PanicException = type("PanicException", (BaseException,), {})
+    original = clarabel.DefaultSolver
+    calls = {"n": 0, "panic_from": 0}
+
+    class Panicking:
+        def __init__(self, *args):
+            self._inner = original(*args)
+
+        def solve(self):
+            calls["n"] += 1
+            if calls["n"] > calls["panic_from"]:
+                raise PanicException("Eigval error: Eigen(1)")
+            return self._inner.solve()
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Panicking)
+    A_hat = np.array([[0.0, 1.0], [1.0, -1.0]])
+    est = StateMatrixEstimate(A_hat, np.full((2, 2), 0.05), 0.1, np.zeros((4, 4)))
+    args = (np.array([[0.0], [1.0]]), est, np.eye(2), np.eye(1))
+    refused = direct_policy_update(*args, K=[[3.0, 2.0]])
+    assert not refused.success and str(refused.status) == "solver_failed"
+    assert "SolverPanic" in refused.message
+    calls.update(n=0, panic_from=3)  # the first three solves succeed, the rest panic
+    lowered = direct_policy_update(*args, K=[[3.0, 2.0]])
+    monkeypatch.setattr(clarabel, "DefaultSolver", original)
+    full = direct_policy_update(*args, K=[[3.0, 2.0]])
+    assert lowered.success and full.success
+    assert 0 < lowered.decay_rate < full.decay_rate
+    with pytest.raises(KeyboardInterrupt):
+        monkeypatch.setattr(clarabel, "DefaultSolver", type("Interrupted", (), {
+            "__init__": lambda self, *a: None,
+            "solve": lambda self: (_ for _ in ()).throw(KeyboardInterrupt())}))
+        direct_policy_update(*args, K=[[3.0, 2.0]])
