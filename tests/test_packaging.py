@@ -52,7 +52,7 @@ def test_safety_study_cli_without_joblib_says_what_to_install(monkeypatch, capsy
 
     monkeypatch.setitem(sys.modules, "joblib", None)
     with pytest.raises(SystemExit) as stop:
-        study.main(["--runs", "1", "--no-progress", "--out", str(tmp_path)])
+        study.main(["--runs", "1", "--jobs", "2", "--no-progress", "--out", str(tmp_path)])
     assert stop.value.code == 2
     assert 'pip install "robustlmi[study]"' in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # stopped before any run

@@ -104,33 +104,31 @@ identification needs.
 
 Running on a cluster
 --------------------
-The runs are independent and are dispatched with :class:`joblib.Parallel`. With
-``backend=None`` the active joblib backend is used (``loky`` processes by default), so a study
-larger than one machine runs on a Dask or Ray cluster through joblib's backends::
+The runs are independent and are dispatched by :func:`robustlmi.apps.runner.run_journaled`:
+in this process (``n_jobs=1``), on joblib workers, or on a Dask or Ray cluster. With ``out``,
+every finished run is appended to ``out/runs.jsonl`` as it finishes, so SIGINT, a killed worker
+or a crash loses nothing, and ``resume=True`` (``--resume``) runs only the missing runs; a run
+that raises is recorded with its error and the others go on::
 
-    import joblib
-    from dask.distributed import Client
     from robustlmi.apps.safety_study import safety_study
 
-    client = Client("tcp://scheduler:8786")         # workers need robustlmi installed
-    with joblib.parallel_backend("dask"):
-        report = safety_study(runs=100_000, n_jobs=-1, out="out/study")
+    # a local Dask cluster of two worker processes, or a scheduler (workers need robustlmi)
+    report = safety_study(runs=1000, n_jobs=2, backend="dask", out="out/study")
+    report = safety_study(runs=100_000, backend="dask", scheduler="tcp://scheduler:8786",
+                          out="out/study")
+    report = safety_study(runs=100_000, backend="ray", scheduler="auto", out="out/study")
 
-    import ray
-    from ray.util.joblib import register_ray
-    ray.init(address="auto")
-    register_ray()
-    with joblib.parallel_backend("ray"):
-        report = safety_study(runs=100_000, n_jobs=-1, out="out/study")
-
-Each run is seeded by ``numpy.random.SeedSequence(seed, spawn_key=(i,))``, so the report does
-not depend on the backend, the number of workers or the order in which runs finish (up to
-floating-point differences between machines' BLAS libraries).
+Each run is seeded by ``numpy.random.SeedSequence(seed, spawn_key=(i,))`` and the report is
+computed over the runs in index order, so it does not depend on the backend, the number of
+workers, the order in which runs finish or an interrupt and resume (up to floating-point
+differences between machines' BLAS libraries).
 
 Command line::
 
     python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study
     python -m robustlmi.apps.safety_study --runs 1000 --modes general frequent direct
+    python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --backend dask --out out/study
+    python -m robustlmi.apps.safety_study --runs 1000 --jobs 2 --out out/study --resume
 
 References
 ----------
@@ -159,7 +157,13 @@ from robustlmi._linalg import integral_gramian
 from robustlmi._optional import import_optional
 from robustlmi._validation import as_float_array, as_matrix, as_symmetric
 from robustlmi.apps.reporting import results_fragment_header
-from robustlmi.exceptions import InvalidInputError, ShapeError
+from robustlmi.apps.runner import BACKENDS, RunJournal, check_writable, run_journaled
+from robustlmi.exceptions import (
+    InvalidInputError,
+    RobustLMIError,
+    ShapeError,
+    StudyInterruptedError,
+)
 from robustlmi.intervals import sign_pattern
 from robustlmi.learning import fallback_update, learn
 from robustlmi.models.glucose import UNCERTAINTY_CASES
@@ -1033,6 +1037,11 @@ def _run_index(index, seed, design_options, run_options):
     return run_one(make_run(index, seed, **design_options), **run_options)
 
 
+def _study_run(task):
+    """One run of :func:`safety_study` from its ``(index, seed, design, run options)``."""
+    return _run_index(*task)
+
+
 # ---------------------------------------------------------------------- aggregation
 def _rate(numerator, denominator):
     return float(numerator / denominator) if denominator else None
@@ -1416,8 +1425,10 @@ def safety_study(
     solver: str | None = None,
     critic: str = "default",
     backend: str | None = None,
+    scheduler: str | None = None,
     progress: bool = True,
     out=None,
+    resume: bool = False,
     plot: bool = False,
 ) -> dict:
     """Monte Carlo safety study of robust RL (its modes) against optimal RL and the direct design.
@@ -1429,8 +1440,9 @@ def safety_study(
     seed : int, optional
         Study seed; run ``i`` uses ``SeedSequence(seed, spawn_key=(i,))`` (default 0).
     n_jobs : int or None, optional
-        Parallel workers for :class:`joblib.Parallel` (default 1; ``-1`` for all cores;
-        ``None`` to take it from an active ``joblib.parallel_backend`` context).
+        Parallel workers (default 1, in this process; ``-1`` for all cores; ``None`` to take
+        it from an active ``joblib.parallel_config`` context). With ``backend="dask"`` and no
+        ``scheduler``, the number of workers of the local cluster.
     n_iterations : int, optional
         Learning iterations per run (default 3).
     states, inputs : tuple of int, optional
@@ -1459,13 +1471,19 @@ def safety_study(
     critic : {"default", "paper"}, optional
         The library's default critic or the paper's (see :func:`run_one`).
     backend : str, optional
-        joblib backend name; ``None`` uses the active one (``loky`` unless inside
-        ``joblib.parallel_backend(...)``, e.g. ``"dask"`` or ``"ray"``).
+        ``"loky"`` (default), ``"threading"`` or ``"multiprocessing"`` (joblib on this
+        machine), ``"dask"`` or ``"ray"`` (:func:`robustlmi.apps.runner.run_journaled`).
+    scheduler : str, optional
+        Address of the Dask scheduler or Ray cluster (default: a local one).
     progress : bool, optional
         Show a tqdm progress bar (default True).
     out : str or Path, optional
-        Directory for ``report.json``, ``runs.json`` (per-run results) and, with ``plot``,
-        ``summary.png``.
+        Directory for ``runs.jsonl`` (the journal: each run appended as it finishes, failed
+        runs with their error), ``report.json``, ``runs.json`` (per-run results) and, with
+        ``plot``, ``summary.png``. It is checked for writability before the first run.
+    resume : bool, optional
+        Keep the runs already in ``out/runs.jsonl`` and run only the others (default False);
+        the journal must have been written with the same settings.
     plot : bool, optional
         Also draw ``summary.png`` into ``out`` (:func:`plot_summary`; default False, so that
         matplotlib is imported only when a figure is asked for).
@@ -1473,12 +1491,17 @@ def safety_study(
     Returns
     -------
     dict
-        The report of :func:`summarize`, with ``settings`` and ``timing.wall_seconds``.
+        The report of :func:`summarize` over the runs that finished, with ``settings``,
+        ``timing.wall_seconds``, ``failed_runs`` (index, error type and message of each run
+        that raised; the others go on) and ``resumed_runs``.
 
     Raises
     ------
     InvalidInputError
-        For ``runs < 1`` or an unknown mode, box, noise case or critic.
+        For ``runs < 1``, an unknown mode, box, noise case, critic or backend, an unwritable
+        ``out``, or a journal of other settings with ``resume``.
+    StudyInterruptedError
+        If a worker died; the runs finished before are in ``out/runs.jsonl`` (resume them).
 
     Notes
     -----
@@ -1503,8 +1526,6 @@ def safety_study(
     if not set(noise_cases) <= set(GLUCOSE_NOISE_CASES):
         raise InvalidInputError(f"noise_cases must be among {sorted(GLUCOSE_NOISE_CASES)}")
     _critic_options(critic, confidence, False)  # checks critic and confidence before any run
-    joblib = import_optional("joblib", "the safety study")
-    Parallel, delayed = joblib.Parallel, joblib.delayed
 
     design_options = dict(states=tuple(states), inputs=tuple(inputs), modes=tuple(modes),
                           boxes=tuple(boxes), noise_cases=tuple(noise_cases),
@@ -1515,29 +1536,27 @@ def safety_study(
     settings = dict(seed=int(seed), **{k: list(v) if isinstance(v, tuple) else v
                                        for k, v in design_options.items()}, **run_options,
                     runs=int(runs), version=_version())
+    journal = None
+    if out is not None:
+        out = check_writable(Path(out) / "report.json", argument="out")
+        # the code version is recorded, not compared: a resumed study may run on a rebuilt
+        # checkout of the same commit
+        journal = RunJournal(out / "runs.jsonl",
+                             {k: v for k, v in settings.items() if k != "version"},
+                             resume=resume)
     started = time.perf_counter()
-    tasks = (delayed(_run_index)(i, seed, design_options, run_options) for i in range(int(runs)))
-    parallel = Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
-    results = []
-    bar = None
-    if progress:
-        tqdm = import_optional("tqdm.auto", "the safety study's progress bar").tqdm
-        bar = tqdm(total=int(runs), desc="safety study", unit="run")
-    try:
-        for result in parallel(tasks):
-            results.append(result)
-            if bar is not None:
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    results.sort(key=lambda r: r["design"]["index"])
+    outcome = run_journaled(_study_run, [(i, seed, design_options, run_options)
+                                         for i in range(int(runs))],
+                            jobs=n_jobs, backend=backend, scheduler=scheduler, journal=journal,
+                            progress=progress, desc="safety study")
+    results = outcome.results  # in run order, whatever order the workers finished in
     report = summarize(results, confidence=confidence, tol=tol, settings=settings)
+    report["failed_runs"] = [{"index": key, "type": error["type"], "message": error["message"]}
+                             for key, error in sorted(outcome.failures.items())]
+    report["resumed_runs"] = outcome.resumed
     report["timing"]["wall_seconds"] = time.perf_counter() - started
     report["timing"]["n_jobs"] = n_jobs
     if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
         (out / "report.json").write_text(json.dumps(report, indent=2))
         (out / "runs.json").write_text(json.dumps(results))
         if plot:
@@ -1577,7 +1596,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         Exit status: 0, or 1 if a certificate failed with a covering box, or a direct-design
-        certificate with a covering ball (a bug).
+        certificate with a covering ball (a bug), or a run raised (recorded in the report
+        and the journal; the other runs went on). A typed error (bad argument, unwritable
+        ``--out``, a journal of other settings with ``--resume``) exits 2 with its message, a
+        dead worker 3, and SIGINT 130, each after saying where the finished runs are.
 
     Raises
     ------
@@ -1602,10 +1624,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="output directory (out/study)")
     parser.add_argument("--seed", type=int, default=0, help="study seed (0)")
     parser.add_argument("--iterations", type=int, default=3, help="iterations per run (3)")
-    parser.add_argument("--backend", default=None,
-                        help="joblib backend: loky (default), threading, dask or ray")
+    parser.add_argument("--backend", default=None, choices=BACKENDS,
+                        help="loky (default), threading, multiprocessing, dask (a local "
+                        "cluster of --jobs workers, or --scheduler) or ray")
     parser.add_argument("--scheduler", default=None,
                         help="dask scheduler or ray cluster address (with --backend dask/ray)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the runs already in DIR/runs.jsonl and run the others")
     parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=STUDY_MODES,
                         help="methods to cross: robust update modes (general frequent; also "
                         "vertex, entrywise) and direct, the direct design")
@@ -1621,30 +1646,37 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="also draw DIR/summary.png (needs matplotlib)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
-    if args.backend == "dask":  # pragma: no cover - needs dask.distributed
-        from dask.distributed import Client
-
-        Client(args.scheduler)  # becomes the default client joblib's dask backend uses
-    elif args.backend == "ray":  # pragma: no cover - needs ray
-        import ray
-        from ray.util.joblib import register_ray
-
-        ray.init(address=args.scheduler)
-        register_ray()
+    journal = args.out / "runs.jsonl"
     try:
         # every extra the run needs, checked before the first run rather than after the last
-        import_optional("joblib", "the safety study")
+        if args.backend == "dask":
+            import_optional("dask.distributed", "the safety study's --backend dask")
+        elif args.backend == "ray":
+            import_optional("ray", "the safety study's --backend ray")
+        elif args.jobs != 1 or args.backend is not None:
+            import_optional("joblib", "the safety study")
         if args.plot:
             import_optional("matplotlib", "the safety study's plot")
         if not args.no_progress:
             import_optional("tqdm.auto", "the safety study's progress bar (or --no-progress)")
         report = safety_study(args.runs, seed=args.seed, n_jobs=args.jobs,
                               n_iterations=args.iterations, backend=args.backend,
-                              modes=tuple(args.modes), states=(2, args.max_states),
-                              critic=args.critic, confidence=args.confidence,
-                              progress=not args.no_progress, out=args.out, plot=args.plot)
+                              scheduler=args.scheduler, modes=tuple(args.modes),
+                              states=(2, args.max_states), critic=args.critic,
+                              confidence=args.confidence, progress=not args.no_progress,
+                              out=args.out, resume=args.resume, plot=args.plot)
     except ImportError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except RobustLMIError as exc:  # typed errors: a message, not a traceback
+        code = 3 if isinstance(exc, StudyInterruptedError) else 2
+        parser.exit(code, f"{parser.prog}: error: {exc}\n")
+    except KeyboardInterrupt:
+        saved = (f"the finished runs are in {journal}; rerun with --resume to finish"
+                 if journal.exists() else "no run had finished")
+        parser.exit(130, f"{parser.prog}: interrupted: {saved}\n")
+    for failed in report["failed_runs"]:
+        print(f"run {failed['index']} failed: {failed['type']}: {failed['message']}",
+              file=sys.stderr)
     print(format_summary(report))
     if args.docs is not None:
         command = "python -m robustlmi.apps.safety_study " + " ".join(
@@ -1653,7 +1685,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"coverage table in {path}")
     print(f"report{' and plot' if args.plot else ''} in {args.out}")
     return 1 if (report["robust_certificate_failures_covered"]
-                 or report["direct"]["certificate_failures_covered"]) else 0
+                 or report["direct"]["certificate_failures_covered"]
+                 or report["failed_runs"]) else 0
 
 
 def _fmt(value) -> str:
