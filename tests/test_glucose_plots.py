@@ -126,7 +126,7 @@ def test_figures_read_target_and_basal_from_the_model(runs):
 def test_cli_plot_legend_has_both_gains_and_one_time_unit(runs):
     run = runs["case1"]
     fig = gp.figure_run(run)
-    texts = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    texts = [t.get_text() for t in fig.axes[3].get_legend().get_texts()]
     assert texts == ["K1 (left axis)", "K2 (right axis)"]
     gains = gp.figure_gains([run, runs["case2"]], title="Fig. 5")
     assert gains.get_suptitle() == "Fig. 5"

@@ -771,14 +771,15 @@ def figure_run(run, *, minutes: bool = True, scale: str = "log"):
     Returns
     -------
     matplotlib.figure.Figure
-        Three axes (BG, insulin, ``K1``) and the twin axes of ``K2``.
+        Three axes (BG, insulin, ``K1``) and the twin axes of ``K2``, which holds the
+        legend of both gains.
 
     Examples
     --------
     >>> from robustlmi.apps.glucose_study import get_scenario, simulate
     >>> run = simulate(get_scenario("fasting", hours=0.5), 1, "fixed")
     >>> fig = figure_run(run)
-    >>> [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    >>> [t.get_text() for t in fig.axes[3].get_legend().get_texts()]
     ['K1 (left axis)', 'K2 (right axis)']
     """
     params = run.params
@@ -804,8 +805,8 @@ def figure_run(run, *, minutes: bool = True, scale: str = "log"):
     ax2.set_ylabel("K2 (µIU/mL per 1/min)")
     for ax in axes[:2]:
         ax.legend(**_LEGEND)
-    # inside the axes: the twin axis' ticks and label take the space on the right
-    axes[2].legend(handles=[k1, k2], loc="upper right", fontsize=8)
+    # beside the twin axis' ticks and label, on the twin axes (drawn above the first)
+    ax2.legend(handles=[k1, k2], **{**_LEGEND, "bbox_to_anchor": (1.12, 1.0)})
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.suptitle(
