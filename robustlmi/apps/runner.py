@@ -380,9 +380,10 @@ def _stream(function, todo, jobs, backend, scheduler, roundtrip):
                                 for key, item in todo)
         except Exception as exc:
             if type(exc).__name__ == "TerminatedWorkerError":
+                first = str(exc).split(". ")[0].strip()
                 raise StudyInterruptedError(
-                    f"a worker died before the study finished ({exc}); the finished runs are "
-                    "in the journal: rerun with resume to run the others") from exc
+                    f"a worker died before the study finished ({first}); the finished runs "
+                    "are in the journal: rerun with resume to run the others") from exc
             raise
 
 
