@@ -39,7 +39,7 @@ from ._critic_stats import (
     rounding_floor,
     solve_equilibrated,
 )
-from ._validation import as_float_array
+from ._validation import as_choice, as_count, as_flag, as_float_array, as_generator, as_real
 from ._vectorize import quadratic_basis as _quadratic_basis
 from ._vectorize import unvech, vech
 from .exceptions import (
@@ -517,6 +517,10 @@ def fit_value_function(
     >>> fit_value_function(x_start, x_end, V(x_start) - V(x_end), **PAPER_CRITIC).estimator
     'ols'
     """
+    _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
+                   quantile, holdout, joint=joint, random_state=random_state, rank_tol=rank_tol,
+                   max_condition=max_condition, noise_variance=noise_variance)
+    as_choice("estimator", estimator, ESTIMATORS)
     x_start, x_end, cost = _check_inputs(x_start, x_end, cost)
     X = quadratic_basis(x_start) - quadratic_basis(x_end)
     return fit_chained_rows(X, cost, x_start, x_end, estimator=estimator, episodes=episodes,
@@ -642,22 +646,27 @@ def _check_labels(name: str, labels, n_rows: int) -> np.ndarray:
 
 
 def _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
-                   quantile, holdout) -> None:
-    if not 0.0 < float(confidence) < 1.0:
-        raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
-    if quantile not in ("normal", "t"):
-        raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
-    if not 0.0 <= float(holdout) < 0.5:
-        raise InvalidInputError(f"holdout must lie in [0, 0.5), got {holdout}")
-    if covariance not in COVARIANCES:
-        raise InvalidInputError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+                   quantile, holdout, *, joint=True, random_state=None, rank_tol=None,
+                   max_condition=None, noise_variance=None, intercept=False) -> None:
+    """Every option of the critic checked by type and range, naming it (nothing is parsed: a
+    string ``"0.95"`` is a type error)."""
+    as_real("confidence", confidence, low=0.0, high=1.0, closed="()")
+    as_flag("joint", joint)
+    as_flag("intercept", intercept)
+    as_choice("quantile", quantile, ("normal", "t"))
+    as_real("holdout", holdout, low=0.0, high=0.5, closed="[)")
+    as_choice("covariance", covariance, COVARIANCES)
     for name, value, low in (("hac_lags", hac_lags, 0), ("block_length", block_length, 1),
                              ("n_bootstrap", n_bootstrap, 2)):
         if value is not None and (isinstance(value, bool) or not isinstance(
                 value, (int, np.integer)) or value < low):
             raise InvalidInputError(f"{name} must be an integer >= {low}, got {value!r}")
-    if not (np.isfinite(rounding) and 0.0 <= rounding < 1.0):
-        raise InvalidInputError(f"rounding must lie in [0, 1), got {rounding!r}")
+    as_real("rounding", rounding, low=0.0, high=1.0, closed="[)")
+    as_real("rank_tol", rank_tol, low=0.0, high=1.0, closed="[)", optional=True)
+    as_real("max_condition", max_condition, low=0.0, closed="(]", optional=True)
+    as_real("noise_variance", noise_variance, low=0.0, closed="(]", optional=True)
+    if not isinstance(random_state, np.random.Generator):
+        as_generator("random_state", random_state)  # a bad seed fails here, not in a refit
 
 
 def regress_value_kernel(
@@ -733,14 +742,22 @@ def regress_value_kernel(
     >>> bool(np.allclose(est.P_hat, P))
     True
     """
-    X = np.asarray(X, dtype=float)
-    Y = np.asarray(Y, dtype=float)
+    X = as_float_array("X", X, ndim=2)
+    Y = as_float_array("Y", Y, ndim=1)
+    if Y.shape[0] != X.shape[0]:
+        raise ShapeError(f"Y must have one entry per row of X ({X.shape[0]}), got {Y.shape}")
+    n = as_count("n", n)
+    if X.shape[1] != n * (n + 1) // 2:
+        raise ShapeError(f"X must have n (n + 1) / 2 = {n * (n + 1) // 2} columns for n = {n}, "
+                         f"got {X.shape[1]}")
     _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
-                   quantile, holdout)
+                   quantile, holdout, joint=joint, random_state=random_state, rank_tol=rank_tol,
+                   max_condition=max_condition, noise_variance=noise_variance,
+                   intercept=intercept)
     p = n * (n + 1) // 2
     groups = (np.zeros(X.shape[0], dtype=int) if groups is None
               else _check_labels("groups", groups, X.shape[0]))
-    Z = None if instruments is None else np.asarray(instruments, dtype=float)
+    Z = None if instruments is None else as_float_array("instruments", instruments)
     if Z is not None and Z.shape != X.shape:
         raise ShapeError(f"instruments must have the shape of X {X.shape}, got {Z.shape}")
     n_holdout = int(round(float(holdout) * X.shape[0]))

@@ -28,16 +28,24 @@ eigenvalues (errata E23).
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg, optimize, sparse
 
 from . import config
-from ._validation import as_matrix, as_positive_scalar, as_symmetric, input_matrix
+from ._validation import (
+    as_matrix,
+    as_positive_scalar,
+    as_real,
+    as_symmetric,
+    check_actuated,
+    input_matrix,
+)
 from ._vectorize import svec
 from .enums import Status
-from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
+from .exceptions import InputTypeError, InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .identification import StateMatrixEstimate, identify_state_matrix
 from .lmi import saturation_vertices
 from .solvers import feasibility_tol
@@ -405,7 +413,9 @@ def direct_policy_update(
     ------
     InvalidInputError, ShapeError, NonFiniteError, InputTypeError
         For bad ``Q``, ``R``, ``K``, ``gain_bound``, ``alpha_tol``, ``saturation``,
-        ``solver_options``, ``gain_constraints`` or data, as named in the message.
+        ``solver_options``, ``gain_constraints``, ``confidence`` or data (not an ``IRLData``
+        nor a ``StateMatrixEstimate``), or a zero column of ``B``, as named in the message;
+        all before the identification.
     InsufficientDataError, InsufficientExcitationError
         From the identification, when the data cannot determine ``A``.
 
@@ -455,11 +465,21 @@ def direct_policy_update(
     >>> res.success, res.decay_rate > 0, bool(np.all(np.linalg.eigvalsh(res.lyapunov) > 0))
     (True, True, True)
     """
-    B = input_matrix(plant)
+    B = check_actuated("plant", input_matrix(plant))
     n, m = B.shape
     Q = as_symmetric("Q", Q, n, psd="psd")
     R = as_symmetric("R", R, m, psd="pd")
+    if not isinstance(data, StateMatrixEstimate):
+        if not (hasattr(data, "x_start") and hasattr(data, "x_integral")):  # IRLData
+            raise InputTypeError(f"data must be an IRLData or a StateMatrixEstimate, got "
+                                 f"{type(data).__name__}")
+        as_real("confidence", confidence, low=0.0, high=1.0, closed="()")
     K_now = np.full((m, n), np.nan) if K is None else as_matrix("K", K, (m, n))
+    if gain_bound is not None:
+        gain_bound = as_positive_scalar("gain_bound", gain_bound)
+    if solver_options is not None and not isinstance(solver_options, Mapping):
+        raise InputTypeError(f"solver_options must be a dict or None, got "
+                             f"{type(solver_options).__name__}")
     if alpha_tol is None:
         alpha_tol = config.defaults["update.alpha_tol"]
     alpha_tol = as_positive_scalar("alpha_tol", alpha_tol, allow_zero=True)
@@ -474,7 +494,7 @@ def direct_policy_update(
         raise ShapeError(f"data: the estimate of A has shape {np.shape(estimate.A_hat)}, the "
                          f"plant has n = {n} states")
     bound = (_default_gain_bound(estimate.A_hat, B, Q, R, K) if gain_bound is None
-             else as_positive_scalar("gain_bound", gain_bound))
+             else gain_bound)
     problem = _Direct(np.asarray(estimate.A_hat, float), float(estimate.rho), B,
                       saturation_vertices(np.zeros(m, bool) if saturating is None
                                           else saturating), bound)

@@ -143,10 +143,40 @@ class InsufficientExcitationError(InvalidInputError):
 
 
 class SimulationError(RobustLMIError, RuntimeError):
-    """A simulated plant could not be integrated (for example its state diverged).
+    """A simulated plant could not be integrated, or its state diverged.
+
+    A diverging closed loop is stopped when the norm of its state exceeds the environment's
+    bound (``max_state_norm`` of :class:`robustlmi.simulate.PlantEnvironment`), before the
+    numbers overflow; the error then carries the time and the norm, and
+    :func:`robustlmi.learning.learn` records them in its history (``diverged_at``,
+    ``diverged_norm``).
 
     Parameters
     ----------
     message : str
         The time and state at which the integration failed.
+    time : float, optional
+        Simulation time at which the run stopped (``nan`` when unknown).
+    state_norm : float, optional
+        ``||x||_2`` there (``nan`` when unknown; ``inf`` when it overflowed).
+
+    Attributes
+    ----------
+    time : float
+        As given.
+    state_norm : float
+        As given.
+    diverged : bool
+        Whether the run was stopped by the state-norm bound (``state_norm`` is not ``nan``).
     """
+
+    def __init__(self, message: str, *, time: float = float("nan"),
+                 state_norm: float = float("nan")):
+        super().__init__(message)
+        self.time = float(time)
+        self.state_norm = float(state_norm)
+
+    @property
+    def diverged(self) -> bool:
+        """The run was stopped by the state-norm bound."""
+        return self.state_norm == self.state_norm  # not nan

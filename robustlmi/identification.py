@@ -32,7 +32,14 @@ from ._critic_stats import (
     rounding_floor,
     solve_equilibrated,
 )
-from ._validation import as_float_array, as_matrix, input_matrix
+from ._validation import (
+    as_choice,
+    as_count,
+    as_float_array,
+    as_matrix,
+    as_real,
+    input_matrix,
+)
 from .critic import chained_episodes
 from .exceptions import (
     InputTypeError,
@@ -328,18 +335,12 @@ def identify_state_matrix(
     >>> est.estimator, est.covariance, est.covers(A)
     ('iv', 'jackknife', True)
     """
-    if estimator not in IDENTIFICATION_ESTIMATORS:
-        raise InvalidInputError(
-            f"estimator must be one of {IDENTIFICATION_ESTIMATORS}, got {estimator!r}")
-    if covariance not in IDENTIFICATION_COVARIANCES:
-        raise InvalidInputError(
-            f"covariance must be one of {IDENTIFICATION_COVARIANCES}, got {covariance!r}")
-    if quantile not in ("normal", "t"):
-        raise InvalidInputError(f"quantile must be 'normal' or 't', got {quantile!r}")
-    if not 0.0 < float(confidence) < 1.0:
-        raise InvalidInputError(f"confidence must lie in (0, 1), got {confidence}")
-    if not (np.isfinite(rounding) and 0.0 <= rounding < 1.0):
-        raise InvalidInputError(f"rounding must lie in [0, 1), got {rounding!r}")
+    as_choice("estimator", estimator, IDENTIFICATION_ESTIMATORS)
+    as_choice("covariance", covariance, IDENTIFICATION_COVARIANCES)
+    as_choice("quantile", quantile, ("normal", "t"))
+    confidence = as_real("confidence", confidence, low=0.0, high=1.0, closed="()")
+    rounding = as_real("rounding", rounding, low=0.0, high=1.0, closed="[)")
+    block_length = as_count("block_length", block_length, optional=True)
     Y, Z = data_equation(data, B)
     n = Z.shape[1]
     x_start = np.asarray(data.x_start, dtype=float)

@@ -37,12 +37,25 @@ import numpy as np
 
 from . import analysis
 from ._optional import import_optional
-from ._validation import as_matrix, as_symmetric
+from ._validation import (
+    as_callable,
+    as_count,
+    as_matrix,
+    as_positive_scalar,
+    as_symmetric,
+    check_actuated,
+)
 from .critic import fit_value_function
 from .direct import _solver_settings as _direct_solver_settings
 from .direct import direct_policy_update
 from .enums import Critic, Method, Mode, Status
-from .exceptions import InvalidInputError, RobustLMIError
+from .exceptions import (
+    InputTypeError,
+    InsufficientDataError,
+    InvalidInputError,
+    RobustLMIError,
+    SimulationError,
+)
 from .identification import identify_state_matrix
 from .intervals import sign_pattern
 from .offpolicy import fit_value_function_offpolicy
@@ -234,6 +247,11 @@ class LearningHistory:
     error : str
         If the environment failed (for example its state became non-finite), the error; the
         loop stopped there and the records up to then are kept. Empty otherwise.
+    diverged_at, diverged_norm : float or None
+        If the environment stopped a diverging run (a :class:`~robustlmi.exceptions.
+        SimulationError` with a state norm, e.g. ``||x||_2`` above ``max_state_norm`` of
+        :class:`~robustlmi.simulate.PlantEnvironment`): the time and the state norm at which
+        it stopped; ``error`` then holds the message. None otherwise.
     wall_time : float
         Seconds spent in :func:`learn`.
     """
@@ -246,6 +264,13 @@ class LearningHistory:
     error: str = ""
     gain_bound: float | None = None
     wall_time: float = 0.0
+    diverged_at: float | None = None
+    diverged_norm: float | None = None
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run was stopped because the state diverged."""
+        return self.diverged_at is not None
 
     @property
     def gains(self) -> list[np.ndarray]:
@@ -282,6 +307,8 @@ class LearningHistory:
             "error": self.error,
             "gain_bound": self.gain_bound,
             "wall_time": self.wall_time,
+            "diverged_at": self.diverged_at,
+            "diverged_norm": self.diverged_norm,
             "records": [{k: plain(v) for k, v in asdict(r).items()} for r in self.records],
         }
 
@@ -356,10 +383,18 @@ def learn(
     Raises
     ------
     InvalidInputError
-        For bad sizes, or options out of range (raised by the option classes).
+        For bad sizes, ``T <= 0``, counts below 1, a zero column of ``env.B``, or options out
+        of range (raised by the option classes). Every argument is checked before the first
+        interval is simulated.
+    InsufficientDataError
+        When every window would be refused for want of data: one trajectory
+        (``restart=None``), no ``accumulate``, and ``n_intervals`` not above the number of
+        unknowns (``n (n + 1) / 2`` for the critics, ``n`` for the direct design).
     InputTypeError
-        A ``TypeError``: for an unknown keyword, an option object of the wrong class, or a
-        deprecated flat keyword given beside the option object that holds it.
+        A ``TypeError``: for an ``env`` that is not an :class:`Environment`, a count or ``T``
+        that is not a number, a ``callback`` that is not callable, a ``resume`` that is not a
+        :class:`LearningHistory`, an unknown keyword, an option object of the wrong class, or
+        a deprecated flat keyword given beside the option object that holds it.
 
     Warns
     -----
@@ -417,13 +452,29 @@ def learn(
     critic, update = options["critic_options"], options["update_options"]
     data = options["data_options"]
     method, mode = update.method, update.mode
-    B = as_matrix("env.B", env.B)
+    if not isinstance(env, Environment):
+        raise InputTypeError(
+            "env must be an environment with B, state(), time() and run(K, n_intervals, T, Q, "
+            f"R) (see robustlmi.learning.Environment), got {type(env).__name__}")
+    B = check_actuated("env.B", as_matrix("env.B", env.B))
     n, m = B.shape
     K = as_matrix("K0", K0, (m, n))
     Q = as_symmetric("Q", Q, n, psd="psd")
     R = as_symmetric("R", R, m, psd="pd")
-    if int(n_iterations) < 1 or int(n_intervals) < 1:
-        raise InvalidInputError("n_iterations and n_intervals must be >= 1")
+    n_iterations = as_count("n_iterations", n_iterations)
+    n_intervals = as_count("n_intervals", n_intervals)
+    T = as_positive_scalar("T", T)
+    as_callable("callback", callback, optional=True, signature="callback(record)")
+    if resume is not None and not isinstance(resume, LearningHistory):
+        raise InputTypeError(f"resume must be a LearningHistory or None, got "
+                             f"{type(resume).__name__}")
+    unknowns = n if method == Method.DIRECT else n * (n + 1) // 2
+    if data.restart is None and not data.accumulate and n_intervals <= unknowns:
+        raise InsufficientDataError(
+            f"n_intervals = {n_intervals} is not above the {unknowns} unknowns of the "
+            f"{'identification' if method == Method.DIRECT else 'critic'} for n = {n} states: "
+            "every window would be refused; take more intervals, episodes (restart) or "
+            "accumulate")
     if update.solver_options and method == Method.DIRECT:
         _direct_solver_settings(update.solver_options)  # the direct design's own options
     elif update.solver_options:  # a misspelt option fails here, not at every update
@@ -434,6 +485,7 @@ def learn(
             raise InvalidInputError("resume: K0 differs from the K0 of the history resumed")
         history = resume
         history.interrupted, history.error = False, ""
+        history.diverged_at = history.diverged_norm = None
         K = history.K.copy()
     else:
         history = LearningHistory(K0=K.copy(), method=method, mode=mode)
@@ -457,6 +509,8 @@ def learn(
             except Exception as exc:  # noqa: BLE001 - any environment failure ends the run
                 # e.g. the simulated state diverged: keep everything gathered so far
                 history.error = f"iteration {iteration}: {type(exc).__name__}: {exc}"
+                if isinstance(exc, SimulationError) and exc.diverged:
+                    history.diverged_at, history.diverged_norm = exc.time, exc.state_norm
                 break
             K_applied, window_data, orthant_exit = collected
             if orthant_exit:

@@ -23,7 +23,14 @@ import math
 
 import numpy as np
 
-from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
+from ._validation import (
+    as_choice,
+    as_float_array,
+    as_matrix,
+    as_positive_scalar,
+    as_real,
+    as_symmetric,
+)
 from .exceptions import InsufficientDataError, InvalidInputError, ShapeError
 from .simulate import IRLData
 
@@ -174,8 +181,8 @@ def irl_data_from_samples(
     R = as_symmetric("R", R, m, psd="psd")
     T = as_positive_scalar("T", T)
     K = None if K is None else as_matrix("K", K, (m, n))
-    if rule not in QUADRATURE_RULES:
-        raise InvalidInputError(f"rule must be one of {QUADRATURE_RULES}, got {rule!r}")
+    as_choice("rule", rule, QUADRATURE_RULES)
+    policy_tol = as_real("policy_tol", policy_tol, low=0.0)
     episodes = np.zeros(t.size, dtype=int) if episodes is None else np.asarray(episodes)
     if episodes.shape != t.shape:
         raise ShapeError(f"episodes must have one label per sample ({t.size}), got shape "

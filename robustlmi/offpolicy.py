@@ -27,9 +27,15 @@ from __future__ import annotations
 import numpy as np
 
 from ._critic_stats import ROUNDING_PRECISION
-from ._validation import as_float_array, as_matrix, as_symmetric
+from ._validation import as_choice, as_float_array, as_matrix, as_symmetric
 from ._vectorize import weighted_vech
-from .critic import ValueFunctionEstimate, fit_chained_rows, quadratic_basis
+from .critic import (
+    ESTIMATORS,
+    ValueFunctionEstimate,
+    _check_options,
+    fit_chained_rows,
+    quadratic_basis,
+)
 from .exceptions import ShapeError
 
 __all__ = ["fit_value_function_offpolicy", "offpolicy_regressor"]
@@ -189,6 +195,10 @@ def fit_value_function_offpolicy(
     >>> bool(np.allclose(est.P_hat, analysis.value_kernel(A, B, K, Q, R), rtol=1e-6))
     True
     """
+    _check_options(covariance, hac_lags, block_length, n_bootstrap, rounding, confidence,
+                   quantile, holdout, joint=joint, random_state=random_state, rank_tol=rank_tol,
+                   max_condition=max_condition, noise_variance=noise_variance)
+    as_choice("estimator", estimator, ESTIMATORS)
     X, Y = offpolicy_regressor(x_start, x_end, xx_integral, xu_integral, K, Q, R, B)
     return fit_chained_rows(X, Y, np.asarray(x_start, dtype=float),
                             np.asarray(x_end, dtype=float), estimator=estimator,

@@ -29,13 +29,15 @@ import re
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
-from numbers import Integral, Real
+from numbers import Integral
 from typing import Any
 
+from ._validation import as_flag, as_real
 from .critic import COVARIANCES, ESTIMATORS, PAPER_CRITIC, ROUNDING_PRECISION
 from .enums import Critic, Method, Mode
 from .exceptions import InputTypeError, InvalidInputError
 from .lmi import ALPHA_BOUNDS, GainConstraints
+from .solvers import SOLVERS
 
 __all__ = [
     "CriticOptions",
@@ -67,10 +69,7 @@ def _enum(obj, name: str, enum: type) -> None:
 
 
 def _flag(obj, name: str) -> None:
-    value = getattr(obj, name)
-    if type(value).__name__ not in ("bool", "bool_"):
-        raise InputTypeError(f"{type(obj).__name__}.{name} must be a bool, got {value!r}")
-    _set(obj, name, bool(value))
+    _set(obj, name, as_flag(f"{type(obj).__name__}.{name}", getattr(obj, name)))
 
 
 def _number(obj, name: str, *, optional: bool = False, low: float = -math.inf,
@@ -80,18 +79,17 @@ def _number(obj, name: str, *, optional: bool = False, low: float = -math.inf,
     label = f"{type(obj).__name__}.{name}"
     if value is None and optional:
         return
-    kind = Integral if integer else Real
-    if isinstance(value, bool) or not isinstance(value, kind):
-        wanted = "an integer" if integer else "a real number"
-        raise InputTypeError(f"{label} must be {wanted}{' or None' if optional else ''}, "
-                             f"got {value!r}")
-    value = int(value) if integer else float(value)
-    above = value >= low if closed[0] == "[" else value > low
-    below = value <= high if closed[1] == "]" else value < high
-    if not (above and below and not math.isnan(value)):
-        raise InvalidInputError(f"{label} must lie in {closed[0]}{low:g}, {high:g}{closed[1]}, "
-                                f"got {value!r}")
-    _set(obj, name, value)
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, Integral):
+            raise InputTypeError(f"{label} must be an integer{' or None' if optional else ''}, "
+                                 f"got {value!r}")
+        value = int(value)
+        if not low <= value <= high:
+            raise InvalidInputError(f"{label} must lie in {closed[0]}{low:g}, {high:g}"
+                                    f"{closed[1]}, got {value!r}")
+        _set(obj, name, value)
+        return
+    _set(obj, name, as_real(label, value, low=low, high=high, closed=closed, optional=optional))
 
 
 @dataclass(frozen=True)
@@ -248,6 +246,10 @@ class UpdateOptions:
         if self.solver is not None and not isinstance(self.solver, str):
             raise InputTypeError(f"UpdateOptions.solver must be a str or None, got "
                                  f"{self.solver!r}")
+        if self.solver is not None and self.solver not in SOLVERS:
+            # a misspelt backend fails here, not as a refusal at every update
+            raise InvalidInputError(f"UpdateOptions.solver must be one of {sorted(SOLVERS)} "
+                                    f"or None, got {self.solver!r}")
         if self.alpha_bound not in ALPHA_BOUNDS:
             raise InvalidInputError(f"UpdateOptions.alpha_bound must be one of {ALPHA_BOUNDS}, "
                                     f"got {self.alpha_bound!r}")

@@ -14,13 +14,12 @@ Two classic designs are provided, each with a hard amplitude bound:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validation import as_float_array, as_positive_scalar
-from .exceptions import InvalidInputError
+from ._validation import as_float_array, as_positive_scalar, as_seed
+from .exceptions import InvalidInputError, ShapeError
 
 __all__ = ["ProbingSignal", "SumOfSinusoids", "PRBS", "probing_bound"]
 
@@ -67,13 +66,13 @@ class SumOfSinusoids(ProbingSignal):
     phases: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        amplitude = np.atleast_1d(as_float_array("amplitude", self.amplitude))
+        amplitude = _amplitude(self.amplitude)
         frequencies = np.atleast_1d(as_float_array("frequencies", self.frequencies))
-        if np.any(amplitude < 0):
-            raise InvalidInputError("amplitude must be non-negative")
+        if frequencies.ndim != 1:
+            raise ShapeError(f"frequencies must be one-dimensional, got shape {frequencies.shape}")
         if frequencies.size == 0:
             raise InvalidInputError("frequencies must hold at least one frequency")
-        rng = np.random.default_rng(self.seed)
+        rng = np.random.default_rng(as_seed("seed", self.seed))
         object.__setattr__(self, "amplitude", amplitude)
         object.__setattr__(self, "frequencies", frequencies)
         object.__setattr__(self, "phases",
@@ -108,9 +107,8 @@ class PRBS(ProbingSignal):
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        amplitude = np.atleast_1d(as_float_array("amplitude", self.amplitude))
-        if np.any(amplitude < 0):
-            raise InvalidInputError("amplitude must be non-negative")
+        amplitude = _amplitude(self.amplitude)
+        as_seed("seed", self.seed)  # here, not at the first call inside a simulation
         object.__setattr__(self, "amplitude", amplitude)
         object.__setattr__(self, "hold", as_positive_scalar("hold", self.hold))
 
@@ -118,6 +116,17 @@ class PRBS(ProbingSignal):
         index = int(np.floor(t / self.hold))
         rng = np.random.default_rng([0 if self.seed is None else self.seed, max(index, 0)])
         return self.amplitude * rng.choice([-1.0, 1.0], self.amplitude.size)
+
+
+def _amplitude(value) -> np.ndarray:
+    """The per-channel bound: a non-negative scalar or vector."""
+    amplitude = np.atleast_1d(as_float_array("amplitude", value))
+    if amplitude.ndim != 1:
+        raise ShapeError(f"amplitude must be a scalar or one-dimensional, got shape "
+                         f"{amplitude.shape}")
+    if np.any(amplitude < 0):
+        raise InvalidInputError("amplitude must be non-negative")
+    return amplitude
 
 
 def probing_bound(probing, bound: float | None = None) -> float:
@@ -153,8 +162,5 @@ def probing_bound(probing, bound: float | None = None) -> float:
         amplitude = getattr(probing, "amplitude", None)
         if amplitude is None:
             raise InvalidInputError("probing_bound is required for a signal without amplitude")
-        bound = float(np.max(np.abs(np.atleast_1d(amplitude))))
-    bound = float(bound)
-    if not (math.isfinite(bound) and bound >= 0):
-        raise InvalidInputError(f"probing_bound must be finite and >= 0, got {bound!r}")
-    return bound
+        bound = float(np.max(np.abs(as_float_array("probing.amplitude", amplitude))))
+    return as_positive_scalar("probing_bound", bound, allow_zero=True)

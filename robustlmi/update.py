@@ -16,15 +16,23 @@ checked by its eigenvalues. A gain is returned only with its certificate (errata
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from . import config
 from ._linalg import largest_eigenvalue, spectral_norm
-from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric, input_matrix
+from ._validation import (
+    as_float_array,
+    as_matrix,
+    as_positive_scalar,
+    as_symmetric,
+    check_actuated,
+    input_matrix,
+)
 from .enums import Status
-from .exceptions import InvalidInputError, NotPositiveDefiniteError, ShapeError
+from .exceptions import InputTypeError, InvalidInputError, NotPositiveDefiniteError, ShapeError
 from .intervals import MAX_EXACT_BOX_STATES, box_min_eigenvalue
 from .lmi import (
     ALPHA_BOUNDS,
@@ -385,8 +393,10 @@ def robust_policy_update(
     Raises
     ------
     ShapeError, NonFiniteError, InvalidInputError, InputTypeError
-        For inconsistent shapes, NaN or infinite entries, an asymmetric ``P_hat`` or ``D``, a
-        negative entry of ``D``, an unknown ``mode``, ``solver`` or ``alpha_bound``,
+        For inconsistent shapes, NaN or infinite entries, complex or string arrays, entries
+        above :data:`robustlmi._validation.MAX_MAGNITUDE` (``1e50``), a zero column of ``B``
+        (an input that acts on nothing, so that any gain would pass), an asymmetric ``P_hat``
+        or ``D``, a negative entry of ``D``, an unknown ``mode``, ``solver`` or ``alpha_bound``,
         ``gain_bound <= 0``, a missing ``x`` in frequent mode, or, in vertex mode, a backend
         other than Clarabel or too many uncertain entries of ``D`` (in entrywise mode, a
         backend other than Clarabel).
@@ -470,6 +480,9 @@ def robust_policy_update(
     >>> bool(analysis.certificate_residual(A, B, res.K, P, res.decay_rate) <= 1e-8)
     True
     """
+    if solver_options is not None and not isinstance(solver_options, Mapping):
+        raise InputTypeError(f"solver_options must be a dict or None, got "
+                             f"{type(solver_options).__name__}")
     args = _validate_update(plant, K, P_hat, D, Q, R, mode=mode, gain_bound=gain_bound, x=x,
                             solver=solver, alpha_bound=alpha_bound, alpha_tol=alpha_tol,
                             saturation=saturation, gain_constraints=gain_constraints)
@@ -528,8 +541,8 @@ def optimal_policy_update(plant, P_hat, R) -> PolicyUpdateResult:
     Raises
     ------
     ShapeError, NonFiniteError, InvalidInputError
-        For bad shapes, non-finite entries, an asymmetric ``P_hat`` or a ``R`` that is not
-        positive definite.
+        For bad shapes, non-finite entries, a zero column of ``B``, an asymmetric ``P_hat`` or
+        a ``R`` that is not positive definite.
 
     See Also
     --------
@@ -611,7 +624,7 @@ def _validate(plant, P_hat, R, *, K=None, D=None, Q=None):
 
     Returns ``(B, K, P_hat, D, Q, R)``, ``None`` for the matrices not given.
     """
-    B = input_matrix(plant)
+    B = check_actuated("plant", input_matrix(plant))
     n, m = B.shape
     if K is not None:
         K = as_matrix("K", K, (m, n))

@@ -94,9 +94,12 @@ def test_fixed_policy_and_json_history():
 
 
 def test_critic_refusal_is_recorded_not_raised():
-    # one trajectory of 3 intervals cannot identify 3 coefficients (N must exceed p)
+    # one episode of 3 intervals cannot identify 3 coefficients (N must exceed p); given as a
+    # restart (one start), since learn refuses up front a single trajectory that could never
+    # be enough (test_bad_inputs)
+    one_start = DataOptions(restart=lambda iteration: np.array([[3.0, 0.0]]))
     history = learn(_env(), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=2,
-                    n_intervals=3, T=0.1)
+                    n_intervals=3, T=0.1, data_options=one_start)
     assert [r.status for r in history.records] == ["critic_refused"] * 2
     assert "n(n+1)/2" in history.records[0].message
 
@@ -245,13 +248,15 @@ def test_refusals_before_the_actor_record_a_documented_mode():
     not a mode), and statuses and modes are the named enums that compare equal to strings."""
     from robustlmi.enums import Method, Mode, Status
 
+    one_start = DataOptions(restart=lambda iteration: np.array([[3.0, 0.0]]))
     history = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
                     n_intervals=1, T=0.2,  # 1 interval < 3 unknowns + 1
-                    update_options=UpdateOptions(mode="frequent"))
+                    update_options=UpdateOptions(mode="frequent"), data_options=one_start)
     record = history.records[0]
     assert record.status is Status.CRITIC_REFUSED and record.status == "critic_refused"
     assert record.mode is Mode.FREQUENT
     fixed = learn(_env(0), learning_demo.K0, learning_demo.Q, learning_demo.R, n_iterations=1,
-                  n_intervals=1, T=0.2, update_options=UpdateOptions(method="fixed")).records[0]
+                  n_intervals=1, T=0.2, update_options=UpdateOptions(method="fixed"),
+                  data_options=one_start).records[0]
     assert fixed.mode is Method.FIXED
     assert json.loads(json.dumps({"status": record.status})) == {"status": "critic_refused"}

@@ -9,7 +9,11 @@ from scipy import linalg
 
 from robustlmi import analysis, fit_value_function
 from robustlmi.critic import PAPER_CRITIC
-from robustlmi.exceptions import InsufficientExcitationError, InvalidInputError
+from robustlmi.exceptions import (
+    InsufficientDataError,
+    InsufficientExcitationError,
+    InvalidInputError,
+)
 from robustlmi.learning import learn, plot_diagnostics
 from robustlmi.offpolicy import fit_value_function_offpolicy
 from robustlmi.options import CriticOptions, DataOptions
@@ -164,8 +168,8 @@ def test_onpolicy_refuses_for_lack_of_excitation_and_offpolicy_probing_certifies
 def test_buffer_accumulates_until_the_critic_can_answer():
     """With ``accumulate=True`` the intervals collected under one gain are pooled across
     windows until an update is accepted, then the pool restarts. By design two intervals per
-    window are fewer than the critic needs (3 unknowns plus one): alone every window is
-    refused by the critic; pooled, from the second window on the critic answers. Reference:
+    window are fewer than the critic needs (3 unknowns plus one): alone every window would be
+    refused, so learn refuses the run up front; pooled, from the second window on the critic answers. Reference:
     the same environment replayed by hand, its windows concatenated and fitted directly."""
     A, B, K0 = _line_plant()
     Q, R = np.eye(2), np.eye(1)
@@ -176,9 +180,9 @@ def test_buffer_accumulates_until_the_critic_can_answer():
             return PlantEnvironment(control.ss(A, B, np.eye(2), 0), [2.0, 0.5],
                                     measurement_noise=1e-3, rng=seed)
 
-        alone = learn(env(), K0, Q, R, n_iterations=4, n_intervals=n_intervals, T=T)
-        assert all(r.status == "critic_refused" and r.error_type == "InsufficientDataError"
-                   and r.n_samples == n_intervals for r in alone.records)
+        # alone, every window would be refused: learn says so before simulating anything
+        with pytest.raises(InsufficientDataError, match="n_intervals = 2"):
+            learn(env(), K0, Q, R, n_iterations=4, n_intervals=n_intervals, T=T)
         # the paper's critic: the buffer's mechanics, not the box, are under test (the
         # default box on one decaying trajectory stays too wide to certify, errata E20)
         history = learn(env(), K0, Q, R, n_iterations=6, n_intervals=n_intervals, T=T,
