@@ -19,6 +19,15 @@ Noise model (documented choice, not the paper's, which does not specify one):
   interval ``k + 1`` are the same measurement); the feedback itself uses the true state;
 * cost noise: optional Gaussian noise on each recorded cost integral, for studies in which the
   least-squares model must hold exactly.
+
+Bounded simulation (documented choice): a run stops with a :class:`~robustlmi.exceptions.
+SimulationError` that carries the time and the norm as soon as ``||x||_2`` exceeds
+``max_state_norm`` (default :data:`MAX_STATE_NORM`), checked at every sub-step of the exact
+path and by a terminal event of the ODE solver, so that a destabilising gain neither returns
+overflowed data nor integrates an exploding ODE for minutes; and ``run`` refuses, before
+allocating, a request whose data would exceed ``max_data_bytes`` (default
+:data:`MAX_DATA_BYTES`), naming ``n_intervals``. Both are arguments of
+:class:`PlantEnvironment` and :func:`collect_irl_data`.
 """
 
 from __future__ import annotations
@@ -30,11 +39,60 @@ import numpy as np
 from scipy import linalg
 
 from ._linalg import integral_gramian
-from ._validation import as_float_array, as_matrix, as_positive_scalar, as_symmetric
+from ._validation import (
+    as_callable,
+    as_count,
+    as_float_array,
+    as_generator,
+    as_matrix,
+    as_positive_scalar,
+    as_symmetric,
+    check_allocation,
+)
 from .exceptions import InputTypeError, InvalidInputError, ShapeError, SimulationError
 from .intervals import sign_pattern
 
-__all__ = ["IRLData", "SimulatedEnvironment", "PlantEnvironment", "collect_irl_data"]
+__all__ = [
+    "IRLData",
+    "SimulatedEnvironment",
+    "PlantEnvironment",
+    "collect_irl_data",
+    "MAX_STATE_NORM",
+    "MAX_DATA_BYTES",
+    "irl_data_bytes",
+]
+
+#: Default bound on ``||x||_2`` beyond which a simulated run is stopped as diverged. The cost
+#: integrals grow with ``||x||^2`` and the critic's Gram matrix with ``||x||^4``; at this bound
+#: every number stays far from overflow.
+MAX_STATE_NORM = 1e10
+
+#: Default bound on the bytes of the :class:`IRLData` one call of ``run`` may allocate (256 MB:
+#: about two million intervals of a plant with two states and one input).
+MAX_DATA_BYTES = 256e6
+
+
+def irl_data_bytes(n: int, m: int) -> int:
+    """Bytes of one interval (one row) of :class:`IRLData` with every integral recorded.
+
+    Parameters
+    ----------
+    n, m : int
+        Numbers of states and inputs.
+
+    Returns
+    -------
+    int
+        ``8 (3 n + 2 + m + n^2 + n m + m^2) + 3``: ``x_start``, ``x_end``, ``x_integral``,
+        ``cost``, ``t_start``, ``u_applied`` and the three integral matrices in float64, and
+        three boolean flags.
+
+    Examples
+    --------
+    >>> irl_data_bytes(2, 1)
+    139
+    """
+    return 8 * (3 * n + 2 + m + n * n + n * m + m * m) + 3
 
 
 @dataclass(frozen=True)
@@ -196,6 +254,54 @@ def _noise_vector(name: str, value, n: int) -> np.ndarray:
     return array
 
 
+def _input_bounds(input_bounds, m: int):
+    """``(lower, upper)`` as two length-``m`` arrays (``±inf`` allowed), or None."""
+    if input_bounds is None:
+        return None
+    if isinstance(input_bounds, (str, bytes)) or not hasattr(input_bounds, "__len__") or len(
+            input_bounds) != 2:
+        raise InputTypeError(f"input_bounds must be a pair (lower, upper), got {input_bounds!r}")
+    pair = []
+    for side, value in zip(("lower", "upper"), input_bounds, strict=True):
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "biuf":
+            raise InputTypeError(f"input_bounds: {side} must be real numbers, got dtype "
+                                 f"{raw.dtype}")
+        try:
+            pair.append(np.broadcast_to(raw.astype(float), (m,)).copy())
+        except ValueError:
+            raise ShapeError(f"input_bounds: {side} must be a scalar or have shape ({m},), got "
+                             f"{raw.shape}") from None
+    lower, upper = pair
+    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+        raise InvalidInputError("input_bounds must not be NaN (use ±inf where unlimited)")
+    if np.any(lower > upper):
+        raise InvalidInputError("input_bounds: lower must be <= upper")
+    return lower, upper
+
+
+def _state_bound(max_state_norm) -> float:
+    """``max_state_norm`` checked (``inf`` allowed: no bound); None is the default."""
+    if max_state_norm is None:
+        return MAX_STATE_NORM
+    if isinstance(max_state_norm, (int, float, np.floating, np.integer)) and not isinstance(
+            max_state_norm, bool) and max_state_norm == np.inf:
+        return np.inf
+    return as_positive_scalar("max_state_norm", max_state_norm)
+
+
+def _check_rhs(rhs, x0: np.ndarray, m: int) -> None:
+    """Call a plant ``f(t, x, u)`` once at ``(0, x0, 0)``: it must return a real ``(n,)``."""
+    try:
+        value = rhs(0.0, x0.copy(), np.zeros(m))
+    except Exception as exc:  # noqa: BLE001 - the user's function, reported with its error
+        raise InvalidInputError(f"plant: f(0, x0, 0) raised {type(exc).__name__}: {exc}") from exc
+    xdot = as_float_array("plant: f(0, x0, 0)", value)
+    if xdot.shape != x0.shape:
+        raise ShapeError(f"plant: f(t, x, u) must return xdot of shape {x0.shape} (the shape of "
+                         f"x0), got {xdot.shape} at (0, x0, 0)")
+
+
 class SimulatedEnvironment:
     """Base of a simulated linear-plant environment: ``state``, ``true_state``, ``time``,
     ``reset`` and the checks of ``run``'s arguments.
@@ -247,9 +353,12 @@ class SimulatedEnvironment:
         Q = as_symmetric("Q", Q, n, psd="psd")
         R = as_symmetric("R", R, m, psd="psd")
         T = as_positive_scalar("T", T)
-        if int(n_intervals) < 1:
-            raise InvalidInputError(f"n_intervals must be >= 1, got {n_intervals}")
-        return K, int(n_intervals), T, Q, R
+        n_intervals = as_count("n_intervals", n_intervals)
+        check_allocation("n_intervals", n_intervals, irl_data_bytes(n, m),
+                         getattr(self, "max_data_bytes", MAX_DATA_BYTES),
+                         what=f"the IRLData of a plant with n = {n}, m = {m}",
+                         limit_name="max_data_bytes")
+        return K, n_intervals, T, Q, R
 
 
 class PlantEnvironment(SimulatedEnvironment):
@@ -279,6 +388,25 @@ class PlantEnvironment(SimulatedEnvironment):
     probing : callable, optional
         A probing signal ``p(t)`` added to the policy, ``u = sat(-K x + p(t))`` (see
         :mod:`robustlmi.probing`). Probed data need the off-policy critic.
+    max_state_norm : float, optional
+        A run stops with :class:`~robustlmi.exceptions.SimulationError` (its ``time`` and
+        ``state_norm`` set) when ``||x||_2`` exceeds this; default :data:`MAX_STATE_NORM`
+        (``1e10``); ``numpy.inf`` switches the bound off.
+    max_data_bytes : float, optional
+        Largest :class:`IRLData` one call of :meth:`run` may allocate; a larger
+        ``n_intervals`` is refused before any simulation. Default :data:`MAX_DATA_BYTES`
+        (256 MB).
+
+    Raises
+    ------
+    InputTypeError
+        For a plant that is neither a ``StateSpace`` nor a callable, an ``rng`` that is not
+        None, a seed or a generator, or arguments of the wrong type.
+    ShapeError
+        If ``x0``, ``B`` or the noise levels have the wrong size, or a callable plant returns
+        ``xdot`` of another size than ``x0`` (it is called once, at ``(0, x0, 0)``).
+    InvalidInputError
+        For values out of range (a negative noise level, ``substeps < 1``, ...).
 
     Attributes
     ----------
@@ -303,6 +431,8 @@ class PlantEnvironment(SimulatedEnvironment):
         rtol: float = 1e-9,
         atol: float = 1e-12,
         probing=None,
+        max_state_norm: float | None = None,
+        max_data_bytes: float | None = None,
     ) -> None:
         import control
 
@@ -318,6 +448,10 @@ class PlantEnvironment(SimulatedEnvironment):
                 raise InvalidInputError("B is required when plant is a callable f(t, x, u)")
             self.true_A = None
             self._rhs = plant
+        elif isinstance(plant, control.InputOutputSystem):
+            raise InputTypeError(
+                f"plant: a {type(plant).__name__} is not supported; pass a continuous-time "
+                "control.StateSpace or a callable f(t, x, u)")
         else:
             raise InputTypeError(
                 f"plant must be a control.StateSpace or a callable f(t, x, u), got "
@@ -333,24 +467,18 @@ class PlantEnvironment(SimulatedEnvironment):
         self.process_noise = _noise_vector("process_noise", process_noise, n)
         self.measurement_noise = _noise_vector("measurement_noise", measurement_noise, n)
         self.cost_noise = as_positive_scalar("cost_noise", cost_noise, allow_zero=True)
-        if input_bounds is not None:
-            lower, upper = input_bounds
-            lower = np.broadcast_to(np.asarray(lower, dtype=float), (m,)).copy()
-            upper = np.broadcast_to(np.asarray(upper, dtype=float), (m,)).copy()
-            if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
-                raise InvalidInputError("input_bounds must not be NaN (use ±inf where unlimited)")
-            if np.any(lower > upper):
-                raise InvalidInputError("input_bounds: lower must be <= upper")
-            input_bounds = (lower, upper)
-        self.input_bounds = input_bounds
-        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        if int(substeps) < 1:
-            raise InvalidInputError(f"substeps must be >= 1, got {substeps}")
-        self.substeps = int(substeps)
-        self.rtol, self.atol = float(rtol), float(atol)
-        if probing is not None and not callable(probing):
-            raise InputTypeError("probing must be a callable p(t) -> (m,) array, or None")
-        self.probing = probing
+        self.input_bounds = _input_bounds(input_bounds, m)
+        self.rng = as_generator("rng", rng)
+        self.substeps = as_count("substeps", substeps)
+        self.rtol = as_positive_scalar("rtol", rtol)
+        self.atol = as_positive_scalar("atol", atol)
+        self.probing = as_callable("probing", probing, optional=True,
+                                   signature="p(t) -> (m,) array")
+        self.max_state_norm = _state_bound(max_state_norm)
+        self.max_data_bytes = (MAX_DATA_BYTES if max_data_bytes is None
+                               else as_positive_scalar("max_data_bytes", max_data_bytes))
+        if self.true_A is None:
+            _check_rhs(self._rhs, self._x, m)
         self._measured = self._measure(self._x)
 
     # ------------------------------------------------------------------ protocol
@@ -378,33 +506,42 @@ class PlantEnvironment(SimulatedEnvironment):
             and not np.any(self.process_noise > 0)
         )
         step = self._exact_step(K, T) if exact else self._ode_step
-        rows = []
-        for _ in range(int(n_intervals)):
-            x_true_start, measured_start = self._x, self._measured
-            x_end, integrals, sat, sign_change = step(K, T)
-            self._x = x_end
-            self._measured = self._measure(x_end)
-            changed = sign_change or bool(np.any(sign_pattern(x_true_start)
-                                                 != sign_pattern(x_end)))
-            rows.append((measured_start, self._measured, self._t, sat, changed, integrals))
+        N, (n, m) = n_intervals, self.B.shape
+        # allocated once, at the size checked by _run_arguments
+        x_start, x_end = np.empty((N, n)), np.empty((N, n))
+        t_start, x_int, u_int = np.empty(N), np.empty((N, n)), np.empty((N, m))
+        XX, XU, UU = np.empty((N, n, n)), np.empty((N, n, m)), np.empty((N, m, m))
+        saturated, sign_changed = np.zeros(N, dtype=bool), np.zeros(N, dtype=bool)
+        for k in range(N):
+            x_true_start = self._x
+            x_start[k] = self._measured
+            x_next, integrals, saturated[k], sign_change = step(K, T)
+            self._x = x_next
+            self._measured = self._measure(x_next)
+            x_end[k] = self._measured
+            sign_changed[k] = sign_change or bool(np.any(sign_pattern(x_true_start)
+                                                         != sign_pattern(x_next)))
+            t_start[k] = self._t
+            XX[k], XU[k], UU[k] = integrals["xx"], integrals["xu"], integrals["uu"]
+            x_int[k], u_int[k] = integrals["x"], integrals["u"]
             self._t += T
-        XX = np.array([r[5]["xx"] for r in rows])
-        XU = np.array([r[5]["xu"] for r in rows])
-        UU = np.array([r[5]["uu"] for r in rows])
         # cost = ∫ x^T Q x + u^T R u = tr(Q XX) + tr(R UU)
         cost = np.einsum("ij,kji->k", Q, XX) + np.einsum("ij,kji->k", R, UU)
         if self.cost_noise > 0:
             cost = cost + self.cost_noise * self.rng.standard_normal(cost.shape)
         return IRLData(
-            x_start=np.array([r[0] for r in rows]), x_end=np.array([r[1] for r in rows]),
-            cost=cost, t_start=np.array([r[2] for r in rows]), T=T,
-            saturated=np.array([r[3] for r in rows], dtype=bool),
-            sign_changed=np.array([r[4] for r in rows], dtype=bool),
-            u_applied=np.array([r[5]["u"] for r in rows]) / T,
-            xx_integral=XX, xu_integral=XU, uu_integral=UU,
-            x_integral=np.array([r[5]["x"] for r in rows]),
-            probed=np.full(len(rows), self.probing is not None),
+            x_start=x_start, x_end=x_end, cost=cost, t_start=t_start, T=T,
+            saturated=saturated, sign_changed=sign_changed, u_applied=u_int / T,
+            xx_integral=XX, xu_integral=XU, uu_integral=UU, x_integral=x_int,
+            probed=np.full(N, self.probing is not None),
         )
+
+    def _diverged(self, time: float, norm: float) -> SimulationError:
+        """The error that stops a run whose state norm passed ``max_state_norm``."""
+        return SimulationError(
+            f"the closed loop diverged: ||x||_2 = {norm:.3g} reached max_state_norm = "
+            f"{self.max_state_norm:.3g} at t = {time:.6g} (the gain does not stabilise the "
+            "plant, or the interval is too long)", time=time, state_norm=norm)
 
     # ------------------------------------------------------------------ internals
     def _measure(self, x: np.ndarray) -> np.ndarray:
@@ -416,12 +553,19 @@ class PlantEnvironment(SimulatedEnvironment):
         """Exact propagation of the linear closed loop by block exponentials (Van Loan)."""
         closed = self.true_A - self.B @ K
         n = closed.shape[0]
-        transition = linalg.expm(closed * T)
-        block = np.zeros((2 * n, 2 * n))
-        block[:n, :n] = closed
-        block[:n, n:] = np.eye(n)
-        mean_operator = linalg.expm(block * T)[:n, n:]  # ∫_0^T e^{A_cl s} ds
-        sub_transition = linalg.expm(closed * (T / self.substeps))
+        # a destabilising gain over a long interval overflows these exponentials; the state
+        # norm is checked at every sub-step below, before any overflowed number is used
+        def errstate():
+            return np.errstate(over="ignore", invalid="ignore")
+
+        with errstate():
+            transition = linalg.expm(closed * T)
+            block = np.zeros((2 * n, 2 * n))
+            block[:n, :n] = closed
+            block[:n, n:] = np.eye(n)
+            mean_operator = linalg.expm(block * T)[:n, n:]  # ∫_0^T e^{A_cl s} ds
+            sub_transition = linalg.expm(closed * (T / self.substeps))
+        bound, dt = self.max_state_norm, T / self.substeps
 
         if n <= 12:
             # ∫_0^T e^{A_cl s} X e^{A_cl^T s} ds is linear in X: with the Kronecker sum
@@ -431,7 +575,8 @@ class PlantEnvironment(SimulatedEnvironment):
             big = np.zeros((2 * n * n, 2 * n * n))
             big[: n * n, : n * n] = kron_sum
             big[: n * n, n * n :] = np.eye(n * n)
-            operator = linalg.expm(big * T)[: n * n, n * n :]
+            with errstate():
+                operator = linalg.expm(big * T)[: n * n, n * n :]
 
             def gramian(x):
                 G = (operator @ np.outer(x, x).ravel()).reshape(n, n)
@@ -445,15 +590,23 @@ class PlantEnvironment(SimulatedEnvironment):
 
         def step(K_, T_):
             x = self._x
-            XX = gramian(x)
-            s0 = sign_pattern(x)
+            s0 = np.where(x >= 0, 1.0, -1.0)  # sign_pattern(x)
             z, changed = x, False
-            for _ in range(self.substeps):
-                z = sub_transition @ z
-                changed = changed or bool(np.any(sign_pattern(z) != s0))
-            x_int = mean_operator @ x
-            integrals = dict(xx=XX, xu=-XX @ K.T, uu=K @ XX @ K.T, x=x_int, u=-K @ x_int)
-            return transition @ x, integrals, False, changed
+            with errstate():
+                for j in range(self.substeps):
+                    z = sub_transition @ z
+                    norm = float(np.sqrt(z @ z))
+                    if not norm <= bound:  # also NaN: an overflowed transition
+                        raise self._diverged(self._t + (j + 1) * dt,
+                                             norm if norm == norm else np.inf)
+                    changed = changed or bool(np.any(np.where(z >= 0, 1.0, -1.0) != s0))
+                XX = gramian(x)
+                x_int = mean_operator @ x
+                integrals = dict(xx=XX, xu=-XX @ K.T, uu=K @ XX @ K.T, x=x_int, u=-K @ x_int)
+                x_next = transition @ x
+            if not (np.isfinite(XX).all() and np.isfinite(x_next).all()):
+                raise self._diverged(self._t + T, np.inf)
+            return x_next, integrals, False, changed
 
         return step
 
@@ -476,6 +629,14 @@ class PlantEnvironment(SimulatedEnvironment):
         sizes = (n, n * n, n * m, m * m, n, m)
         offsets = np.cumsum((0,) + sizes)
         totals = np.zeros(offsets[-1] - n)
+        bound = self.max_state_norm
+
+        def escape(tau, z):
+            """Zero where ``||x||_2`` reaches the bound: a terminal event of the solver."""
+            state = z[:n]
+            return float(np.sqrt(state @ state)) - bound if np.isfinite(bound) else 1.0
+
+        escape.terminal, escape.direction = True, 1.0
         for _ in range(self.substeps):
             w = self.process_noise * self.rng.standard_normal(n)
 
@@ -494,7 +655,11 @@ class PlantEnvironment(SimulatedEnvironment):
                 sol = integrate.solve_ivp(
                     augmented, (t, t + dt), np.concatenate([x, np.zeros(totals.size)]),
                     method="LSODA", rtol=self.rtol, atol=self.atol, t_eval=grid,
+                    events=escape,
                 )
+            if sol.status == 1 and sol.t_events[0].size:
+                state = sol.y_events[0][0][:n]
+                raise self._diverged(float(sol.t_events[0][0]), float(np.linalg.norm(state)))
             if not sol.success or not np.all(np.isfinite(sol.y)):
                 raise SimulationError(
                     f"ODE integration failed at t = {t:.4g}: {sol.message} (state "
@@ -536,6 +701,8 @@ def collect_irl_data(
     rng=None,
     substeps: int = 10,
     probing=None,
+    max_state_norm: float | None = None,
+    max_data_bytes: float | None = None,
 ) -> IRLData:
     r"""Simulate ``u = -K x`` on a plant and return integral-RL samples.
 
@@ -557,6 +724,9 @@ def collect_irl_data(
         Input matrix, required when ``plant`` is a callable.
     process_noise, measurement_noise, cost_noise, input_bounds, substeps, probing
         See :class:`PlantEnvironment`.
+    max_state_norm, max_data_bytes : float, optional
+        See :class:`PlantEnvironment`; ``max_data_bytes`` bounds the data of all the initial
+        states together.
     rng : numpy.random.Generator or int, optional
         Noise source (seeded for reproducibility).
 
@@ -567,7 +737,11 @@ def collect_irl_data(
     Raises
     ------
     ShapeError, NonFiniteError, InvalidInputError, InputTypeError
-        For bad shapes, non-finite values or unsupported plants.
+        For bad shapes, non-finite values or unsupported plants, or ``r * n_intervals``
+        intervals whose data would exceed ``max_data_bytes``.
+    SimulationError
+        If the state norm exceeds ``max_state_norm`` (the gain does not stabilise the plant):
+        its ``time`` and ``state_norm`` say where.
 
     See Also
     --------
@@ -598,12 +772,17 @@ def collect_irl_data(
         starts = starts[None, :]
     if starts.ndim != 2:
         raise ShapeError(f"x0 must have shape (n,) or (r, n), got {starts.shape}")
-    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    generator = as_generator("rng", rng)
     env = PlantEnvironment(
         plant, starts[0], B=B, process_noise=process_noise, measurement_noise=measurement_noise,
         cost_noise=cost_noise, input_bounds=input_bounds, rng=generator, substeps=substeps,
-        probing=probing,
+        probing=probing, max_state_norm=max_state_norm, max_data_bytes=max_data_bytes,
     )
+    n, m = env.B.shape
+    count = as_count("n_intervals", n_intervals)
+    check_allocation("n_intervals", count * starts.shape[0], irl_data_bytes(n, m),
+                     env.max_data_bytes, limit_name="max_data_bytes",
+                     what=f"{starts.shape[0]} initial state(s) of a plant with n = {n}, m = {m}")
     parts = []
     for start in starts:
         env.reset(start)
