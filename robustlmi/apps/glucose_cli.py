@@ -15,14 +15,22 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import enum
+import inspect
 import json
+import math
+import os
 import sys
 import time
 import typing
 
 from robustlmi import __version__
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "MAX_SAMPLES", "estimated_samples"]
+
+#: Default bound on the samples a run may record (``--max-samples``): the trajectory keeps one
+#: sample per integration segment, and a segment ends at every interval, noise step and meal
+#: edge, so the count is known before the run (:func:`estimated_samples`).
+MAX_SAMPLES = 1_000_000
 
 #: Fields of the core's option objects that get no flag: the controller sets them
 #: (``method``, ``mode``, the saturation certificate, the sign constraints, whether saturated
@@ -219,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="for every accepted gain, simulate its true closed-loop outcome over these hours",
     )
+    p.add_argument(
+        "--max-samples",
+        type=int,
+        default=MAX_SAMPLES,
+        help="refuse a run (or --outcome-hours) that would record more samples than this, "
+        "before it starts (default %(default)s)",
+    )
     p.add_argument("--json", metavar="PATH", default=None, help="write the metrics as JSON")
     p.add_argument("--plot", metavar="PATH", default=None, help="write a PNG of the run")
     prog = p.add_mutually_exclusive_group()
@@ -238,6 +253,86 @@ def _parse_floats(text: str, count: int) -> tuple[float, ...]:
     if len(values) != count:
         raise ValueError(f"expected {count} comma-separated numbers, got {text!r}")
     return values
+
+
+def estimated_samples(minutes: float, T: float, *, n_meals: int = 0,
+                      hold_min: float | None = None) -> int:
+    """An upper estimate of the samples a glucose run of ``minutes`` records.
+
+    The environment records one sample per integration segment; segments end at every
+    interval of length ``T``, every noise step (``noise_step_min`` of
+    :class:`~robustlmi.models.glucose.GlucoseEnvironment`), the start and end of every meal
+    and, with a PRBS, every switch of length ``hold_min``.
+
+    Parameters
+    ----------
+    minutes : float
+        Length of the run.
+    T : float
+        Interval length, min.
+    n_meals : int, optional
+        Number of meals.
+    hold_min : float, optional
+        Switching period of a PRBS probing signal.
+
+    Returns
+    -------
+    int
+        ``ceil(minutes / min(T, noise step[, hold_min])) + 2 n_meals + 2``.
+
+    Examples
+    --------
+    >>> estimated_samples(240.0, 5.0)
+    242
+    """
+    from robustlmi.models.glucose import GlucoseEnvironment
+
+    noise_step = inspect.signature(GlucoseEnvironment).parameters["noise_step_min"].default
+    step = min(T, noise_step, hold_min if hold_min is not None else math.inf)
+    return math.ceil(minutes / step) + 2 * n_meals + 2
+
+
+def _check_writable(flag: str, path: str) -> None:
+    """Refuse, before the run, an output path that cannot be written (ValueError).
+
+    The file is opened for appending (and removed again if this made it), which is the only
+    test that holds for every file system and user.
+    """
+    target = os.path.abspath(path)
+    if os.path.isdir(target):
+        raise ValueError(f"{flag} {path}: is a directory")
+    if not os.path.isdir(os.path.dirname(target)):
+        raise ValueError(f"{flag} {path}: the directory {os.path.dirname(target)} does not "
+                         "exist")
+    existed = os.path.exists(target)
+    try:
+        with open(target, "a", encoding="utf-8"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot be written ({exc.strerror})") from None
+    if not existed:
+        os.remove(target)
+
+
+def _check_run_size(args, scenario, settings) -> None:
+    """Refuse, before the run, arguments that make it longer than itself or too large."""
+    minutes = scenario.minutes
+    if settings.T > minutes:
+        raise ValueError(f"--T ({settings.T:g} min) must not exceed the run length "
+                         f"({minutes:g} min)")
+    if args.max_samples < 1:
+        raise ValueError(f"--max-samples must be >= 1, got {args.max_samples}")
+    hold = settings.probing_hold_min if settings.probing == "prbs" else None
+    samples = estimated_samples(minutes, settings.T, n_meals=len(scenario.meals),
+                                hold_min=hold)
+    if samples > args.max_samples:
+        raise ValueError(f"--hours/--T: the run would record about {samples} samples, above "
+                         f"--max-samples {args.max_samples}; shorten the run or raise the limit")
+    if args.outcome_hours is not None:
+        outcome = estimated_samples(60.0 * args.outcome_hours, settings.T, hold_min=hold)
+        if outcome > args.max_samples:
+            raise ValueError(f"--outcome-hours: each outcome would record about {outcome} "
+                             f"samples, above --max-samples {args.max_samples}")
 
 
 def _parse_meals(text: str) -> list[tuple[float, float]]:
@@ -263,7 +358,10 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         0 on success, 2 on a usage error in a value (printed to ``sys.stderr`` with the usage
-        line).
+        line). Every value is checked before the run: a negative ``--seed``, a ``--json`` or
+        ``--plot`` path that cannot be written, a ``--T`` longer than the run, and a run or an
+        outcome that would record more than ``--max-samples`` samples
+        (:func:`estimated_samples`) are usage errors.
 
     Raises
     ------
@@ -301,6 +399,11 @@ def main(argv: list[str] | None = None) -> int:
     from robustlmi.models.glucose import GlucoseParameters
 
     try:
+        if args.seed < 0:
+            raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+        for flag, path in (("--json", args.json), ("--plot", args.plot)):
+            if path:
+                _check_writable(flag, path)
         scenario = get_scenario(
             args.scenario,
             hours=args.hours,
@@ -321,8 +424,10 @@ def main(argv: list[str] | None = None) -> int:
             **{name: getattr(args, name) for name in option_flags()},
         )
         params = GlucoseParameters(insulin_action=args.insulin_action)
-        if args.outcome_hours is not None and not args.outcome_hours > 0:
-            raise ValueError("--outcome-hours must be positive")
+        if args.outcome_hours is not None and not (math.isfinite(args.outcome_hours)
+                                                   and args.outcome_hours > 0):
+            raise ValueError("--outcome-hours must be positive and finite")
+        _check_run_size(args, scenario, settings)
     except ValueError as exc:
         parser.print_usage(sys.stderr)
         print(f"robustlmi-glucose: error: {exc}", file=sys.stderr)
