@@ -47,11 +47,13 @@ __all__ = [
 MAX_MAGNITUDE = 1e50
 
 
-def _too_large(name: str, peak: float) -> InvalidInputError:
+def _too_large(name: str, peak: float, *, scalar: bool = False) -> InvalidInputError:
+    what = f"{name} = {peak:.3g} is" if scalar else f"{name} has entries of magnitude up to " \
+        f"{peak:.3g},"
     return InvalidInputError(
-        f"{name} has entries of magnitude up to {peak:.3g}, above the {MAX_MAGNITUDE:g} the "
-        "library computes with (their squares and products overflow); rescale the units of "
-        "the state or the input (the cost weights Q and R with them)")
+        f"{what} above the {MAX_MAGNITUDE:g} the library computes with (squares and products "
+        "overflow); rescale the units of the state or the input (the cost weights Q and R "
+        "with them)")
 
 
 def as_float_array(name: str, value, *, ndim: int | None = None) -> np.ndarray:
@@ -154,7 +156,7 @@ def as_positive_scalar(name: str, value, *, allow_zero: bool = False) -> float:
         bound = ">= 0" if allow_zero else "> 0"
         raise InvalidInputError(f"{name} must be {bound}, got {number}")
     if number > MAX_MAGNITUDE:
-        raise _too_large(name, number)
+        raise _too_large(name, number, scalar=True)
     return number
 
 

@@ -167,7 +167,9 @@ class SimulationError(RobustLMIError, RuntimeError):
     state_norm : float
         As given.
     diverged : bool
-        Whether the run was stopped by the state-norm bound (``state_norm`` is not ``nan``).
+        Whether the run was stopped at a known time (``time`` is not ``nan``): by the
+        state-norm bound, or by an environment's own limits (the glucose environments'
+        divergence errors set ``time``).
     """
 
     def __init__(self, message: str, *, time: float = float("nan"),
@@ -178,5 +180,6 @@ class SimulationError(RobustLMIError, RuntimeError):
 
     @property
     def diverged(self) -> bool:
-        """The run was stopped by the state-norm bound."""
-        return self.state_norm == self.state_norm  # not nan
+        """The run was stopped at a known time (the state left its bound)."""
+        time = getattr(self, "time", float("nan"))
+        return time is not None and time == time  # not nan

@@ -249,9 +249,10 @@ class LearningHistory:
         loop stopped there and the records up to then are kept. Empty otherwise.
     diverged_at, diverged_norm : float or None
         If the environment stopped a diverging run (a :class:`~robustlmi.exceptions.
-        SimulationError` with a state norm, e.g. ``||x||_2`` above ``max_state_norm`` of
-        :class:`~robustlmi.simulate.PlantEnvironment`): the time and the state norm at which
-        it stopped; ``error`` then holds the message. None otherwise.
+        SimulationError` with a time, e.g. ``||x||_2`` above ``max_state_norm`` of
+        :class:`~robustlmi.simulate.PlantEnvironment`, or the glucose patient beyond its
+        limits): the time at which it stopped and ``||x||_2`` there (None when the
+        environment does not report it); ``error`` then holds the message. None otherwise.
     wall_time : float
         Seconds spent in :func:`learn`.
     """
@@ -464,7 +465,7 @@ def learn(
     n_iterations = as_count("n_iterations", n_iterations)
     n_intervals = as_count("n_intervals", n_intervals)
     T = as_positive_scalar("T", T)
-    as_callable("callback", callback, optional=True, signature="callback(record)")
+    as_callable("callback", callback, optional=True)
     if resume is not None and not isinstance(resume, LearningHistory):
         raise InputTypeError(f"resume must be a LearningHistory or None, got "
                              f"{type(resume).__name__}")
@@ -510,7 +511,9 @@ def learn(
                 # e.g. the simulated state diverged: keep everything gathered so far
                 history.error = f"iteration {iteration}: {type(exc).__name__}: {exc}"
                 if isinstance(exc, SimulationError) and exc.diverged:
-                    history.diverged_at, history.diverged_norm = exc.time, exc.state_norm
+                    norm = float(getattr(exc, "state_norm", float("nan")))
+                    history.diverged_at = float(exc.time)
+                    history.diverged_norm = None if norm != norm else norm
                 break
             K_applied, window_data, orthant_exit = collected
             if orthant_exit:

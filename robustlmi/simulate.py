@@ -443,15 +443,15 @@ class PlantEnvironment(SimulatedEnvironment):
             self.B = np.asarray(plant.B, dtype=float)
             A, B_true = self.true_A, self.B
             self._rhs: Callable = lambda t, x, u: A @ x + B_true @ u
+        elif isinstance(plant, control.InputOutputSystem):  # a TransferFunction is callable
+            raise InputTypeError(
+                f"plant: a {type(plant).__name__} is not supported; pass a continuous-time "
+                "control.StateSpace or a callable f(t, x, u)")
         elif callable(plant):
             if B is None:
                 raise InvalidInputError("B is required when plant is a callable f(t, x, u)")
             self.true_A = None
             self._rhs = plant
-        elif isinstance(plant, control.InputOutputSystem):
-            raise InputTypeError(
-                f"plant: a {type(plant).__name__} is not supported; pass a continuous-time "
-                "control.StateSpace or a callable f(t, x, u)")
         else:
             raise InputTypeError(
                 f"plant must be a control.StateSpace or a callable f(t, x, u), got "
