@@ -90,7 +90,7 @@ def irl_data_bytes(n: int, m: int) -> int:
     Examples
     --------
     >>> irl_data_bytes(2, 1)
-    139
+    131
     """
     return 8 * (3 * n + 2 + m + n * n + n * m + m * m) + 3
 
