@@ -169,8 +169,9 @@ def test_buffer_accumulates_until_the_critic_can_answer():
     """With ``accumulate=True`` the intervals collected under one gain are pooled across
     windows until an update is accepted, then the pool restarts. By design two intervals per
     window are fewer than the critic needs (3 unknowns plus one): alone every window would be
-    refused, so learn refuses the run up front; pooled, from the second window on the critic answers. Reference:
-    the same environment replayed by hand, its windows concatenated and fitted directly."""
+    refused, so learn refuses the run up front; pooled, from the second window on the critic
+    answers. Reference: the same environment replayed by hand, its windows concatenated and
+    fitted directly."""
     A, B, K0 = _line_plant()
     Q, R = np.eye(2), np.eye(1)
     n_intervals, T = 2, 0.1
