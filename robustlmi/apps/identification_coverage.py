@@ -279,6 +279,14 @@ def write_fragment(report: dict, directory, command: str) -> Path:
     ------
     KeyError
         If ``report`` does not come from :func:`coverage_study`.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = write_fragment(coverage_study(1, progress=False), folder, "python x.py")
+    ...     path.name, path.read_text().startswith("<!-- written by: python x.py")
+    ('identification-coverage.md', True)
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
