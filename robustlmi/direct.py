@@ -49,6 +49,7 @@ from .exceptions import InputTypeError, InvalidInputError, NotPositiveDefiniteEr
 from .identification import StateMatrixEstimate, identify_state_matrix
 from .lmi import saturation_vertices
 from .solvers import feasibility_tol
+from .solvers.clarabel_backend import solve_guarded
 from .update import PolicyUpdateResult, as_gain_constraints, saturating_inputs
 
 __all__ = ["direct_policy_update", "robust_decay_rate", "DIRECT_SOLVER_OPTIONS"]
@@ -255,11 +256,8 @@ def _solve_at(problem: _Direct, form, alpha: float, settings: dict):
     cones = [clarabel.PSDTriangleConeT(size) for size in sizes]
     solver = clarabel.DefaultSolver(sparse.csc_matrix((q.size, q.size)), q,
                                     sparse.csc_matrix(A0 + alpha * A1), b, cones, options)
-    try:
-        solution = solver.solve()
-    except BaseException as exc:  # a Rust panic reaches Python as pyo3's PanicException,
-        if type(exc).__name__ != "PanicException":  # a BaseException: only that one is kept
-            raise
+    solution = solve_guarded(solver)  # None: Clarabel panicked
+    if solution is None:
         return None, "SolverPanic"  # no point: the bisection treats alpha as infeasible
     raw = str(solution.status).split(".")[-1]
     z = np.array(solution.x, dtype=float) if raw == "Solved" else None

@@ -30,6 +30,16 @@ def fragile(item):
     return item * item
 
 
+class PanicException(BaseException):
+    """What pyo3 raises for a Rust panic (a solver's): a BaseException, not an Exception."""
+
+
+def panicking(item):
+    if item == 1:
+        raise PanicException("Eigval error")
+    return item
+
+
 def suicidal(item):
     if item == 2:
         os.kill(os.getpid(), signal.SIGKILL)
@@ -62,6 +72,17 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path):
     assert "run 4 is bad" in outcome.failures[4]["message"]
     lines = (tmp_path / "runs.jsonl").read_text().splitlines()
     assert len(lines) == 1 + 7  # header and one line per run, failures included
+
+
+def test_a_solver_panic_is_a_failed_run_but_an_interrupt_is_not():
+    outcome = run_journaled(panicking, [0, 1, 2], progress=False)
+    assert outcome.results == [0, 2] and outcome.failures[1]["type"] == "PanicException"
+
+    def interrupted(item):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_journaled(interrupted, [0], progress=False)
 
 
 def test_resume_runs_only_the_missing_and_equals_an_uninterrupted_run(tmp_path):

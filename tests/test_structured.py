@@ -285,6 +285,37 @@ def test_rank_deficient_B_hands_off(rng):
     assert structured_solve(lmi).status == "handoff"
 
 
+def test_a_clarabel_panic_is_a_failed_solve_and_the_other_backend_answers(plant2, monkeypatch):
+    """A Rust panic inside Clarabel reaches Python as pyo3's PanicException, a BaseException:
+    the backend reports it as an error without a point, and the hand-off tries PICOS."""
+    import clarabel
+
+    from robustlmi.solvers import clarabel_backend
+
+    A, B, K = plant2
+    Q, R = np.eye(2), np.eye(1)
+    P = analysis.value_kernel(A, B, K, Q, R)
+    lmi = PolicyLMI(B, K, P, 0.01 * np.abs(P), Q, R, gain_bound=1e3)
+    PanicException = type("PanicException", (BaseException,), {})
+
+    class Panicking:
+        def __init__(self, *args):
+            pass
+
+        def solve(self):
+            raise PanicException("Eigval error: Eigen(1)")
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Panicking)
+    outcome = clarabel_backend.solve(lmi)
+    assert outcome.z is None and outcome.status == "error"
+    assert outcome.raw_status == "SolverPanic"
+    assert solve_lmi(lmi, "clarabel").z is None
+    # the default path, made to hand off (no gap is small enough): Clarabel (n <= 12)
+    # panics, PICOS answers
+    routed = solve_lmi(lmi, "structured", gap_rtol=-1.0)
+    assert routed.z is not None and routed.solver == "structured->clarabel->picos"
+
+
 def test_default_solver_is_structured(plant2):
     A, B, K = plant2
     Q, R = np.eye(2), np.eye(1)

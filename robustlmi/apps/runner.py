@@ -239,8 +239,10 @@ def _call(function, key, item, roundtrip=True):
     try:
         result = function(item)
         return key, True, json_roundtrip(result) if roundtrip else result
-    except Exception as exc:  # noqa: BLE001 - a failed run is recorded and the others go on
-        return key, False, _error_record(exc)
+    except (KeyboardInterrupt, SystemExit, GeneratorExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - recorded, and the others go on (a Rust
+        return key, False, _error_record(exc)  # panic in a solver is a BaseException)
 
 
 @dataclass

@@ -22,7 +22,7 @@ from . import SolverOutcome, feasibility_tol
 if TYPE_CHECKING:
     from ..lmi import UpdateLMI
 
-__all__ = ["solve"]
+__all__ = ["solve", "solve_guarded"]
 
 
 def _status(raw: str) -> str:
@@ -53,6 +53,32 @@ def _dense_form(lmi: UpdateLMI, clarabel):
         offsets.append(h_lin)
         cones.append(clarabel.NonnegativeConeT(h_lin.size))
     return np.vstack(blocks), np.concatenate(offsets), cones
+
+
+
+def solve_guarded(solver):
+    """``solver.solve()``, or ``None`` when Clarabel panics.
+
+    A panic in Clarabel's Rust code (seen as "Eigval error" in its PSD cone step on badly
+    scaled problems) reaches Python as pyo3's ``PanicException``, which derives from
+    ``BaseException``, not ``Exception``: only that class is caught here, so that
+    ``KeyboardInterrupt`` and ``SystemExit`` still propagate.
+
+    Parameters
+    ----------
+    solver : clarabel.DefaultSolver
+        A set-up solver.
+
+    Returns
+    -------
+    clarabel.DefaultSolution or None
+    """
+    try:
+        return solver.solve()
+    except BaseException as exc:
+        if type(exc).__name__ != "PanicException":
+            raise
+        return None
 
 
 def solve(
@@ -127,8 +153,11 @@ def solve(
     solver = clarabel.DefaultSolver(
         sparse.csc_matrix((nz, nz)), q, A, b, cones, settings
     )
-    solution = solver.solve()
+    solution = solve_guarded(solver)
     elapsed = time.perf_counter() - start
+    if solution is None:  # a Rust panic inside Clarabel: no point, and the other backend is tried
+        return SolverOutcome(z=None, status="error", raw_status="SolverPanic",
+                             solver="clarabel", solve_time=elapsed, tolerance=float(tol))
     raw = str(solution.status).split(".")[-1]
     status = _status(raw)
     z = scale * np.array(solution.x, dtype=float) if status in ("optimal", "inaccurate",

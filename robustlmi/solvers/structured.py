@@ -488,8 +488,10 @@ def _eigenspace_weights(reduced, vectors, gamma1, gamma2):
         sparse.csc_matrix((size, size)), np.zeros(size), sparse.csc_matrix(A), b,
         [clarabel.ZeroConeT(len(rows)), clarabel.PSDTriangleConeT(r)], settings,
     )
-    solution = solver.solve()
-    if str(solution.status).split(".")[-1] != "Solved":
+    from .clarabel_backend import solve_guarded
+
+    solution = solve_guarded(solver)
+    if solution is None or str(solution.status).split(".")[-1] != "Solved":
         return None
     Y = unsvec(np.array(solution.x), r)  # Clarabel's PSD-triangle layout, errata E19
     eigenvalues, eigenvectors = np.linalg.eigh(Y)
