@@ -383,3 +383,157 @@ def test_learning_study_script_writes_its_summary(tmp_path):
     assert entry["outcomes_checked"] == entry["accepted"] + entry["fallback_gains_checked"]
     assert entry["n_destabilising"] == 0
     assert "## Target: at least one certified update" in (tmp_path / "summary.md").read_text()
+
+
+# ---------------------------------------------------------------------------- direct design
+def test_x_integral_and_u_applied_match_an_independent_quadrature():
+    """The environment's ``∫x dt`` and mean applied input (the data equation of the direct
+    design, errata E23) against the model integrated independently: the nonlinear ``[g, chi]``
+    equations (38)-(41) without meals or noise (case 1), ``u = max(0, -K x)``, by DOP853 at
+    rtol 1e-12 and adaptive quadrature of its dense output. The window saturates, so the kink
+    of the input is inside the check."""
+    from scipy.integrate import quad, solve_ivp
+
+    p = GlucoseParameters()
+    K = K0_STABILISING
+    env = GlucoseEnvironment(p, 1, initial_bg_mg_dl=290.0, seed=0)
+    data = env.run(K, 30, 1.0, Q, R)
+    assert data.saturated.any()
+
+    def u_of(y):
+        return max(0.0, -(K[0, 0] * y[0] + K[0, 1] * y[1]))
+
+    def rhs(_t, y):
+        g, chi = y
+        return [-p.p1 * g - chi * g, -p.p2 * chi + p.insulin_gain * u_of(y)]
+
+    sol = solve_ivp(rhs, (0.0, 30.0), [290.0 - p.target_mg_dl, 0.0], method="DOP853",
+                    rtol=1e-12, atol=1e-14, dense_output=True)
+    starts = data.t_start
+    x_int = np.array([[quad(lambda t, i=i: sol.sol(t)[i], a, a + 1.0, limit=200,
+                            epsabs=1e-13, epsrel=1e-12)[0] for i in range(2)] for a in starts])
+    u_int = np.array([quad(lambda t: u_of(sol.sol(t)), a, a + 1.0, limit=200,
+                           epsabs=1e-13)[0] for a in starts])
+    # the environment integrates at rtol 1e-7 (its default)
+    np.testing.assert_allclose(data.x_integral, x_int, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(data.u_applied[:, 0], u_int, rtol=1e-6, atol=1e-8)
+
+
+def test_distance_to_instability_closed_forms_and_a_dense_grid():
+    """Normal matrices: the smallest ``|Re λ|``; not Hurwitz: 0; a non-normal matrix: the
+    minimum of ``σ_min(A - iωI)`` on a dense grid (the function's value may only be smaller,
+    never more than the grid's spacing allows)."""
+    from robustlmi.apps.glucose_study import distance_to_instability
+
+    assert distance_to_instability(np.diag([-0.2, -0.028])) == pytest.approx(0.028, rel=1e-9)
+    rotation = np.array([[-0.3, 2.0], [-2.0, -0.3]])  # normal, eigenvalues -0.3 ± 2i
+    assert distance_to_instability(rotation) == pytest.approx(0.3, rel=1e-6)
+    assert distance_to_instability(np.diag([-1.0, 0.01])) == 0.0
+    A = np.array([[-0.5, 40.0], [0.0, -0.7]])  # strongly non-normal
+    grid = np.linspace(0.0, 50.0, 200_001)
+    brute = min(np.linalg.svd(A - 1j * w * np.eye(2), compute_uv=False)[-1] for w in grid)
+    value = distance_to_instability(A)
+    assert value <= brute * (1 + 1e-9)
+    assert value == pytest.approx(brute, rel=1e-4)
+    with pytest.raises(InvalidInputError):
+        distance_to_instability(np.ones((2, 3)))
+
+
+def test_direct_design_with_u_nonnegative_is_feasible_exactly_below_the_distance():
+    """With ``saturation=(0, inf)`` the sector vertex ``Θ = 0`` is the open loop: on the
+    glucose model's linearisation at the target the design certifies a gain for a ball of
+    radius 0.9 ρ* and refuses one of 1.1 ρ* (ρ* = p2, the distance to instability); the gain
+    certified at 0.9 ρ* holds on the true A at both vertices (a construction fixed by design:
+    the ball's centre is the true A)."""
+    from robustlmi.analysis import certificate_residual
+    from robustlmi.apps.glucose_study import distance_to_instability
+    from robustlmi.direct import direct_policy_update
+    from robustlmi.identification import StateMatrixEstimate
+
+    A = linearized_A(GlucoseParameters())
+    B = GlucoseParameters().B
+    star = distance_to_instability(A)
+    results = {}
+    for factor in (0.9, 1.1):
+        rho = factor * star
+        estimate = StateMatrixEstimate(A, np.full((2, 2), rho / 2), rho, np.zeros((4, 4)))
+        results[factor] = direct_policy_update(B, estimate, Q, R, K=K0_STABILISING,
+                                               saturation=(0.0, np.inf))
+    good, bad = results[0.9], results[1.1]
+    assert good.success and good.decay_rate > 0
+    assert not bad.success and np.array_equal(bad.K, K0_STABILISING)
+    for theta in (0.0, 1.0):
+        assert certificate_residual(A, B, theta * good.K, good.lyapunov, good.decay_rate) <= 0
+
+
+def test_direct_certificates_hold_on_the_linearised_glucose_model_when_the_ball_covers():
+    """The linearised plant (``A = linearized_A``, exact), cases 1 and 2, seeds 0-3, six
+    windows each: every accepted direct update whose ball covered the true A holds on it at
+    both sector vertices ``Θ = 0, 1`` (the theorem the design relies on); case 1's data are
+    exact, so every window is covered and certified."""
+    from robustlmi.apps.glucose_study import WindowRecorder, direct_window_check
+    from robustlmi.learning import learn
+    from robustlmi.options import UpdateOptions
+
+    counts = {1: [0, 0], 2: [0, 0]}  # accepted, accepted with a covering ball
+    for case in (1, 2):
+        for seed in range(4):
+            env = GlucoseEnvironment(GlucoseParameters(), case, seed=seed, linearised=True,
+                                     probing=SumOfSinusoids(2.0, FREQUENCIES, seed=seed))
+            recorder, checks = WindowRecorder(env), []
+            A = linearized_A(env.params)
+            learn(recorder, K0_STABILISING, Q, R, n_iterations=6, n_intervals=10, T=1.0,
+                  critic_options=CriticOptions(),
+                  update_options=UpdateOptions(method="direct", saturation=env.input_limits),
+                  callback=lambda r, rec=recorder, A=A, env=env, out=checks: out.append(
+                      direct_window_check(rec.last, r, env.B, A, confidence=0.95)))
+            assert len(checks) == 6 and all(c["same_estimate"] for c in checks)
+            for c in checks:
+                if c["accepted"]:
+                    counts[case][0] += 1
+                    assert c["premise_holds"]  # no certificate above the open loop's margin
+                    if c["covers_true"]:
+                        counts[case][1] += 1
+                        assert c["holds_on_true"], c
+    assert counts[1] == [24, 24]
+    assert counts[2][0] >= 1
+
+
+def test_direct_controller_runs_in_the_glucose_study():
+    """``"direct"``: learn(method="direct") on the study's windows, with the saturation
+    certificate and no sign constraints; every window is checked (the same estimate as the
+    loop's), and case 4's refusals are the open-loop premise, recorded with numbers."""
+    settings = LEARNING
+    options = settings.learn_options("direct", (0.0, np.inf))
+    assert options["update_options"].method == "direct"
+    assert options["update_options"].saturation == (0.0, np.inf)
+    assert options["update_options"].gain_constraints is None
+    scenario = get_scenario("fasting", hours=1.0)
+    run = simulate(scenario, 1, "direct", seed=0, settings=settings, outcome_hours=1.0)
+    assert run.records and all(r.mode == "direct" for r in run.records)
+    assert len(run.direct_checks) == len(run.records)
+    assert all(c["same_estimate"] for c in run.direct_checks if c["identified"])
+    for record, check in zip(run.records, run.direct_checks, strict=True):
+        if record.accepted:
+            assert record.status == "certified" and record.decay_rate > 0
+            assert check["premise_holds"] and len(check["true_residuals"]) == 2
+    assert len([o for o in run.outcomes if o["source"] == "accepted"]) == len(run.accepted)
+    case4 = simulate(scenario, 4, "direct", seed=0, settings=settings)
+    assert case4.metrics["n_updates_accepted"] == 0
+    assert all(not c["premise_holds"] and c["rho"] > c["rho_tolerated"]
+               for c in case4.direct_checks if c["identified"])
+
+
+def test_learning_study_reports_the_direct_design(tmp_path):
+    from robustlmi.apps import glucose_learning_study as module
+
+    argv = ["--out", str(tmp_path), "--seeds", "1", "--cases", "4", "--scenarios", "fasting",
+            "--hours", "0.5", "--no-variants", "--jobs", "1"]
+    assert module.main(argv) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    entry = summary["aggregates"]["main|direct|4|both"]
+    assert entry["direct"]["windows"] == entry["attempted"] == 3
+    assert entry["direct"]["premise_holds"] == 0 and entry["accepted"] == 0
+    text = (tmp_path / "summary.md").read_text()
+    assert "## Direct design: the identified ball against the open-loop vertex" in text
+    assert "Case 4: no direct update is accepted" in text

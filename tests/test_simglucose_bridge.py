@@ -199,6 +199,27 @@ def test_learn_accepts_only_saturation_certified_gains():
             assert np.array_equal(r.K_next, r.K)
 
 
+def test_direct_controller_runs_on_a_patient():
+    """``"direct"`` (errata E23) on a patient for one hour: learn(method="direct") with the
+    saturation certificate, every window's premise checked on the loop's own estimate, and a
+    refusal keeps the gain."""
+    run = sb.simulate("adult#001", "direct", seed=0, hours=1.0, sensor_noise=1.0,
+                      outcome_hours=0.5)
+    assert len(run.records) == 6 and all(r.mode == "direct" for r in run.records)
+    assert len(run.direct_checks) == 6
+    for record, check in zip(run.records, run.direct_checks, strict=True):
+        assert record.message
+        if check["identified"]:
+            assert check["same_estimate"] and check["rho_tolerated"] >= 0
+            assert check["premise_holds"] == (check["rho"] < check["rho_tolerated"])
+        if record.accepted:
+            assert record.status == "certified" and check["premise_holds"]
+        else:
+            assert np.array_equal(record.K_next, record.K)
+    assert run.metrics["median_beta"] is not None  # the ball's radius rho
+    assert len(run.outcomes) == run.metrics["n_updates_accepted"]
+
+
 def test_gain_outcome_flags_a_destabilising_gain():
     """K2 < -p2 / (p3 V) makes the filter's own loop unstable: the outcome check must see it
     (``chi_hat`` leaves its limit), while K0 stays bounded from the same state."""

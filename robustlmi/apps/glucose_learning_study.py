@@ -2,8 +2,10 @@
 
 Robust RL with the off-policy critic, a bounded probing signal, the saturation certificate and
 the physiological sign constraints runs over all four uncertainty cases of Table 3, both
-scenarios (fasting 4 h, a 24-h day with meals), several seeds and three update modes
-(general, frequent, and the exact vertex mode). For
+scenarios (fasting 4 h, a 24-h day with meals), several seeds and four update modes
+(general, frequent, the exact vertex mode and entrywise mode), beside the direct data-driven
+design on the same windows (controller ``"direct"``, errata E23: the same probing, confidence
+and saturation certificate, no sign constraints). For
 *every* accepted gain the true nonlinear closed loop is simulated from the state of acceptance
 with that gain held fixed for the next hours (same meals and noise; and at rest), and the
 outcome is recorded next to the initial policy's from the same state
@@ -37,13 +39,14 @@ import numpy as np
 from robustlmi.apps.glucose_study import (
     ROBUST_MODES,
     ControllerSettings,
+    distance_to_instability,
     get_scenario,
     simulate,
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
 from robustlmi.critic import PAPER_CRITIC
-from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters
+from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters, linearized_A
 from robustlmi.options import CriticOptions
 
 #: The learning configuration of the study: off-policy critic (valid under the saturation and
@@ -51,10 +54,15 @@ from robustlmi.options import CriticOptions
 #: (saturation certificate and sign constraints on).
 LEARNING = ControllerSettings(critic_options=CriticOptions.paper(kind="off-policy"),
                               probing="sines", probing_amplitude=2.0)
-MODES = ROBUST_MODES  # controller -> update mode: general, frequent, vertex, entrywise
+#: controller -> update mode (general, frequent, vertex, entrywise) or method (the direct design,
+#: errata E23: identification of A, gain and free Lyapunov matrix over the ball)
+MODES = {**ROBUST_MODES, "direct": "direct"}
 CASES = (1, 2, 3, 4)
 SCENARIOS = ("fasting", "meals")
 OUTCOME_HOURS = 4.0
+#: The model linearised at the target (deviation reading): the direct design's certificates
+#: are checked on it.
+A_TARGET = linearized_A(GlucoseParameters())
 
 #: Variants: label -> (controllers, settings overrides, insulin-action reading).
 VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
@@ -98,7 +106,9 @@ def run_one(spec: dict) -> dict:
     times, gains = run.gain_history()
     estimates = [r for r in run.records if r.P_hat is not None]
     lam = [float(np.linalg.eigvalsh(r.P_hat)[0]) for r in estimates]
-    beta = [float(r.beta) for r in estimates]
+    # robust RL: the critic's beta; the direct design: the identified ball's radius rho
+    beta = ([float(r.beta) for r in run.records if np.isfinite(r.beta)]
+            if controller == "direct" else [float(r.beta) for r in estimates])
     row = {
         **{k: spec[k] for k in ("variant", "scenario", "case", "seed", "controller",
                                 "insulin_action")},
@@ -121,6 +131,12 @@ def run_one(spec: dict) -> dict:
                                "reference_minutes_below_70", "linearised_eigenvalues")}
             for o in run.outcomes
         ],
+        "direct_checks": [{k: c[k] for k in ("time_min", "status", "accepted", "identified",
+                                             "rho", "rho_tolerated", "premise_holds",
+                                             "covers_true", "widest_entry",
+                                             "widest_half_width", "true_residuals",
+                                             "holds_on_true", "same_estimate") if k in c}
+                          for c in run.direct_checks],
         "median_lambda_min": float(np.median(lam)) if lam else None,
         "median_beta": float(np.median(beta)) if beta else None,
         "metrics": {k: m[k] for k in ("min_bg_mg_dl", "max_bg_mg_dl", "minutes_below_70",
@@ -233,6 +249,8 @@ def aggregate(rows: list[dict]) -> dict:
             "gain_outcome_minutes_below_70": sum(o["minutes_below_70"] for o in outcomes),
             "status_counts": {},
         }
+        if controller == "direct":
+            entry["direct"] = _direct_summary(members)
         for r in members:
             for status, count in r["status_counts"].items():
                 entry["status_counts"][status] = entry["status_counts"].get(status, 0) + count
@@ -255,6 +273,42 @@ def aggregate(rows: list[dict]) -> dict:
             entry["metrics_vs_fixed"] = metrics
         out["|".join(map(str, (variant, controller, case, scope)))] = entry
     return out
+
+
+def _direct_summary(members: list[dict]) -> dict:
+    """The direct design's premise over the windows of ``members`` (errata E23).
+
+    ``rho`` is the identified ball's radius, ``rho_tolerated`` the distance to instability of
+    ``A_hat``, which the open-loop sector vertex ``Θ = 0`` needs ``rho`` below
+    (:func:`robustlmi.apps.glucose_study.distance_to_instability`).
+    """
+    checks = [c for r in members for c in r.get("direct_checks", [])]
+    identified = [c for c in checks if c["identified"]]
+    accepted = [c for c in checks if c["accepted"] and "holds_on_true" in c]
+    rho = [c["rho"] for c in identified]
+    tolerated = [c["rho_tolerated"] for c in identified]
+    ratio = [c["rho"] / c["rho_tolerated"] if c["rho_tolerated"] > 0 else float("inf")
+             for c in identified]
+    widest: dict = {}
+    for c in identified:
+        key = f"A{c['widest_entry'][0] + 1}{c['widest_entry'][1] + 1}"
+        widest[key] = widest.get(key, 0) + 1
+    return {
+        "windows": len(checks),
+        "identified": len(identified),
+        "median_rho": float(np.median(rho)) if rho else None,
+        "min_rho": float(np.min(rho)) if rho else None,
+        "median_rho_tolerated": float(np.median(tolerated)) if tolerated else None,
+        "median_ratio": float(np.median(ratio)) if ratio else None,
+        "premise_holds": sum(c["premise_holds"] for c in identified),
+        "covers_true": sum(c["covers_true"] for c in identified),
+        "widest_entry_counts": widest,
+        "accepted_checked": len(accepted),
+        "holds_on_true": sum(c["holds_on_true"] for c in accepted),
+        "largest_true_residual": (max(max(c["true_residuals"]) for c in accepted)
+                                  if accepted else None),
+        "same_estimate": all(c["same_estimate"] for c in identified),
+    }
 
 
 def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
@@ -374,7 +428,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
     lines += [
         "## Why updates are refused (status counts, main grid, both scenarios)",
         "",
-        "| case | mode | statuses | median λ_min(P̂) | median β |",
+        "| case | mode | statuses | median λ_min(P̂) | median β (direct: ρ) |",
         "| --- | --- | --- | --- | --- |",
     ]
     for case in cases:
@@ -388,6 +442,58 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
             beta = _mean([r["median_beta"] for r in members])
             counts = ", ".join(f"{k} {v}" for k, v in sorted(e["status_counts"].items()))
             lines.append(f"| {case} | {e['mode']} | {counts} | {_f(lam)} | {_f(beta)} |")
+    lines += [
+        "",
+        "## Direct design: the identified ball against the open-loop vertex",
+        "",
+        "With `u >= 0` the sector vertex `Θ = 0` is the open loop `xdot = A x` whatever the "
+        "gain, so the direct design certifies a gain only if one Lyapunov matrix proves every "
+        "`A` of the ball `||A - A_hat||_2 <= ρ` stable: `ρ` must be below the distance to "
+        "instability `ρ* = min_ω σ_min(A_hat - iωI)` of `A_hat` (bounded-real lemma); below "
+        "it `K = 0` is certified at every vertex, so `ρ < ρ*` decides feasibility. Every "
+        "accepted certificate is checked on the model linearised at the target, "
+        f"`A = diag(-p1, -p2)`, whose own `ρ*` is {_f(distance_to_instability(A_TARGET))}/min, "
+        "at both sector vertices (`Θ = 0`, `Θ = 1`). Windows of both scenarios and all seeds "
+        "of the main grid.",
+        "",
+        "| case | windows (identified) | median ρ (smallest) | median ρ* of A_hat | median "
+        "ρ / ρ* | windows with ρ < ρ* | ball covers the target's A | widest box entry | "
+        "accepted | certificate holds on the target's A at Θ = 0 and 1 | largest residual |",
+        "| --- " * 11 + "|",
+    ]
+    sentences = []
+    for case in cases:
+        e = get("main", "direct", case, "both")
+        if e is None or "direct" not in e:
+            continue
+        d = e["direct"]
+        widest = ", ".join(f"{k} {v}" for k, v in sorted(d["widest_entry_counts"].items(),
+                                                          key=lambda kv: -kv[1]))
+        lines.append(
+            f"| {case} | {d['windows']} ({d['identified']}) | {_f(d['median_rho'])} "
+            f"({_f(d['min_rho'])}) | {_f(d['median_rho_tolerated'])} | "
+            f"{_f(d['median_ratio'])} | {d['premise_holds']} | {d['covers_true']} | "
+            f"{widest or '–'} | {e['accepted']} | {d['holds_on_true']} of "
+            f"{d['accepted_checked']} | {_f(d['largest_true_residual'])} |")
+        if e["accepted"] == 0 and d["identified"]:
+            most = max(d["widest_entry_counts"], key=d["widest_entry_counts"].get)
+            sentences.append(
+                f"Case {case}: no direct update is accepted. The ball's radius is below the "
+                f"open-loop vertex's tolerance in {d['premise_holds']} of {d['identified']} "
+                f"identified windows (median ρ = {_f(d['median_rho'])}, smallest "
+                f"{_f(d['min_rho'])}, against a median ρ* = {_f(d['median_rho_tolerated'])}): "
+                f"the premise fails by a median factor of {_f(d['median_ratio'])}, and the "
+                f"widest entry of the box is mostly {most}.")
+        elif e["accepted"]:
+            sentences.append(
+                f"Case {case}: {e['accepted']} direct updates accepted; the certificate holds on "
+                f"the target's linearisation at both sector vertices for {d['holds_on_true']} of "
+                f"{d['accepted_checked']}; the ball covered the target's A in "
+                f"{d['covers_true']} of {d['identified']} windows.")
+    if sentences:
+        lines += [""] + sentences
+    if not all(e["direct"]["same_estimate"] for e in agg.values() if "direct" in e):
+        lines += ["", "**Warning:** a re-identified window differs from the loop's estimate."]
     variants = [v for v in VARIANTS if any(r["variant"] == v for r in rows)]
     if variants:
         lines += [
@@ -446,6 +552,7 @@ DOC_FRAGMENTS = {
     "Per scenario": "glucose_learning_gains.md",
     "Metrics against": "glucose_learning_metrics.md",
     "Why updates are refused": "glucose_learning_refusals.md",
+    "Direct design": "glucose_learning_direct.md",
     "Variants": "glucose_learning_variants.md",
     "Gains that destabilise": "glucose_learning_destabilising.md",
 }

@@ -47,6 +47,7 @@ def _label(run, by: str) -> str:
             "robust-frequent": "robust RL (frequent)",
             "robust-vertex": "robust RL (vertex)",
             "robust-entrywise": "robust RL (entrywise)",
+            "direct": "direct design",
             "optimal": "optimal RL",
             "fixed": "fixed K0",
         }.get(run.controller, run.controller)

@@ -11,6 +11,14 @@ controller:
   the critic's box (:class:`robustlmi.lmi.VertexLMI`, this library's extension);
 * ``"robust-entrywise"`` — robust RL, entrywise mode: the decrease made robust over the box with
   one multiplier per uncertain entry (:class:`robustlmi.lmi.EntrywiseLMI`, errata E22);
+* ``"direct"`` — the direct data-driven design (errata E23): each window identifies ``A``
+  with a confidence ball (:func:`robustlmi.identification.identify_state_matrix`) and
+  synthesises the gain with a free Lyapunov matrix over the ball
+  (:func:`robustlmi.direct.direct_policy_update`), ``learn(..., method="direct")``. It takes
+  the same windows, confidence and saturation certificate as the robust controllers, uses
+  every interval (the data equation holds for any input, saturated or probed), and imposes no
+  sign constraints (linear constraints on ``K = Y X^-1`` are not linear in the design's
+  variables, so the design refuses them);
 * ``"optimal"`` — the optimal-RL baseline of Vrabie et al., ``K = R^{-1} B^T P_hat``;
 * ``"fixed"`` — the initial policy ``K0`` throughout.
 
@@ -73,13 +81,16 @@ __all__ = [
     "PROBING_KINDS",
     "SIGN_CONSTRAINTS",
     "gain_outcome",
+    "distance_to_instability",
+    "direct_window_check",
+    "WindowRecorder",
     "GlucoseRun",
     "simulate",
     "postprandial_peaks",
 ]
 
-CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "robust-entrywise", "optimal",
-               "fixed")
+CONTROLLERS = ("robust", "robust-frequent", "robust-vertex", "robust-entrywise", "direct",
+               "optimal", "fixed")
 
 #: Robust update mode of each robust controller.
 ROBUST_MODES = {"robust": "general", "robust-frequent": "frequent", "robust-vertex": "vertex",
@@ -370,13 +381,15 @@ class ControllerSettings:
         return controller != "optimal"
 
     def saturation_for(self, controller: str) -> bool:
-        """Whether the saturation certificate is imposed for ``controller``."""
-        if not controller.startswith("robust"):
+        """Whether the saturation certificate is imposed for ``controller`` (the robust
+        controllers and the direct design)."""
+        if not (controller.startswith("robust") or controller == "direct"):
             return False
         return True if self.saturation_certificate is None else bool(self.saturation_certificate)
 
     def signs_for(self, controller: str) -> bool:
-        """Whether the sign constraints are imposed for ``controller``."""
+        """Whether the sign constraints are imposed for ``controller`` (never for the direct
+        design, which cannot impose linear constraints on ``K = Y X^-1``, errata E23)."""
         if not controller.startswith("robust"):
             return False
         return True if self.sign_constraints is None else bool(self.sign_constraints)
@@ -411,7 +424,8 @@ class ControllerSettings:
         """
         update = replace(
             self.update_options,
-            method=Method.OPTIMAL if controller == "optimal" else Method.ROBUST,
+            method={"optimal": Method.OPTIMAL, "direct": Method.DIRECT}.get(controller,
+                                                                            Method.ROBUST),
             mode=ROBUST_MODES.get(controller, Mode.GENERAL),
             saturation=input_limits if self.saturation_for(controller) else None,
             gain_constraints=SIGN_CONSTRAINTS if self.signs_for(controller) else None,
@@ -508,6 +522,11 @@ class GlucoseRun:
         force (``"orthant fallback"``, checked from the end of its window).
     params : GlucoseParameters
         The model parameters of the run.
+    direct_checks : list of dict
+        ``"direct"`` controller: one :func:`direct_window_check` per attempted update (the
+        identified ball against the open loop's premise, and every accepted certificate on
+        the model's linearisation at the operating point). Empty for the other controllers
+        and with ``accumulate=True`` (the window is then the buffer, not the last run).
     """
 
     scenario: Scenario
@@ -524,6 +543,7 @@ class GlucoseRun:
     history: object | None = None
     outcomes: list = field(default_factory=list)
     params: GlucoseParameters = field(default_factory=GlucoseParameters)
+    direct_checks: list = field(default_factory=list)
 
     @property
     def accepted(self) -> list:
@@ -730,6 +750,148 @@ def gain_outcome(
     return out
 
 
+def distance_to_instability(A, *, n_grid: int = 400) -> float:
+    r"""``min_ω σ_min(A - iωI)``, the radius of the largest ball ``||Δ||_2 < r`` of
+    perturbations under which one Lyapunov matrix certifies ``A + Δ`` Hurwitz.
+
+    By the bounded-real lemma, ``P(A + Δ) + (A + Δ)^T P ≺ 0`` for one ``P ≻ 0`` and every
+    ``||Δ||_2 <= rho`` iff ``rho ||(sI - A)^{-1}||_∞ < 1``, i.e. ``rho`` below this distance.
+    It is therefore the radius that the direct design tolerates at the open-loop sector vertex
+    ``Θ = 0`` (errata E23): with ``u >= 0`` that vertex is ``xdot = A x`` whatever the gain,
+    so no gain is certified when the identified ball's ``rho`` reaches it; below it ``K = 0``
+    is certified at every vertex at once.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    n_grid : int, default 400
+        Frequencies of the grid (``0`` and a logarithmic grid up to ``10 ||A||_2``) before the
+        local refinement.
+
+    Returns
+    -------
+    float
+        0 if ``A`` is not Hurwitz. Otherwise the smallest ``σ_min(A - iωI)`` found (grid, then
+        a bounded scalar minimisation around the best grid point): every value evaluated is
+        an upper bound on the exact distance, so ``rho`` at or above the value returned rules
+        the certificate out.
+
+    Raises
+    ------
+    robustlmi.exceptions.InvalidInputError
+        If ``A`` is not a finite square matrix.
+
+    Examples
+    --------
+    For a normal matrix the distance is the smallest ``|Re λ|``:
+
+    >>> round(distance_to_instability(np.diag([-0.2, -0.028])), 6)
+    0.028
+    """
+    from scipy.optimize import minimize_scalar
+
+    A = np.asarray(A, dtype=float)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.all(np.isfinite(A)):
+        raise InvalidInputError("A must be a finite square matrix")
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        return 0.0
+    eye = np.eye(A.shape[0])
+
+    def smallest(w: float) -> float:
+        return float(np.linalg.svd(A - 1j * w * eye, compute_uv=False)[-1])
+
+    top = 10.0 * max(float(np.linalg.norm(A, 2)), 1e-300)
+    grid = np.concatenate([[0.0], np.logspace(-9, 0, int(n_grid)) * top])
+    values = np.array([smallest(w) for w in grid])
+    k = int(np.argmin(values))
+    low, high = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    best = float(values[k])
+    if high > low:
+        refined = minimize_scalar(smallest, bounds=(low, high), method="bounded",
+                                  options={"xatol": 1e-12 * top})
+        best = min(best, float(refined.fun))
+    return best
+
+
+def direct_window_check(data, record, B, A_true, *, confidence: float) -> dict:
+    """The direct design's premise and certificate on one window, against the true model.
+
+    Parameters
+    ----------
+    data : robustlmi.simulate.IRLData
+        The window the update was computed from.
+    record : robustlmi.learning.IterationRecord
+        The direct update's record.
+    B : ndarray, shape (n, m)
+        Input matrix (controller coordinates).
+    A_true : ndarray, shape (n, n) or None
+        The model's linearisation at the operating point (controller coordinates), which the
+        learner never sees; None where it is unknown (simglucose's patients): then only the
+        premise is checked.
+    confidence : float
+        Level of the identification (the loop's).
+
+    Returns
+    -------
+    dict
+        ``identified`` (the identification ran), ``rho`` (the ball's radius; equal to the
+        record's ``beta``, the same estimate), ``rho_tolerated`` (:func:`distance_to_instability`
+        of ``A_hat``: the open-loop vertex ``Θ = 0`` needs ``rho`` below it),
+        ``premise_holds``, ``covers_true`` (the ball contains ``A_true``), ``widest_entry``
+        (the ``(i, j)`` of the box's largest half-width) and ``widest_half_width``; for an
+        accepted update and a known ``A_true`` ``true_residuals``, the largest eigenvalue of
+        ``P(A_true - B Θ K) + (.)^T P + alpha P`` at ``Θ = 0`` and ``Θ = 1``, and
+        ``holds_on_true`` (both ``<= 0``).
+    """
+    from robustlmi.analysis import certificate_residual
+    from robustlmi.exceptions import RobustLMIError
+    from robustlmi.identification import identify_state_matrix
+
+    out: dict = {"time_min": float(record.time), "status": str(record.status),
+                 "accepted": bool(record.accepted), "identified": False}
+    try:
+        estimate = identify_state_matrix(data, B, confidence=confidence)
+    except RobustLMIError:
+        return out
+    rho_star = distance_to_instability(estimate.A_hat)
+    i, j = np.unravel_index(int(np.argmax(estimate.D)), estimate.D.shape)
+    out.update(identified=True, rho=float(estimate.rho), rho_tolerated=rho_star,
+               premise_holds=bool(estimate.rho < rho_star),
+               covers_true=None if A_true is None else bool(estimate.covers(A_true)),
+               widest_entry=[int(i), int(j)], widest_half_width=float(estimate.D[i, j]),
+               same_estimate=bool(np.isclose(estimate.rho, float(record.beta), rtol=1e-9,
+                                             atol=0.0)))
+    if record.accepted and record.lyapunov is not None and A_true is not None:
+        K = np.asarray(record.K_next, dtype=float)
+        residuals = [float(certificate_residual(A_true, B, theta * K, record.lyapunov,
+                                                float(record.decay_rate)))
+                     for theta in (0.0, 1.0)]
+        out.update(true_residuals=residuals, holds_on_true=bool(max(residuals) <= 0.0))
+    return out
+
+
+class WindowRecorder:
+    """An environment that keeps the data of its last :meth:`run` (the direct design's window,
+    for :func:`direct_window_check`); every other attribute is the environment's.
+
+    Parameters
+    ----------
+    env : environment
+        Any environment of :func:`robustlmi.learning.learn`.
+    """
+
+    def __init__(self, env) -> None:
+        self._env = env
+        self.last = None
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+    def run(self, *args, **kwargs):
+        self.last = self._env.run(*args, **kwargs)
+        return self.last
+
+
 def simulate(
     scenario: str | Scenario = "fasting",
     case: int = 1,
@@ -821,6 +983,11 @@ def simulate(
     outcomes: list = []
     checking = [0.0]
     history = None
+    direct_checks: list = []
+    recorder = WindowRecorder(env)
+    g_op, chi_op, _ = env.operating_point
+    A_true = S @ linearized_A(params, g=g_op, chi=chi_op) @ S_inv  # controller coordinates
+    checked_direct = controller == "direct" and not st.data_options.accumulate
 
     def check(K, record, source: str) -> None:
         begun = _time.perf_counter()
@@ -835,6 +1002,10 @@ def simulate(
     def on_record(record) -> None:
         previous = records[-1].K_next if records else K0_ctrl
         records.append(record)
+        if checked_direct and recorder.last is not None:
+            direct_checks.append(direct_window_check(
+                recorder.last, record, env.B, A_true,
+                confidence=st.critic_options.confidence))
         if outcome_hours is None:
             return
         if record.orthant_exit and not np.array_equal(record.K, previous):
@@ -851,7 +1022,7 @@ def simulate(
             env.run(K0_ctrl, max(1, int(round(sc.minutes / st.T))), st.T, Q, R)
         else:
             history = learn(
-                env,
+                recorder,
                 K0_ctrl,
                 Q,
                 R,
@@ -920,4 +1091,5 @@ def simulate(
         history=history,
         outcomes=outcomes,
         params=params,
+        direct_checks=direct_checks,
     )

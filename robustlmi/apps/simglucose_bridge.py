@@ -94,7 +94,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robustlmi._optional import import_optional, install_hint
-from robustlmi.apps.glucose_study import ControllerSettings, postprandial_peaks
+from robustlmi.apps.glucose_study import (
+    ControllerSettings,
+    WindowRecorder,
+    direct_window_check,
+    postprandial_peaks,
+)
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -130,7 +135,7 @@ ADULT_PATIENTS: tuple[str, ...] = tuple(f"adult#{k:03d}" for k in range(1, 11))
 
 #: Controllers of :func:`simulate`.
 CONTROLLERS = ("fixed", "robust", "robust-frequent", "robust-vertex", "robust-entrywise",
-               "basal-bolus")
+               "direct", "basal-bolus")
 
 #: The learning configuration of the glucose study (``examples/glucose_learning_study.py``):
 #: off-policy critic, sum-of-sinusoids probing bounded by 2 µIU/mL, and the robust controllers'
@@ -1056,6 +1061,11 @@ class SimglucoseRun:
     wall_time : float
         Seconds of the run (outcome checks excluded).
     calibration : InsulinCalibration
+    direct_checks : list of dict
+        ``"direct"`` controller: one
+        :func:`robustlmi.apps.glucose_study.direct_window_check` per attempted update (the
+        identified ball against the open-loop vertex's premise; the patient's ``A`` is unknown,
+        so no certificate is checked on it). Empty otherwise and with ``accumulate=True``.
     """
 
     patient_name: str
@@ -1069,6 +1079,7 @@ class SimglucoseRun:
     history: object | None = None
     wall_time: float = 0.0
     calibration: InsulinCalibration | None = None
+    direct_checks: list = field(default_factory=list)
 
     @property
     def accepted(self) -> list:
@@ -1112,7 +1123,9 @@ def simulate(
         A simglucose virtual patient.
     controller : str
         One of :data:`CONTROLLERS`: the fixed initial gain ``K0`` (``"fixed"``); robust RL in
-        general, frequent, vertex or entrywise mode (:func:`robustlmi.learning.learn`); or
+        general, frequent, vertex or entrywise mode (:func:`robustlmi.learning.learn`); the
+        direct design on the same windows (``"direct"``, ``method="direct"``, errata E23: the
+        same probing, confidence and saturation certificate, no sign constraints); or
         simglucose's ``BBController`` (basal rate, and at each meal a bolus ``CHO / CR`` plus
         ``(CGM - 140) / CF`` when ``CGM > 150``).
     seed : int or None
@@ -1163,10 +1176,13 @@ def simulate(
     if st.operating_point is not None or st.chi_scale != 1.0:
         raise InvalidInputError("settings: operating_point and chi_scale are not supported by "
                                 "the simglucose bridge")
-    learning = controller.startswith("robust")
+    learning = controller.startswith("robust") or controller == "direct"
     probe = st.probing_signal(seed) if learning else None
     env = SimglucoseEnvironment(patient_name, seed=seed, meals=meals, sensor_noise=sensor_noise,
                                 probing=probe, target_mg_dl=target_mg_dl)
+    recorder = WindowRecorder(env)  # the direct design's windows, for its premise check
+    direct_checks: list = []
+    checked_direct = controller == "direct" and not st.data_options.accumulate
     Q = np.asarray(st.Q, dtype=float)
     R = np.array([[st.R]])
     K0 = np.asarray(K0, dtype=float).reshape(1, 2)
@@ -1179,6 +1195,9 @@ def simulate(
 
     def on_record(record) -> None:
         records.append(record)
+        if checked_direct and recorder.last is not None:
+            direct_checks.append(direct_window_check(
+                recorder.last, record, env.B, None, confidence=st.critic_options.confidence))
         if outcome_hours is not None and record.accepted:
             begun = _time.perf_counter()
             result = gain_outcome(env, record.K_next, hours=outcome_hours, K_reference=K0)
@@ -1197,7 +1216,7 @@ def simulate(
             env.run(K0, minutes, 1.0, Q, R)
         else:
             history = learn(
-                env, K0, Q, R,
+                recorder, K0, Q, R,
                 n_iterations=minutes // window,
                 callback=on_record,
                 **st.learn_options(controller, env.input_limits, progress=progress),
@@ -1223,6 +1242,7 @@ def simulate(
         statuses[str(r.status)] = statuses.get(str(r.status), 0) + 1
     all_K = np.vstack([K0] + gains) if gains else K0
     estimates = [r for r in records if r.P_hat is not None]
+    radii = [float(r.beta) for r in records if np.isfinite(r.beta)]
     metrics.update({
         "bounded": not diverged,
         "diverged_at_min": env.diverged_at,
@@ -1244,7 +1264,9 @@ def simulate(
         "n_orthant_exits": int(sum(bool(r.orthant_exit) for r in records)),
         "median_lambda_min": (float(np.median([np.linalg.eigvalsh(r.P_hat)[0]
                                                for r in estimates])) if estimates else None),
-        "median_beta": float(np.median([r.beta for r in estimates])) if estimates else None,
+        # robust RL: the critic's beta; the direct design: the identified ball's radius rho
+        "median_beta": (float(np.median(radii)) if radii else None) if controller == "direct"
+        else (float(np.median([r.beta for r in estimates])) if estimates else None),
         "postprandial_peaks_mg_dl": postprandial_peaks(
             traj["t"], traj["bg_mg_dl"], [(m.time_min, m.carbs_g) for m in env.meals]),
         "outcome_check_time_s": checking[0],
@@ -1252,5 +1274,5 @@ def simulate(
     return SimglucoseRun(
         patient_name=patient_name, controller=controller, seed=seed, hours=float(hours),
         trajectory=traj, records=records, metrics=metrics, outcomes=outcomes, history=history,
-        wall_time=wall, calibration=env.calibration,
+        wall_time=wall, calibration=env.calibration, direct_checks=direct_checks,
     )

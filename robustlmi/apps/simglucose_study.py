@@ -4,7 +4,8 @@ The glucose study's learning configuration (off-policy critic, sum-of-sinusoids 
 ``|p| <= 2`` µIU/mL, saturation certificate ``saturation=(0, inf)``, sign constraints
 ``K1 <= 0``, ``K2 >= 0``, ``T = 1`` min, ``N = 10``) runs through the optional simglucose bridge
 (:mod:`robustlmi.apps.simglucose_bridge`) on the UVA/Padova adult patients, for one day
-with three meals, next to the fixed initial policy ``K0`` and simglucose's own basal-bolus
+with three meals, beside the direct data-driven design on the same windows (controller
+``"direct"``, errata E23), next to the fixed initial policy ``K0`` and simglucose's own basal-bolus
 controller on the same meals and sensor noise. Every accepted gain is checked on the patient:
 from the state of acceptance it is held fixed for the next hours (same meals and noise, and at
 rest) and compared with ``K0`` from the same state.
@@ -49,13 +50,15 @@ from robustlmi.apps.simglucose_bridge import (
 from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING
 
 OUTCOME_HOURS = 4.0
-LEARNERS = tuple(ROBUST_MODES)  # robust, robust-frequent, robust-vertex, robust-entrywise
-MODES = ROBUST_MODES
+#: robust, robust-frequent, robust-vertex, robust-entrywise, and the direct design (errata E23)
+LEARNERS = (*ROBUST_MODES, "direct")
+MODES = {**ROBUST_MODES, "direct": "direct"}
 #: Marker of each learner's accepted gains in the figure.
-MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s", "robust-entrywise": "D"}
+MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s", "robust-entrywise": "D",
+           "direct": "x"}
 LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
           "robust RL, frequent", "robust-vertex": "robust RL, vertex",
-          "robust-entrywise": "robust RL, entrywise",
+          "robust-entrywise": "robust RL, entrywise", "direct": "direct design",
           "basal-bolus": "simglucose basal-bolus"}
 
 #: label -> (controllers, learner's origin, sensor noise (None: --sensor-noise), overrides)
@@ -115,6 +118,9 @@ def run_one(spec: dict) -> dict:
         "K2_range": m["K2_range"],
         "median_lambda_min": m["median_lambda_min"],
         "median_beta": m["median_beta"],
+        "direct_checks": [{k: c[k] for k in ("identified", "rho", "rho_tolerated",
+                                             "premise_holds", "widest_entry") if k in c}
+                          for c in run.direct_checks],
         "outcomes": [
             {k: o[k] for k in ("time_min", "K", "bounded", "hypo", "diverged", "min_bg_mg_dl",
                                "max_bg_mg_dl", "minutes_below_70", "rest_min_bg_mg_dl",
@@ -209,6 +215,16 @@ def aggregate(rows: list[dict]) -> dict:
             "lowest_bg": min(r["metrics"]["min_bg_mg_dl"] for r in members),
             "metrics_mean": {k: _mean([r["metrics"][k] for r in members]) for k in METRIC_KEYS},
         }
+        checks = [c for r in members for c in r.get("direct_checks", []) if c["identified"]]
+        if controller == "direct":
+            entry["direct"] = {
+                "windows": sum(len(r.get("direct_checks", [])) for r in members),
+                "identified": len(checks),
+                "premise_holds": sum(c["premise_holds"] for c in checks),
+                "median_rho": float(np.median([c["rho"] for c in checks])) if checks else None,
+                "median_rho_tolerated": (float(np.median([c["rho_tolerated"] for c in checks]))
+                                         if checks else None),
+            }
         out[f"{config}|{controller}"] = entry
     return out
 
@@ -242,7 +258,10 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         "`saturation=(0, inf)`, sign constraints `K1 <= 0, K2 >= 0`, "
         f"T = {LEARNING_SETTINGS.T:g} min, N = {LEARNING_SETTINGS.n_intervals}, confidence "
         f"{LEARNING_SETTINGS.critic_options.confidence}, "
-        f"K0 = {K0_STABILISING.ravel().tolist()}. Every "
+        f"K0 = {K0_STABILISING.ravel().tolist()}. The direct design (`method=\"direct\"`, "
+        "errata E23) runs on the same windows with the same probing, confidence and "
+        "saturation certificate and no sign constraints (it cannot impose them); its β "
+        "column is the identified ball's radius ρ. Every "
         f"accepted gain is held for {meta['outcome_hours']:g} h from the state of acceptance "
         "(same meals and noise, and at rest).",
         "",
@@ -250,7 +269,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         "",
         "| configuration | mode | accepted / attempted | per day | runs with an acceptance | "
         "all certified | accepted K1 range | accepted K2 range | mean median λ_min(P̂) | "
-        "mean median β | statuses |",
+        "mean median β (direct: ρ) | statuses |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for config in configs:
@@ -265,6 +284,20 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
                 f"{_f(e['all_certified'])} | {_range(e['accepted_gains_K1_range'])} | "
                 f"{_range(e['accepted_gains_K2_range'])} | {_f(e['median_lambda_min'])} | "
                 f"{_f(e['median_beta'])} | {counts} |")
+    premise = [agg[f"{config}|direct"] for config in configs
+               if "direct" in agg.get(f"{config}|direct", {})]
+    if premise:
+        lines += [
+            "",
+            "The direct design's premise: with `u >= 0` the sector vertex `Θ = 0` is the open "
+            "loop, so a certificate needs the identified ball's radius ρ below the distance to "
+            "instability ρ* of `A_hat` (docs/glucose.md). Windows with ρ < ρ*: "
+            + "; ".join(
+                f"{e['config']} {e['direct']['premise_holds']} of {e['direct']['identified']} "
+                f"identified ({e['direct']['windows']} windows; median ρ "
+                f"{_f(e['direct']['median_rho'])}, median ρ* "
+                f"{_f(e['direct']['median_rho_tolerated'])})" for e in premise) + ".",
+        ]
     lines += [
         "",
         "## Accepted gains on the patient (held fixed for the next hours)",
