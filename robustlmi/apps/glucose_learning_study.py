@@ -64,6 +64,9 @@ OUTCOME_HOURS = 4.0
 #: are checked on it.
 A_TARGET = linearized_A(GlucoseParameters())
 
+#: The variant run on the plant linearised at the target.
+LINEARISED = "linearised plant"
+
 #: Variants: label -> (controllers, settings overrides, insulin-action reading).
 VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "no sign constraints": (("robust", "robust-frequent", "robust-vertex", "robust-entrywise"),
@@ -78,6 +81,9 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
     "default critic": (("robust", "robust-frequent", "robust-vertex", "robust-entrywise"),
                        {name: getattr(CriticOptions(), name) for name in PAPER_CRITIC},
                        "deviation"),
+    # the direct design on the plant linearised at the target (the fixed policy too): what
+    # the noise does to the identified ball without the model's nonlinearity
+    LINEARISED: (("direct",), {}, "deviation"),
 }
 
 
@@ -101,7 +107,8 @@ def run_one(spec: dict) -> dict:
     controller = spec["controller"]
     outcome_hours = spec.get("outcome_hours", OUTCOME_HOURS) if controller != "fixed" else None
     run = simulate(scenario, spec["case"], controller, seed=spec["seed"], settings=settings,
-                   params=params, outcome_hours=outcome_hours)
+                   params=params, outcome_hours=outcome_hours,
+                   linearised=spec["variant"] == LINEARISED)
     m = run.metrics
     times, gains = run.gain_history()
     estimates = [r for r in run.records if r.P_hat is not None]
@@ -185,7 +192,7 @@ def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Pat
                         specs.append(dict(base, variant=label, scenario=scenario, case=case,
                                           seed=seed, controller=controller, overrides=overrides,
                                           insulin_action=action))
-                    if action != "deviation":
+                    if action != "deviation" or label == LINEARISED:
                         specs.append(dict(base, variant=label, scenario=scenario, case=case,
                                           seed=seed, controller="fixed", overrides=overrides,
                                           insulin_action=action))
@@ -199,7 +206,10 @@ def _mean(values):
 
 def aggregate(rows: list[dict]) -> dict:
     """Per (variant, controller, case): rates, destabilising counts, gains, metrics vs fixed."""
-    fixed = {(r["scenario"], r["case"], r["seed"], r["insulin_action"]): r
+    def plant(r):
+        return r["insulin_action"], r["variant"] == LINEARISED
+
+    fixed = {(r["scenario"], r["case"], r["seed"], plant(r)): r
              for r in rows if r["controller"] == "fixed"}
     groups: dict = {}
     for r in rows:
@@ -255,7 +265,7 @@ def aggregate(rows: list[dict]) -> dict:
             for status, count in r["status_counts"].items():
                 entry["status_counts"][status] = entry["status_counts"].get(status, 0) + count
         if scope != "both":
-            paired = [(r, fixed.get((r["scenario"], r["case"], r["seed"], r["insulin_action"])))
+            paired = [(r, fixed.get((r["scenario"], r["case"], r["seed"], plant(r))))
                       for r in members]
             paired = [(r, f) for r, f in paired if f is not None]
             metrics = {}
@@ -316,7 +326,8 @@ def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
     action = VARIANTS[variant][2] if variant in VARIANTS else "deviation"
     return (f"`simulate('{bad['scenario']}', {case}, '{controller}', seed={bad['seed']}, "
             f"settings=LEARNING.with_options(**{overrides!r}), "
-            f"params=GlucoseParameters(insulin_action='{action}'), outcome_hours=4)` → gain "
+            f"params=GlucoseParameters(insulin_action='{action}'), outcome_hours=4"
+            + (", linearised=True" if variant == LINEARISED else "") + ")` → gain "
             f"{np.round(bad['K'], 4).tolist()} accepted at {bad['time_min']:g} min")
 
 
@@ -454,42 +465,48 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         "accepted certificate is checked on the model linearised at the target, "
         f"`A = diag(-p1, -p2)`, whose own `ρ*` is {_f(distance_to_instability(A_TARGET))}/min, "
         "at both sector vertices (`Θ = 0`, `Θ = 1`). Windows of both scenarios and all seeds "
-        "of the main grid.",
+        f"of the main grid on the model; the variant *{LINEARISED}* runs the same design on "
+        "the model linearised at the target (its seeds), where the data equation is exact "
+        "and only the noise widens the ball.",
         "",
-        "| case | windows (identified) | median ρ (smallest) | median ρ* of A_hat | median "
-        "ρ / ρ* | windows with ρ < ρ* | ball covers the target's A | widest box entry | "
-        "accepted | certificate holds on the target's A at Θ = 0 and 1 | largest residual |",
-        "| --- " * 11 + "|",
+        "| plant | case | windows (identified) | median ρ (smallest) | median ρ* of A_hat | "
+        "median ρ / ρ* | windows with ρ < ρ* | ball covers the target's A | widest box entry "
+        "| accepted | certificate holds on the target's A at Θ = 0 and 1 | largest residual |",
+        "| --- " * 12 + "|",
     ]
     sentences = []
-    for case in cases:
-        e = get("main", "direct", case, "both")
-        if e is None or "direct" not in e:
-            continue
-        d = e["direct"]
-        widest = ", ".join(f"{k} {v}" for k, v in sorted(d["widest_entry_counts"].items(),
-                                                          key=lambda kv: -kv[1]))
-        lines.append(
-            f"| {case} | {d['windows']} ({d['identified']}) | {_f(d['median_rho'])} "
-            f"({_f(d['min_rho'])}) | {_f(d['median_rho_tolerated'])} | "
-            f"{_f(d['median_ratio'])} | {d['premise_holds']} | {d['covers_true']} | "
-            f"{widest or '–'} | {e['accepted']} | {d['holds_on_true']} of "
-            f"{d['accepted_checked']} | {_f(d['largest_true_residual'])} |")
-        if e["accepted"] == 0 and d["identified"]:
-            most = max(d["widest_entry_counts"], key=d["widest_entry_counts"].get)
-            sentences.append(
-                f"Case {case}: no direct update is accepted. The ball's radius is below the "
-                f"open-loop vertex's tolerance in {d['premise_holds']} of {d['identified']} "
-                f"identified windows (median ρ = {_f(d['median_rho'])}, smallest "
-                f"{_f(d['min_rho'])}, against a median ρ* = {_f(d['median_rho_tolerated'])}): "
-                f"the premise fails by a median factor of {_f(d['median_ratio'])}, and the "
-                f"widest entry of the box is mostly {most}.")
-        elif e["accepted"]:
-            sentences.append(
-                f"Case {case}: {e['accepted']} direct updates accepted; the certificate holds on "
-                f"the target's linearisation at both sector vertices for {d['holds_on_true']} of "
-                f"{d['accepted_checked']}; the ball covered the target's A in "
-                f"{d['covers_true']} of {d['identified']} windows.")
+    for variant, plant in (("main", "model"), (LINEARISED, "linearised")):
+        for case in cases:
+            e = get(variant, "direct", case, "both")
+            if e is None or "direct" not in e:
+                continue
+            d = e["direct"]
+            widest = ", ".join(f"{k} {v}" for k, v in sorted(d["widest_entry_counts"].items(),
+                                                              key=lambda kv: -kv[1]))
+            lines.append(
+                f"| {plant} | {case} | {d['windows']} ({d['identified']}) | "
+                f"{_f(d['median_rho'])} ({_f(d['min_rho'])}) | "
+                f"{_f(d['median_rho_tolerated'])} | {_f(d['median_ratio'])} | "
+                f"{d['premise_holds']} | {d['covers_true']} | {widest or '–'} | "
+                f"{e['accepted']} | {d['holds_on_true']} of {d['accepted_checked']} | "
+                f"{_f(d['largest_true_residual'])} |")
+            where = "" if variant == "main" else " on the linearised plant"
+            if e["accepted"] == 0 and d["identified"]:
+                most = max(d["widest_entry_counts"], key=d["widest_entry_counts"].get)
+                sentences.append(
+                    f"Case {case}{where}: no direct update is accepted. The ball's radius is "
+                    f"below the open-loop vertex's tolerance in {d['premise_holds']} of "
+                    f"{d['identified']} identified windows (median ρ = {_f(d['median_rho'])}, "
+                    f"smallest {_f(d['min_rho'])}, against a median ρ* = "
+                    f"{_f(d['median_rho_tolerated'])}): the premise fails by a median factor "
+                    f"of {_f(d['median_ratio'])}, and the widest entry of the box is mostly "
+                    f"{most}.")
+            elif e["accepted"]:
+                sentences.append(
+                    f"Case {case}{where}: {e['accepted']} direct updates accepted; the "
+                    "certificate holds on the target's linearisation at both sector vertices "
+                    f"for {d['holds_on_true']} of {d['accepted_checked']}; the ball covered "
+                    f"the target's A in {d['covers_true']} of {d['identified']} windows.")
     if sentences:
         lines += [""] + sentences
     if not all(e["direct"]["same_estimate"] for e in agg.values() if "direct" in e):

@@ -903,6 +903,7 @@ def simulate(
     K0: np.ndarray = K0_STABILISING,
     progress: bool = False,
     outcome_hours: float | None = None,
+    linearised: bool = False,
 ) -> GlucoseRun:
     """Run one scenario with one controller in one uncertainty case.
 
@@ -928,6 +929,10 @@ def simulate(
         from the state of acceptance (:func:`gain_outcome`, with ``K0`` as the reference); the
         results are in ``GlucoseRun.outcomes``. Frequent-mode fallback gains (orthant exits)
         are checked too.
+    linearised : bool, default False
+        Run the plant linearised at the target
+        (:class:`~robustlmi.models.glucose.GlucoseEnvironment` ``linearised=True``), for
+        diagnostics: it separates what the model's nonlinearity does from what the noise does.
 
     Returns
     -------
@@ -970,6 +975,7 @@ def simulate(
         probing=probe,
         operating_point=st.operating_point,
         chi_scale=st.chi_scale,
+        linearised=bool(linearised),
     )
     S = st.scaling
     S_inv = np.linalg.inv(S)
