@@ -10,7 +10,7 @@ PIP := -m pip install --quiet --disable-pip-version-check
 # bash, so that the demo can time its steps
 SHELL := /bin/bash
 
-.PHONY: test test-latest demo study docs docs-results bench lint lock clean
+.PHONY: test test-mutation test-latest demo study docs docs-results bench lint lock clean
 
 # the demo's environment: the library with its figure and study extras
 $(VENV)/.demo: pyproject.toml $(LOCK)
@@ -27,6 +27,13 @@ $(VENV)/.full: $(VENV)/.demo
 test: $(VENV)/.full
 	$(PY) -m ruff check robustlmi tests examples benchmarks docs
 	$(PY) -m pytest
+
+## make test-mutation: the mutation suite (tools/mutate.py): each unsound edit of its list is
+## applied to a temporary copy of the library and must make the fast tests fail; prints the
+## table mutation -> killing test (not in CI: about 10-20 min)
+test-mutation: $(VENV)/.full
+	$(PY) -m ruff check tools
+	$(PY) tools/mutate.py
 
 ## make test-latest: the same suite in .venv-latest, installed WITHOUT the lock (the newest
 ## versions the registry serves today), so that drift shows up; prints what it resolved
