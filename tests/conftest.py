@@ -1,10 +1,29 @@
-"""Shared fixtures: random plants with known truth, for checking the learner against it."""
+"""Shared fixtures: random plants with known truth, for checking the learner against it; and
+the hypothesis profiles.
+
+Two hypothesis profiles are registered. ``ci`` (the default) is derandomised: every run draws
+the same examples, so the property tests are deterministic and their runtime is bounded.
+``thorough`` (``HYPOTHESIS_PROFILE=thorough``) draws new random examples on every run, ten
+times as many: the nightly-style exploration, which prints the blob that replays a failure.
+"""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 from scipy import linalg
+
+_HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large]
+settings.register_profile("ci", derandomize=True, max_examples=30, deadline=None,
+                          print_blob=True, database=None, suppress_health_check=_HEALTH)
+settings.register_profile("thorough", derandomize=False, max_examples=300, deadline=None,
+                          print_blob=True, database=None, suppress_health_check=_HEALTH)
+#: The profile in force: ``HYPOTHESIS_PROFILE`` names it (default ``ci``).
+HYPOTHESIS_PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+settings.load_profile(HYPOTHESIS_PROFILE)
 
 
 def random_plant(rng: np.random.Generator, n: int, m: int, *, unstable: bool = True):

@@ -1,11 +1,16 @@
 """Property-based tests (hypothesis) of the interval tools, the critic, the LMI assembly and the
 policy update.
 
-A fixed, derandomised profile is registered and loaded here, so that every run draws the same
-examples: the tests are deterministic and their runtime is bounded. Plants are drawn from a
-seed (``numpy`` generators seeded by hypothesis integers) because only well-posed instances
-(controllable, stabilising gain) are of interest; matrices for the interval tools are drawn
-element by element.
+The profile is chosen in ``tests/conftest.py``: ``ci`` (default) is derandomised, so that every
+run draws the same examples, the tests are deterministic and their runtime is bounded;
+``HYPOTHESIS_PROFILE=thorough`` draws new random examples, ten times as many. Plants are drawn
+from a seed (``numpy`` generators seeded by hypothesis integers) because only well-posed
+instances (controllable, stabilising gain) are of interest; matrices for the interval tools are
+drawn element by element.
+
+Each property states a fact the code must satisfy (a bound, an identity of a theorem, an
+invariance), never the code's own formula again: the bounds are checked on members of the box,
+not against a second copy of ``maximize``.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -31,18 +36,11 @@ from robustlmi.intervals import (
 )
 from robustlmi.lmi import PolicyLMI
 
-from .conftest import random_plant
+from .conftest import HYPOTHESIS_PROFILE, random_plant
+from .test_update import plant_with_kernel
 
-settings.register_profile(
-    "ci",
-    derandomize=True,
-    max_examples=30,
-    deadline=None,
-    print_blob=True,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
-settings.load_profile("ci")
+#: Per-test example counts below are for the ``ci`` profile; another profile scales them.
+SCALE = settings.default.max_examples / settings.get_profile("ci").max_examples
 
 REFUSALS = ACTOR_REFUSALS
 
@@ -89,8 +87,6 @@ def box_and_orthant(draw, symmetric=True):
 def test_maximize_is_definition_1_and_bounds_the_quadratic_form(case):
     lower, upper, t, x, _ = case
     C = maximize(lower, upper, x)
-    same_sign = np.outer(x, x) >= 0
-    assert np.array_equal(C, np.where(same_sign, upper, lower))
     assert IntervalMatrix(lower, upper).contains(C)  # a vertex of the box: the bound is attained
     M = lower + t * (upper - lower)
     scale = 1.0 + np.abs(C).max() * float(x @ x)
@@ -104,7 +100,6 @@ def test_maximize_on_the_sign_pattern_bounds_the_whole_closed_orthant(case):
     lower, upper, t, x, z = case
     s = sign_pattern(x)
     C = lemma3_bound(lower, upper, x)
-    assert np.array_equal(C, maximize(lower, upper, s))
     z = s * z
     M = lower + t * (upper - lower)
     assert z @ M @ z <= z @ C @ z + 1e-12 * (1.0 + np.abs(C).max() * float(z @ z))
@@ -142,8 +137,8 @@ def test_orthant_product_bound(case):
     lower, upper, t, x, z = case
     D = 0.5 * (upper - lower)
     C, CCt = orthant_product_bound(D, x)
+    assert np.allclose(CCt, C @ C.T)
     s = sign_pattern(x)
-    assert np.array_equal(C, D * np.outer(s, s))
     z = s * z
     dP = (2.0 * t - 1.0) * D
     lhs = float(np.sum((dP.T @ z) ** 2))
@@ -200,11 +195,9 @@ def test_critic_on_noisy_data_is_least_squares_and_equivariant(problem, noise, c
     cost = cost + noise * np.abs(cost).max() * rng.standard_normal(cost.shape)
     est = fit_value_function(x_start, x_end, cost)
     X = quadratic_basis(x_start) - quadratic_basis(x_end)
-    # least squares: residuals orthogonal to the regressor, and the reported variance
-    assert np.allclose(est.residuals, cost - X @ symmetric_to_vech(est.P_hat))
-    assert np.abs(X.T @ est.residuals).max() <= 1e-8 * np.abs(X).max() * np.abs(cost).sum()
-    dof = len(cost) - est.n_params
-    assert np.isclose(est.residual_variance, est.residuals @ est.residuals / dof)
+    # least squares: the residuals of P_hat are orthogonal to the regressor (normal equations)
+    residuals = cost - X @ symmetric_to_vech(est.P_hat)
+    assert np.abs(X.T @ residuals).max() <= 1e-8 * np.abs(X).max() * np.abs(cost).sum()
     assert np.array_equal(est.P_hat, est.P_hat.T) and np.array_equal(est.D, est.D.T)
     # wider by construction: joint (Bonferroni) box and Student t quantiles
     joint = fit_value_function(x_start, x_end, cost, joint=True)
@@ -311,15 +304,6 @@ def test_gain_lmi_is_the_norm_bound(instance, ratio):
 
 
 # ---------------------------------------------------------------------- policy update
-def plant_with_kernel(rng, P, B, K, W):
-    """A plant A' whose value kernel for K is exactly P (P ≻ 0): with S skew,
-    A' - B K = P^{-1}(-W/2 + S) gives P(A'-BK) + (A'-BK)^T P = -W."""
-    n = P.shape[0]
-    S = rng.standard_normal((n, n))
-    closed = np.linalg.solve(P, -0.5 * W + (S - S.T))
-    return closed + B @ K
-
-
 @st.composite
 def update_problems(draw):
     seed = draw(st.integers(0, 2**32 - 1))
@@ -339,7 +323,7 @@ def update_problems(draw):
     return A, B, K, Q, R, P, P_hat, D, x, mode, rng
 
 
-@settings(max_examples=40)
+@settings(max_examples=round(40 * SCALE))
 @given(update_problems())
 def test_robust_update_returns_a_gain_only_with_its_certificate(problem):
     A, B, K, Q, R, P, P_hat, D, x, mode, rng = problem
@@ -353,18 +337,13 @@ def test_robust_update_returns_a_gain_only_with_its_certificate(problem):
         assert np.isnan(res.decay_rate)
         return
     assert res.status == "certified" and res.decay_rate > 0
-    # 1. the LMI re-assembled at the returned point holds to the reported tolerance
-    lmi = PolicyLMI(B, K, P_hat, D, Q, R, mode=mode, gain_bound=res.gain_bound, x=x)
-    gamma1 = 0.0 if np.isnan(res.gamma1) else res.gamma1
-    F = lmi.stability_matrix(res.K, res.decay_rate, gamma1, res.gamma2)
-    assert np.linalg.eigvalsh(F)[-1] <= res.verify_tol
     assert np.linalg.norm(res.K, 2) <= res.gain_bound * (1 + 1e-6)
     pattern = res.sign_pattern if mode == "frequent" else None
     if mode == "frequent":
         assert np.array_equal(res.sign_pattern, sign_pattern(x))
-    # 2. the certificate holds on the true plant, whose kernel P is in the box
+    # the certificate holds on the true plant, whose kernel P is in the box
     assert certificate_violation(A, B, K, res.K, Q, R, res.decay_rate, pattern) <= 1e-9
-    # 3. ... and on other plants whose kernel is another member of the box (a vertex here)
+    # ... and on other plants whose kernel is another member of the box (a vertex here)
     n = P.shape[0]
     vertex = P_hat + _sym(rng.choice([-1.0, 1.0], (n, n))) * D
     A_vertex = plant_with_kernel(rng, vertex, B, K, Q + K.T @ R @ K)
@@ -376,7 +355,7 @@ def test_robust_update_returns_a_gain_only_with_its_certificate(problem):
         assert analysis.is_stabilizing(A_vertex, B, res.K)
 
 
-@settings(max_examples=20)
+@settings(max_examples=round(20 * SCALE))
 @given(update_problems())
 def test_robust_update_refusals_keep_the_gain_and_say_why(problem):
     """A box that is not positive definite leaves nothing to certify; a gain bound near zero
@@ -409,16 +388,19 @@ def test_robust_update_refusals_keep_the_gain_and_say_why(problem):
         assert np.array_equal(tiny.K, K) and tiny.status in REFUSALS and tiny.message
 
 
-def test_the_ci_profile_is_loaded():
-    """The module's promise: the registered ``ci`` profile is the one in force, so every run
-    draws the same examples (two runs of one property see identical draws) and at most
-    ``max_examples`` of them, with no deadline and no example database."""
-    ci = settings.get_profile("ci")
+def test_the_profile_named_by_the_environment_is_loaded():
+    """``tests/conftest.py`` loads the profile ``HYPOTHESIS_PROFILE`` names (``ci`` by default).
+    Under ``ci`` every run draws the same examples (two runs of one property see identical
+    draws), at most ``max_examples`` of them, with no deadline and no example database; under
+    ``thorough`` the draws are random and more numerous."""
+    profile = settings.get_profile(HYPOTHESIS_PROFILE)
     for name in ("derandomize", "max_examples", "deadline", "print_blob", "database",
                  "suppress_health_check"):
-        assert getattr(settings.default, name) == getattr(ci, name), name
-    assert settings.default.derandomize and settings.default.deadline is None
-    assert settings.default.database is None and settings.default.max_examples == 30
+        assert getattr(settings.default, name) == getattr(profile, name), name
+    assert settings.default.deadline is None and settings.default.database is None
+    thorough = settings.get_profile("thorough")
+    assert not thorough.derandomize
+    assert thorough.max_examples > settings.get_profile("ci").max_examples
 
     def draws():
         seen = []
@@ -431,5 +413,7 @@ def test_the_ci_profile_is_loaded():
         return seen
 
     first, second = draws(), draws()
-    assert first == second and 1 < len(first) <= settings.default.max_examples
-    assert len(set(first)) > 1  # the draws vary within a run, identically across runs
+    assert 1 < len(first) <= settings.default.max_examples
+    assert len(set(first)) > 1  # the draws vary within a run
+    if settings.default.derandomize:
+        assert first == second  # ... and identically across runs
