@@ -75,11 +75,14 @@ def orthant_max(F, s) -> float:
 
     With ``M = T F T``, ``T = diag(s)``, a maximiser ``y >= 0`` with support ``J`` satisfies
     ``M_JJ y_J = λ y_J`` (the KKT conditions), ``λ`` the maximum: enumerate the principal
-    submatrices and their eigenvectors of one sign.
+    submatrices and their eigenvectors of one sign. (A repeated eigenvalue can hide its
+    one-signed eigenvector from ``eigh``; points sampled on the orthant cover that case.)
     """
     M = s[:, None] * F * s[None, :]
     n = M.shape[0]
-    best = -np.inf
+    y = np.abs(np.random.default_rng(0).standard_normal((256, n)))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    best = float(np.max(np.einsum("ki,ij,kj->k", y, M, y)))
     for size in range(1, n + 1):
         for J in itertools.combinations(range(n), size):
             values, vectors = np.linalg.eigh(M[np.ix_(J, J)])
@@ -176,12 +179,12 @@ def check_adversarially(A, B, K_i, Q, R, S, fraction, rng, **options):
         assert worst_value(0.5 * (F + F.T), res.sign_pattern) <= 1.0, (S, theta)
     # the plant whose kernel is the worst vertex of the same box for the returned gain
     P_star, theta, relative = worst_vertex(B, K_i, res, P_hat, D, Q, R, saturating, rng)
-    assert relative <= 1.0
     A_star = plant_with_kernel(rng, P_star, B, K_i, Q + K_i.T @ R @ K_i)
     assert np.allclose(analysis.value_kernel(A_star, B, K_i, Q, R), P_star, rtol=1e-8)
     closed = A_star - B @ (theta[:, None] * res.K)
     F = P_star @ closed + closed.T @ P_star + res.decay_rate * P_star
-    assert worst_value(0.5 * (F + F.T), res.sign_pattern) <= 1.0 + 1e-6
+    assert worst_value(0.5 * (F + F.T), res.sign_pattern) <= 1.0 + 1e-6, (S, P_star, theta)
+    assert relative <= 1.0  # the same, from Lemma 1 without A (rounding aside)
     return res
 
 

@@ -124,11 +124,11 @@ MUTATIONS = (
                "    vertices = np.repeat(P_hat[None], 2**k, axis=0)\n",
                "    signs = signs[[0, -1]]\n    vertices = np.repeat(P_hat[None], 2, axis=0)\n",
                1),)),
-    Mutation("vertex-cost-term-dropped",
-             "vertex mode, Lemma 1: the decrease without -K_i^T R K_i",
+    Mutation("vertex-cost-counted-twice",
+             "vertex mode, Lemma 1: the decrease with -2 K_i^T R K_i (the cost counted twice)",
              (("robustlmi/lmi/_vertex.py",
                "M0 = -self.Q - self.K_current.T @ self.R @ self.K_current + PBKi",
-               "M0 = -self.Q + PBKi", 1),)),
+               "M0 = -self.Q - 2 * self.K_current.T @ self.R @ self.K_current + PBKi", 1),)),
     Mutation("entrywise-young-term-dropped",
              "entrywise mode, errata E22: the certified form without V^T diag(b) V "
              "(b_j = sum_i D_ij / lambda_ij set to 0)",
@@ -270,6 +270,9 @@ def main(argv=None) -> int:
     parser.add_argument("--all-killers", action="store_true",
                         help="run the whole subset on every mutant and list every test that "
                              "fails (default: stop at the first failure)")
+    parser.add_argument("--skip-baseline", action="store_true",
+                        help="do not run the unmutated copy first (it must pass: a kill "
+                             "means nothing otherwise; skip it only when it was just run)")
     parser.add_argument("--python", default=sys.executable,
                         help="interpreter with the test dependencies (default: this one)")
     args = parser.parse_args(argv)
@@ -291,11 +294,12 @@ def main(argv=None) -> int:
 
 def _run_all(chosen, args, snapshot: Path) -> int:
     first = not args.all_killers
-    baseline = run_mutation(None, args.tests, args.python, snapshot)
-    if baseline["killed"]:
-        print(f"the unmutated copy fails {baseline['failed']}:\n{baseline['tail']}")
-        return 2
-    print(f"baseline: the unmutated copy passes ({baseline['seconds']:.0f} s)", flush=True)
+    if not args.skip_baseline:
+        baseline = run_mutation(None, args.tests, args.python, snapshot)
+        if baseline["killed"]:
+            print(f"the unmutated copy fails {baseline['failed']}:\n{baseline['tail']}")
+            return 2
+        print(f"baseline: the unmutated copy passes ({baseline['seconds']:.0f} s)", flush=True)
     results = []
     for k, mutation in enumerate(chosen, 1):
         result = run_mutation(mutation, args.tests, args.python, snapshot, first)
