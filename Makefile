@@ -26,7 +26,7 @@ $(VENV)/.full: $(VENV)/.demo
 
 ## make test: lint, then the whole test suite (doctests included), as CI runs it
 test: $(VENV)/.full
-	$(PY) -m ruff check robustlmi tests examples benchmarks docs
+	$(PY) -m ruff check robustlmi tests examples benchmarks docs tools
 	$(PY) -m pytest
 
 ## make test-mutation: the mutation suite (tools/mutate.py): each unsound edit of its list is
@@ -46,7 +46,7 @@ test-latest:
 	.venv-latest/bin/python -m pip freeze --exclude-editable --disable-pip-version-check \
 		> out/latest-versions.txt
 	@echo "resolved versions written to out/latest-versions.txt"
-	.venv-latest/bin/python -m ruff check robustlmi tests examples benchmarks docs
+	.venv-latest/bin/python -m ruff check robustlmi tests examples benchmarks docs tools
 	.venv-latest/bin/python -m pytest -p no:cacheprovider
 
 ## make lock: rebuild requirements.lock from a fresh environment with every extra
@@ -99,7 +99,7 @@ bench: $(VENV)/.demo
 	$(PY) benchmarks/entrywise.py --json out/bench_entrywise.json --docs docs/results
 
 lint: $(VENV)/.full
-	$(PY) -m ruff check robustlmi tests examples benchmarks docs
+	$(PY) -m ruff check robustlmi tests examples benchmarks docs tools
 
 clean:
 	rm -rf $(VENV) .venv-latest .venv-lock out .pytest_cache \
