@@ -81,3 +81,30 @@ def test_local_dask_cluster_equals_one_job(reference, tmp_path):
     report, _ = reference
     cluster = study.safety_study(6, seed=3, n_jobs=2, backend="dask", out=tmp_path, **SMALL)
     assert counts(cluster) == counts(report)
+
+
+def test_glucose_learning_study_resumes_to_the_uninterrupted_summary(tmp_path):
+    """The glucose learning study journals each run; a resumed study (half the journal kept,
+    a crash in the middle of the next line) writes the same summary as an uninterrupted one."""
+    from robustlmi.apps.glucose_learning_study import main
+
+    small = ["--jobs", "1", "--seeds", "1", "--cases", "1", "--scenarios", "fasting",
+             "--hours", "0.25", "--no-variants"]
+    full, resumed = tmp_path / "full", tmp_path / "resumed"
+    assert main(["--out", str(full), *small]) == 0
+    lines = (full / "runs.jsonl").read_text().splitlines()
+    resumed.mkdir()
+    (resumed / "runs.jsonl").write_text("\n".join(lines[:3]) + "\n" + lines[3][:40])
+    assert main(["--out", str(resumed), *small, "--resume"]) == 0
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (full, resumed))
+    assert json.dumps(untimed([a["aggregates"], a["runs"]]), sort_keys=True) == json.dumps(
+        untimed([b["aggregates"], b["runs"]]), sort_keys=True)
+
+
+def untimed(value):
+    """``value`` without its wall-clock entries (keys ending in ``time_s``)."""
+    if isinstance(value, dict):
+        return {k: untimed(v) for k, v in value.items() if not k.endswith("time_s")}
+    if isinstance(value, list):
+        return [untimed(v) for v in value]
+    return value
