@@ -198,3 +198,30 @@ def test_ray_equals_in_process():
     items = list(range(4))
     cluster = run_journaled(work, items, backend="ray", progress=False)
     assert same(cluster.results, run_journaled(work, items, progress=False).results)
+
+
+class Opaque:
+    """A result JSON cannot hold (the glucose study's runs are such objects)."""
+
+    def __init__(self, item):
+        self.item, self.values = item, np.random.default_rng(item).standard_normal(4)
+
+
+def opaque(item):
+    return Opaque(item)
+
+
+def test_pickle_codec_keeps_objects_and_resumes(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    journal = RunJournal(path, {"n": 4}, codec="pickle")
+    first = run_journaled(opaque, [0, 1], keys=[0, 1], journal=journal, progress=False)
+    assert [r.item for r in first.results] == [0, 1]
+    assert all(json.loads(line) for line in path.read_text().splitlines())  # JSON lines
+    resumed = RunJournal(path, {"n": 4}, codec="pickle", resume=True)
+    outcome = run_journaled(opaque, [0, 1, 2, 3], journal=resumed, progress=False)
+    assert outcome.resumed == 2 and [r.item for r in outcome.results] == [0, 1, 2, 3]
+    assert np.array_equal(outcome.results[1].values, Opaque(1).values)
+    with pytest.raises(InvalidInputError, match="other settings"):
+        RunJournal(path, {"n": 4}, resume=True)  # a JSON journal is not the pickle one
+    with pytest.raises(InvalidInputError, match="codec"):
+        RunJournal(tmp_path / "x.jsonl", {}, codec="yaml")

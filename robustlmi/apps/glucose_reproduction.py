@@ -36,6 +36,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _fmt
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
+from robustlmi.apps.runner import RunJournal, check_writable
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -470,11 +471,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the Markdown fragments of docs/glucose.md §4 into DIR "
                         "(docs/results for the committed ones)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs already in OUT/runs.jsonl and run the others")
     args = p.parse_args(argv)
     command = " ".join(["python examples/glucose_reproduction.py",
                         *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_writable(out / "summary.md", argument="--out")
+    except InvalidInputError as exc:
+        p.exit(2, f"{p.prog}: error: {exc}\n")
     base = ControllerSettings(T=args.T, n_intervals=args.n_intervals,
                               critic_options=CriticOptions.paper(confidence=args.confidence))
     jobs = [
@@ -485,8 +491,19 @@ def main(argv: list[str] | None = None) -> int:
         if not (label == "no insulin" and s == "fasting")
     ]
     started = time.perf_counter()
-    results = parallel_map(_job, [(s, c, label, args.seed, base) for s, c, label in jobs],
-                           jobs=args.jobs, desc="glucose runs")
+    # each finished run is appended to OUT/runs.jsonl as it finishes (its GlucoseRun pickled
+    # inside the JSON line), so an interrupt loses nothing and --resume skips those runs
+    settings = {"seed": args.seed, "T": args.T, "n_intervals": args.n_intervals,
+                "confidence": args.confidence}
+    try:
+        journal = RunJournal(out / "runs.jsonl", settings, resume=args.resume, codec="pickle")
+        results = parallel_map(_job, [(s, c, label, args.seed, base) for s, c, label in jobs],
+                               jobs=args.jobs, desc="glucose runs", journal=journal)
+    except InvalidInputError as exc:
+        p.exit(2, f"{p.prog}: error: {exc}\n")
+    except KeyboardInterrupt:
+        p.exit(130, f"{p.prog}: interrupted: the finished runs are in {out / 'runs.jsonl'}; "
+                    "rerun with --resume to finish\n")
     runs = {(s, c, label): run for (s, c, _), (label, run) in zip(jobs, results, strict=False)}
     rows = []
     for (s, c, label), run in runs.items():

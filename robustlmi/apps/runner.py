@@ -20,8 +20,10 @@ Backends:
 
 from __future__ import annotations
 
+import base64
 import json
 import os
+import pickle
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -136,6 +138,11 @@ class RunJournal:
         must equal them.
     resume : bool, optional
         Keep the runs already in the file (default False: start a new journal).
+    codec : {"json", "pickle"}, optional
+        How results are stored: as JSON (default; numpy scalars and arrays become Python
+        numbers and lists), or, for results JSON cannot hold (objects), as a base64 pickle
+        inside the JSON line. Read a pickle journal only from a source you trust, as any
+        pickle.
 
     Raises
     ------
@@ -153,9 +160,13 @@ class RunJournal:
     [0]
     """
 
-    def __init__(self, path, settings: dict, *, resume: bool = False) -> None:
+    def __init__(self, path, settings: dict, *, resume: bool = False,
+                 codec: str = "json") -> None:
+        if codec not in ("json", "pickle"):
+            raise InvalidInputError(f"codec must be 'json' or 'pickle', got {codec!r}")
         self.path = Path(path)
-        self.settings = json_roundtrip(settings)
+        self.codec = codec
+        self.settings = json_roundtrip({**settings, "codec": codec})
         check_writable(self.path, argument="journal")
         self.done: dict = {}
         self.failed: dict = {}
@@ -187,7 +198,8 @@ class RunJournal:
                                         ) from exc
             key = _key(entry["key"])
             if entry.get("ok"):
-                self.done[key] = entry["result"]
+                self.done[key] = (_unpickle(entry["pickle"]) if "pickle" in entry
+                                  else entry["result"])
                 self.failed.pop(key, None)
             else:
                 self.failed[key] = entry["error"]
@@ -209,15 +221,23 @@ class RunJournal:
         """Record a finished run: its ``result``, or the ``error`` it raised."""
         key = _key(key)
         if error is None:
-            entry = {"key": key, "ok": True, "result": result}
-            self._write_line(entry)
-            self.done[key] = json_roundtrip(result)
+            if self.codec == "pickle":
+                blob = base64.b64encode(pickle.dumps(result, protocol=5)).decode("ascii")
+                self._write_line({"key": key, "ok": True, "pickle": blob})
+                self.done[key] = _unpickle(blob)  # what a resumed study reads back
+            else:
+                self._write_line({"key": key, "ok": True, "result": result})
+                self.done[key] = json_roundtrip(result)
             self.failed.pop(key, None)
         else:
             if isinstance(error, BaseException):
                 error = _error_record(error)
             self._write_line({"key": key, "ok": False, "error": error})
             self.failed[key] = error
+
+
+def _unpickle(blob: str):
+    return pickle.loads(base64.b64decode(blob))  # the study's own journal (see codec)
 
 
 def _key(key):
@@ -241,7 +261,7 @@ def _call(function, key, item, roundtrip=True):
         return key, True, json_roundtrip(result) if roundtrip else result
     except (KeyboardInterrupt, SystemExit, GeneratorExit):
         raise
-    except BaseException as exc:  # noqa: BLE001 - recorded, and the others go on (a Rust
+    except BaseException as exc:  # recorded, and the others go on (a Rust
         return key, False, _error_record(exc)  # panic in a solver is a BaseException)
 
 
@@ -342,12 +362,13 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
         tqdm = import_optional("tqdm.auto", "a progress bar").tqdm
         bar = tqdm(total=len(items), initial=len(items) - len(todo), desc=desc, unit="run")
     try:
-        for key, ok, payload in _stream(function, todo, jobs, backend, scheduler,
-                                        journal is not None):
+        roundtrip = journal is not None and journal.codec == "json"
+        for key, ok, payload in _stream(function, todo, jobs, backend, scheduler, roundtrip):
             if ok:
                 done[key] = payload
                 if journal is not None:
                     journal.append(key, payload)
+                    done[key] = journal.done[key]  # the value a resumed study reads back
             else:
                 failures[key] = payload
                 if journal is not None:
