@@ -19,10 +19,23 @@ The learner's view (``x = [g, chi_hat]``, input ``u``, known ``B``):
   Because it is software, its row of the dynamics and ``B = [[0], [p3 V]]`` are exactly
   known; the ``g`` row is what the learner does not know (the patient's 13 states are
   hidden, ``true_A = None``);
-* ``u >= 0``: the paper's plasma insulin above basal, µIU/mL, mapped to the pump rate
-  ``rate = basal + u / c`` (U/min) with the patient's basal rate ``u2ss BW / 6000`` (as
-  simglucose's ``BBController``) and ``c``, the steady-state rise of plasma insulin per unit
-  rise of the infusion rate (:func:`insulin_calibration`).
+* ``u >= 0``: the paper's insulin input above basal, mapped to the pump rate (U/min) in one
+  of two readings of its unit (``insulin_units``, :data:`INSULIN_UNITS`), with the patient's
+  basal rate ``u2ss BW / 6000`` (as simglucose's ``BBController``) and ``c``, the
+  steady-state rise of plasma insulin per unit rise of the infusion rate
+  (:func:`insulin_calibration`):
+
+  - ``"dose-per-volume"`` (the default): ``u`` is insulin per unit of the paper's
+    distribution volume ``V`` (2730, Table 1), so that ``V u`` is the plasma insulin above
+    basal in µIU/mL and ``rate = basal + V u / c``. This reads the paper's
+    ``d chi/dt = -p2 chi + p3 V u`` as Bergman's remote-insulin equation
+    ``dX/dt = -p2 X + p3 (I - Ib)`` with ``I - Ib = V u``, i.e. with the physiological
+    insulin sensitivity ``p3 = 1e-4`` per µIU/mL. Under ``K0`` it delivers tens of units a
+    day above basal (the study's cohort table).
+  - ``"plasma"``: the literal reading, ``u`` itself in µIU/mL of plasma insulin,
+    ``rate = basal + u / c``. The insulin sensitivity of the learner's model is then
+    ``p3 V = 0.273`` per µIU/mL, about 2700 times Bergman's ``p3``, and ``K0`` delivers a
+    negligible amount above basal: basal-only therapy in effect.
 
 Notes
 -----
@@ -68,11 +81,22 @@ Decisions (each also in ``docs/simglucose.md``):
 10. **Basal-bolus.** simglucose's own ``BBController.policy`` is called every minute with the
     1-min CGM and the carbohydrate announced in that minute (simglucose's environment passes
     the meal of the step just taken, one sample later); its default target 140 mg/dL.
-11. **Scale (a consequence, not a choice).** The paper's ``K0`` settles at
-    ``u = 0.27 g p2 / (p2 + p3 V 266) ≈ 1.04e-4 g`` µIU/mL for ``g`` mg/dL above the origin
-    (``chi_hat`` takes almost all of the feedback), which through ``c ≈ 800`` µIU/mL per
-    U/min is ``~1.3e-7`` U/min per mg/dL: on these patients ``K0`` is basal insulin in
-    practice.
+11. **Scale (a consequence of the reading).** The paper's ``K0`` settles at
+    ``u = 0.27 g p2 / (p2 + p3 V 266) ≈ 1.04e-4 g`` for ``g`` mg/dL above the origin
+    (``chi_hat`` takes almost all of the feedback). In the ``"plasma"`` reading that is
+    µIU/mL, which through ``c ≈ 800`` µIU/mL per U/min is ``~1.3e-7`` U/min per mg/dL: on
+    these patients ``K0`` is basal insulin in practice. The ``"dose-per-volume"`` reading
+    multiplies the pump's response by ``V = 2730`` (``~3.5e-4`` U/min per mg/dL, about
+    0.5 U/day per mg/dL held), the default for that reason (decision 12).
+12. **The unit of ``u``** (``insulin_units``). The paper's units do not reconcile
+    (``docs/errata.md``, the ``p3 V`` entry of :class:`GlucoseParameters`). The default
+    ``"dose-per-volume"`` is the reading under which the paper's own parameters are
+    physiological (``p3 = 1e-4`` per µIU/mL, the order of Bergman's minimal model) and
+    ``K0`` doses insulin on the scale a clinician would prescribe; ``"plasma"`` is kept as
+    the literal reading (and is the reading of the learning-study tables that predate the
+    option). ``V`` is the paper's (``params.V``), not the patient's insulin distribution
+    volume ``Vi BW``: the factor comes from the paper's equation, whose ``V`` the learner's
+    ``B = [[0], [p3 V]]`` uses too.
 
 References
 ----------
@@ -112,6 +136,11 @@ __all__ = [
     "CONTROLLERS",
     "LEARNING_SETTINGS",
     "InsulinCalibration",
+    "INSULIN_UNITS",
+    "DEFAULT_INSULIN_UNITS",
+    "BASELINE_CONTROLLERS",
+    "PID_EXAMPLE_GAINS",
+    "PIDGains",
     "insulin_calibration",
     "FilterStep",
     "insulin_filter_step",
@@ -139,6 +168,18 @@ LEARNING_SETTINGS = ControllerSettings(critic_options=CriticOptions.paper(kind="
                                        probing="sines", probing_amplitude=2.0)
 
 _UIU_PER_ML_IN_PMOL_PER_L = 6.0  # 1 µIU/mL = 6 pmol/L (simglucose: 1 U = 6000 pmol)
+
+#: The two readings of the unit of the paper's ``u`` (module notes, decision 12).
+INSULIN_UNITS = ("dose-per-volume", "plasma")
+#: The default reading: ``u`` per unit of the paper's volume ``V``, ``rate = basal + V u / c``.
+DEFAULT_INSULIN_UNITS = "dose-per-volume"
+
+
+def _check_units(insulin_units: str) -> str:
+    if insulin_units not in INSULIN_UNITS:
+        raise InvalidInputError(f"insulin_units must be one of {INSULIN_UNITS}, got "
+                                f"{insulin_units!r}")
+    return insulin_units
 
 
 def _simglucose():
@@ -179,6 +220,11 @@ class InsulinCalibration:
     body_weight_kg : float
     carb_ratio, correction_factor : float
         The patient's CR (g/U) and CF (mg/dL per U) from simglucose's ``Quest.csv``.
+    insulin_units : str, default "plasma"
+        The reading of ``u`` (:data:`INSULIN_UNITS`).
+    volume : float, default 1.0
+        The factor ``V`` of the reading: the paper's ``V`` for ``"dose-per-volume"``, 1 for
+        ``"plasma"``. The pump rate of ``u`` is ``basal_rate + volume u / gain``.
     """
 
     patient_name: str
@@ -188,23 +234,32 @@ class InsulinCalibration:
     body_weight_kg: float
     carb_ratio: float
     correction_factor: float
+    insulin_units: str = "plasma"
+    volume: float = 1.0
 
     def rate(self, u: float) -> float:
-        """Pump rate (U/min) that delivers ``u`` µIU/mL above basal at steady state."""
-        return self.basal_rate + float(u) / self.gain
+        """Pump rate (U/min) whose steady-state plasma insulin is ``volume u`` above basal."""
+        return self.basal_rate + self.volume * float(u) / self.gain
 
     def u_of_rate(self, rate: float) -> float:
-        """Steady-state plasma insulin above basal (µIU/mL) of the pump rate ``rate``."""
-        return (float(rate) - self.basal_rate) * self.gain
+        """The ``u`` of the pump rate ``rate``: its plasma insulin above basal / ``volume``."""
+        return (float(rate) - self.basal_rate) * self.gain / self.volume
 
 
-def insulin_calibration(patient_name: str) -> InsulinCalibration:
+def insulin_calibration(patient_name: str, insulin_units: str = "plasma",
+                        volume: float | None = None) -> InsulinCalibration:
     """The basal rate and the steady-state insulin gain ``c`` of a simglucose patient.
 
     Parameters
     ----------
     patient_name : str
         A simglucose patient, e.g. ``"adult#001"``.
+    insulin_units : str, default "plasma"
+        The reading of ``u`` (:data:`INSULIN_UNITS`); the environment's default is
+        :data:`DEFAULT_INSULIN_UNITS`.
+    volume : float, optional
+        ``V`` of the ``"dose-per-volume"`` reading; default the paper's
+        (``GlucoseParameters().V``, 2730). Ignored (1) for ``"plasma"``.
 
     Returns
     -------
@@ -216,7 +271,8 @@ def insulin_calibration(patient_name: str) -> InsulinCalibration:
     ImportError
         If simglucose is not installed.
     InvalidInputError
-        If ``patient_name`` is not a simglucose patient.
+        If ``patient_name`` is not a simglucose patient, ``insulin_units`` is unknown or
+        ``volume`` is not positive.
 
     Notes
     -----
@@ -237,6 +293,13 @@ def insulin_calibration(patient_name: str) -> InsulinCalibration:
     """
     import pandas as pd
 
+    _check_units(insulin_units)
+    if insulin_units == "plasma":
+        volume = 1.0
+    elif volume is None:
+        volume = GlucoseParameters().V
+    if not (math.isfinite(float(volume)) and float(volume) > 0):
+        raise InvalidInputError(f"volume must be positive, got {volume!r}")
     table = _patient_table()
     _check_name(patient_name, table)
     p = table.loc[table.Name == patient_name].squeeze()
@@ -254,6 +317,8 @@ def insulin_calibration(patient_name: str) -> InsulinCalibration:
         body_weight_kg=float(p.BW),
         carb_ratio=float(q.CR),
         correction_factor=float(q.CF),
+        insulin_units=insulin_units,
+        volume=float(volume),
     )
 
 
@@ -559,6 +624,10 @@ class SimglucoseEnvironment:
         ``params.target_mg_dl`` (90 mg/dL). ``"basal"``: the patient's own basal glucose
         ``Gb`` (its steady state under the basal rate, i.e. with ``u = 0``), the only target
         at which the learner's origin is an equilibrium of the patient with ``u >= 0``.
+    insulin_units : str, default DEFAULT_INSULIN_UNITS
+        The reading of the unit of ``u`` (:data:`INSULIN_UNITS`, module notes decision 12):
+        ``"dose-per-volume"``, ``rate = basal + V u / c`` with the paper's ``V = params.V``,
+        or ``"plasma"``, ``rate = basal + u / c``.
 
     Attributes
     ----------
@@ -614,13 +683,14 @@ class SimglucoseEnvironment:
         bg_limits: tuple[float, float] = (10.0, 600.0),
         chi_limit: float = 10.0,
         target_mg_dl: float | str | None = None,
+        insulin_units: str = DEFAULT_INSULIN_UNITS,
     ) -> None:
         module = _simglucose()
         table = _patient_table()
         _check_name(patient_name, table)
         self.patient_name = patient_name
-        self.calibration = insulin_calibration(patient_name)
         self.params = params if params is not None else GlucoseParameters()
+        self.calibration = insulin_calibration(patient_name, insulin_units, self.params.V)
         self.B = self.params.B
         if not (math.isfinite(sensor_noise) and sensor_noise >= 0):
             raise InvalidInputError(f"sensor_noise must be finite and >= 0, got {sensor_noise!r}")
@@ -1090,6 +1160,69 @@ def _basal_bolus(env: SimglucoseEnvironment, minutes: int) -> None:
         env.step_pump(float(action.basal + action.bolus))
 
 
+# ---------------------------------------------------------------------------- baselines
+#: Baselines of :func:`simulate` besides simglucose's basal-bolus: the pump at the patient's
+#: basal rate, and simglucose's ``PIDController``.
+BASELINE_CONTROLLERS = ("basal-only", "pid")
+CONTROLLERS = (*CONTROLLERS, *BASELINE_CONTROLLERS)
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of simglucose's ``PIDController`` (its output is the pump rate, U/min).
+
+    ``rate = P (CGM - target) + I ∫(CGM - target) dt + D dCGM/dt`` (``dt`` in min), with no
+    basal term; the bridge clips the rate at 0 (a pump cannot withdraw insulin).
+
+    Attributes
+    ----------
+    P : float
+        U/min per mg/dL.
+    I : float
+        U/min per (mg/dL·min).
+    D : float
+        U/min per (mg/dL/min).
+    target : float
+        mg/dL (simglucose's default 140).
+    """
+
+    P: float
+    I: float  # noqa: E741 - simglucose's name
+    D: float
+    target: float = 140.0
+
+    def as_dict(self) -> dict:
+        """``{"P", "I", "D", "target"}``."""
+        return {"P": self.P, "I": self.I, "D": self.D, "target": self.target}
+
+
+#: The gains of simglucose's own example (``examples/run_pid_controller.py``).
+PID_EXAMPLE_GAINS = PIDGains(P=0.001, I=0.00001, D=0.001, target=140.0)
+
+
+def _basal_only(env: SimglucoseEnvironment, minutes: int) -> None:
+    """The pump at the patient's basal rate, no bolus."""
+    for _ in range(minutes):
+        env.step_pump(env.calibration.basal_rate)
+
+
+def _pid(env: SimglucoseEnvironment, minutes: int, gains: PIDGains) -> None:
+    """simglucose's own ``PIDController``, called every minute with the 1-min CGM."""
+    from collections import namedtuple
+
+    module = import_optional("simglucose.controller.pid_ctrller", "the PID controller")
+    controller = module.PIDController(P=gains.P, I=gains.I, D=gains.D, target=gains.target)
+    # simglucose's controller starts with prev_state = 0 (a huge first derivative); start it
+    # at the first reading, as a running loop would be
+    controller.prev_state = env._cgm
+    observation = namedtuple("Observation", ["CGM"])
+    for _ in range(minutes):
+        action = controller.policy(observation(CGM=env._cgm), 0.0, False, sample_time=1,
+                                   patient_name=env.patient_name, meal=env.meal_at(int(env.time())))
+        rate = float(action.basal + action.bolus)
+        env.step_pump(max(0.0, rate) if math.isfinite(rate) else 0.0)
+
+
 def simulate(
     patient_name: str = "adult#001",
     controller: str = "robust",
@@ -1103,6 +1236,8 @@ def simulate(
     outcome_hours: float | None = None,
     progress: bool = False,
     target_mg_dl: float | str | None = None,
+    insulin_units: str = DEFAULT_INSULIN_UNITS,
+    pid_gains: PIDGains | None = None,
 ) -> SimglucoseRun:
     """One day (or ``hours``) of one controller on one simglucose patient.
 
@@ -1114,7 +1249,8 @@ def simulate(
         One of :data:`CONTROLLERS`: the fixed initial gain ``K0`` (``"fixed"``); robust RL in
         general, frequent, vertex or entrywise mode (:func:`robustlmi.learning.learn`); or
         simglucose's ``BBController`` (basal rate, and at each meal a bolus ``CHO / CR`` plus
-        ``(CGM - 140) / CF`` when ``CGM > 150``).
+        ``(CGM - 140) / CF`` when ``CGM > 150``); the pump at the patient's basal rate
+        (``"basal-only"``); or simglucose's ``PIDController`` (``"pid"``, gains ``pid_gains``).
     seed : int or None
         Seed of the sensor noise and of the probing phases.
     hours : float
@@ -1135,6 +1271,11 @@ def simulate(
         A tqdm bar over the updates.
     target_mg_dl : float or "basal", optional
         The learner's origin (see :class:`SimglucoseEnvironment`); default 90 mg/dL.
+    insulin_units : str, default DEFAULT_INSULIN_UNITS
+        The reading of the unit of ``u`` (:data:`INSULIN_UNITS`); it changes what the
+        controllers acting through ``u`` (``K0``, robust RL) deliver, not the baselines.
+    pid_gains : PIDGains, optional
+        Gains of ``"pid"``; default :data:`PID_EXAMPLE_GAINS`.
 
     Returns
     -------
@@ -1166,7 +1307,8 @@ def simulate(
     learning = controller.startswith("robust")
     probe = st.probing_signal(seed) if learning else None
     env = SimglucoseEnvironment(patient_name, seed=seed, meals=meals, sensor_noise=sensor_noise,
-                                probing=probe, target_mg_dl=target_mg_dl)
+                                probing=probe, target_mg_dl=target_mg_dl,
+                                insulin_units=insulin_units)
     Q = np.asarray(st.Q, dtype=float)
     R = np.array([[st.R]])
     K0 = np.asarray(K0, dtype=float).reshape(1, 2)
@@ -1193,6 +1335,10 @@ def simulate(
     try:
         if controller == "basal-bolus":
             _basal_bolus(env, minutes)
+        elif controller == "basal-only":
+            _basal_only(env, minutes)
+        elif controller == "pid":
+            _pid(env, minutes, pid_gains if pid_gains is not None else PID_EXAMPLE_GAINS)
         elif controller == "fixed" or minutes < window:
             env.run(K0, minutes, 1.0, Q, R)
         else:

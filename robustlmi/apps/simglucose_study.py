@@ -531,5 +531,553 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+# ============================================================================ cohort study
+# The cohort × controller study (docs/simglucose.md §6): every cohort of simglucose, the
+# random meal scenario over seeds plus the fixed meal day, both readings of the unit of u,
+# and the baselines a diabetes-control engineer compares against. Entry point:
+# examples/simglucose_cohorts.py (cohort_main).
+
+#: simglucose's three cohorts of ten virtual patients.
+COHORTS: dict[str, tuple[str, ...]] = {
+    "adults": tuple(f"adult#{k:03d}" for k in range(1, 11)),
+    "adolescents": tuple(f"adolescent#{k:03d}" for k in range(1, 11)),
+    "children": tuple(f"child#{k:03d}" for k in range(1, 11)),
+}
+
+#: Controllers that do not act through ``u``: the unit reading does not change them, so they
+#: run once and appear in the table of each reading.
+UNIT_FREE_CONTROLLERS = ("basal-only", "basal-bolus", "pid-example", "pid-tuned")
+
+#: Every controller of the cohort study, in table order. The direct data-driven design
+#: ("direct", docs/direct-design.md) is appended here where the bridge has it.
+COHORT_CONTROLLERS: list[str] = [*UNIT_FREE_CONTROLLERS, "fixed", *LEARNERS]
+
+COHORT_LABELS = {**LABELS, "basal-only": "basal only", "pid-example": "PID, example gains",
+                 "pid-tuned": "PID, tuned per cohort", "direct": "direct design"}
+
+#: The PID tuning grid (simglucose's ``PIDController``; P in U/min per mg/dL, I per mg/dL·min,
+#: D per mg/dL/min), around simglucose's example gains (0.001, 1e-5, 0.001).
+PID_GRID: dict[str, tuple[float, ...]] = {
+    "P": (3e-4, 1e-3, 3e-3),
+    "I": (0.0, 1e-6, 1e-5),
+    "D": (0.0, 1e-3, 1e-2),
+}
+#: The random meal scenario of the PID tuning runs (not one of the evaluation seeds).
+PID_TRAINING_SEED = 1000
+#: The tuning rule's hypoglycaemia bound: time below 70 mg/dL under 4 % (consensus target).
+PID_MAX_BELOW_70_PCT = 4.0
+
+#: The consensus targets (Battelino et al. 2019) a patient must meet: TIR > 70 %,
+#: < 4 % below 70 mg/dL, < 1 % below 54 mg/dL.
+CONSENSUS_TARGETS = {"tir_pct": 70.0, "below_70_pct": 4.0, "below_54_pct": 1.0}
+
+
+def scenario_meals(seed: int | None) -> tuple[tuple[float, float], ...]:
+    """The meals of one day, as ``(minutes from 06:00, grams)``.
+
+    Parameters
+    ----------
+    seed : int or None
+        Seed of simglucose's ``RandomScenario`` (breakfast, lunch and dinner with probability
+        0.95, three snacks with 0.3, random times and sizes); ``None``: the fixed meal day
+        ``DEFAULT_MEALS`` (07:00 50 g, 12:00 70 g, 18:30 80 g).
+
+    Returns
+    -------
+    tuple of (float, float)
+        The scenario's meals from 06:00 to 06:00 the next day (a meal before 06:00 is eaten
+        at the end of the simulated day); meals of 0 g are left out.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``seed`` is not an int or None.
+    """
+    from robustlmi.exceptions import InvalidInputError
+
+    if seed is None:
+        return tuple((float(t), float(g)) for t, g in DEFAULT_MEALS)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidInputError(f"seed must be an int or None, got {seed!r}")
+    import datetime as _dt
+
+    from simglucose.simulation.scenario_gen import RandomScenario
+
+    scenario = RandomScenario(start_time=_dt.datetime(2020, 1, 1), seed=int(seed)).scenario
+    meals = [(float((t - 360.0) % 1440.0), float(g))
+             for t, g in zip(scenario["meal"]["time"], scenario["meal"]["amount"], strict=True)
+             if g > 0]
+    return tuple(sorted(meals))
+
+
+def kovatchev_risk(bg) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high blood-glucose risk of each reading (Kovatchev et al.).
+
+    ``f(BG) = 1.509 ((ln BG)^1.084 - 5.381)`` (BG in mg/dL), ``r = 10 f²``; the low risk is
+    ``r`` where ``f < 0`` and 0 elsewhere, the high risk ``r`` where ``f > 0``.
+
+    Parameters
+    ----------
+    bg : array_like
+        Glucose readings, mg/dL (> 0).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``rl`` and ``rh``, one value per reading.
+
+    References
+    ----------
+    .. [1] B. P. Kovatchev et al., "Symmetrization of the blood glucose measurement scale and
+       its applications", Diabetes Care 20 (1997) 1655–1658.
+    """
+    bg = np.asarray(bg, dtype=float)
+    f = 1.509 * (np.log(np.maximum(bg, 1e-9)) ** 1.084 - 5.381)
+    r = 10.0 * f * f
+    return np.where(f < 0, r, 0.0), np.where(f > 0, r, 0.0)
+
+
+def cohort_metrics(t, bg, insulin_U: float) -> dict:
+    """The glycaemic metrics of one run, from its glucose trace.
+
+    Each sample stands for the time until the next one (the last for none): the percentages
+    are shares of the simulated time, LBGI and HBGI the time-weighted means of the risks
+    (:func:`kovatchev_risk`; with 1-min samples the plain mean of the readings).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, min (increasing).
+    bg : array_like
+        Glucose at those times, mg/dL.
+    insulin_U : float
+        Insulin delivered over the run, U.
+
+    Returns
+    -------
+    dict
+        ``tir_pct`` (70–180 mg/dL inclusive), ``below_70_pct``, ``below_54_pct``,
+        ``above_180_pct``, ``above_250_pct``, ``lbgi``, ``hbgi``, ``mean_bg``, ``min_bg``,
+        ``max_bg``, ``days`` (simulated time / 1440 min), ``insulin_U_per_day``.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``t`` and ``bg`` differ in length or hold fewer than two samples.
+    """
+    from robustlmi.exceptions import InvalidInputError
+
+    t = np.asarray(t, dtype=float)
+    bg = np.asarray(bg, dtype=float)
+    if t.shape != bg.shape or t.size < 2:
+        raise InvalidInputError(f"t and bg must be equally long with >= 2 samples, got "
+                                f"{t.shape} and {bg.shape}")
+    w = np.append(np.diff(t), 0.0)
+    total = float(w.sum())
+    if not total > 0:
+        raise InvalidInputError("t must increase")
+    rl, rh = kovatchev_risk(bg)
+
+    def pct(mask):
+        return float(100.0 * w[mask].sum() / total)
+
+    days = total / 1440.0
+    return {
+        "tir_pct": pct((bg >= 70.0) & (bg <= 180.0)),
+        "below_70_pct": pct(bg < 70.0),
+        "below_54_pct": pct(bg < 54.0),
+        "above_180_pct": pct(bg > 180.0),
+        "above_250_pct": pct(bg > 250.0),
+        "lbgi": float(w @ rl / total),
+        "hbgi": float(w @ rh / total),
+        "mean_bg": float(w @ bg / total),
+        "min_bg": float(bg.min()),
+        "max_bg": float(bg.max()),
+        "days": days,
+        "insulin_U_per_day": float(insulin_U) / days,
+    }
+
+
+def meets_consensus(tir_pct: float, below_70_pct: float, below_54_pct: float) -> bool:
+    """Whether a patient meets the consensus targets (:data:`CONSENSUS_TARGETS`)."""
+    c = CONSENSUS_TARGETS
+    return bool(tir_pct > c["tir_pct"] and below_70_pct < c["below_70_pct"]
+                and below_54_pct < c["below_54_pct"])
+
+
+def run_cohort_one(spec: dict) -> dict:
+    """One run of the cohort study, as a compact JSON-safe row.
+
+    Parameters
+    ----------
+    spec : dict
+        ``cohort, patient, scenario`` (random scenario seed, or None for the fixed meal day),
+        ``controller`` (of :data:`COHORT_CONTROLLERS`), ``insulin_units`` (None for the
+        unit-free controllers), ``hours``, ``sensor_noise`` and, for ``pid-tuned``, ``pid``
+        (``{"P", "I", "D", "target"}``).
+
+    Returns
+    -------
+    dict
+        The spec's identity, :func:`cohort_metrics`, accepted/attempted updates, whether the
+        run was stopped by the divergence rule, and the wall time.
+    """
+    from robustlmi.apps.simglucose_bridge import DEFAULT_INSULIN_UNITS, PID_EXAMPLE_GAINS, PIDGains
+
+    warnings.filterwarnings("ignore", category=DeprecationWarning)  # simglucose's pkg_resources
+    warnings.filterwarnings("ignore", category=UserWarning)
+    controller = spec["controller"]
+    scenario = spec["scenario"]
+    seed = 0 if scenario is None else int(scenario)  # sensor noise and probing
+    kwargs = {}
+    name = controller
+    if controller == "pid-example":
+        name, kwargs = "pid", {"pid_gains": PID_EXAMPLE_GAINS}
+    elif controller == "pid-tuned":
+        name, kwargs = "pid", {"pid_gains": PIDGains(**spec["pid"])}
+    run = simulate(spec["patient"], name, seed=seed, hours=spec["hours"],
+                   meals=scenario_meals(scenario), sensor_noise=spec["sensor_noise"],
+                   insulin_units=spec["insulin_units"] or DEFAULT_INSULIN_UNITS, **kwargs)
+    tr = run.trajectory
+    metrics = cohort_metrics(tr["t"], tr["bg_mg_dl"], run.metrics["insulin_U"])
+    basal_per_day = run.calibration.basal_rate * 1440.0
+    row = {
+        **{k: spec[k] for k in ("cohort", "patient", "scenario", "controller", "insulin_units",
+                                "hours", "sensor_noise")},
+        **metrics,
+        "insulin_above_basal_U_per_day": metrics["insulin_U_per_day"] - basal_per_day,
+        "stopped": not run.metrics["bounded"],
+        "n_accepted": run.metrics["n_updates_accepted"],
+        "n_attempted": run.metrics["n_updates_attempted"],
+        "accepted_per_day": run.metrics["n_updates_accepted"] / metrics["days"],
+        "wall_time_s": run.wall_time,
+    }
+    if "pid_gains" in kwargs:
+        row["pid"] = kwargs["pid_gains"].as_dict()
+    return json_safe(row)
+
+
+def pid_grid() -> list[dict]:
+    """Every gain set of :data:`PID_GRID` (target 140 mg/dL, simglucose's default)."""
+    return [{"P": P, "I": i, "D": D, "target": 140.0}
+            for P in PID_GRID["P"] for i in PID_GRID["I"] for D in PID_GRID["D"]]
+
+
+def choose_pid(rows: list[dict]) -> dict:
+    """The tuning rule: the highest TIR among the grid's runs with < 4 % below 70 mg/dL.
+
+    Runs stopped by the divergence rule are not eligible; ties go to less time below
+    70 mg/dL, then to the grid's order. If no run qualifies, the one with the least time below
+    70 mg/dL.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`run_cohort_one` rows of the grid (each with ``pid``).
+
+    Returns
+    -------
+    dict
+        The chosen row.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``rows`` is empty.
+    """
+    from robustlmi.exceptions import InvalidInputError
+
+    if not rows:
+        raise InvalidInputError("rows must hold at least one tuning run")
+    ok = [r for r in rows if not r["stopped"] and r["below_70_pct"] < PID_MAX_BELOW_70_PCT]
+    if ok:
+        return max(ok, key=lambda r: (r["tir_pct"], -r["below_70_pct"]))
+    return min(rows, key=lambda r: (r["stopped"], r["below_70_pct"]))
+
+
+def build_cohort_specs(cohorts: dict[str, tuple[str, ...]], scenarios, controllers, units,
+                       hours: float, sensor_noise: float, tuned: dict) -> list[dict]:
+    """Every run: cohorts × patients × scenarios × controllers (× readings where they act)."""
+    specs = []
+    for cohort, patients in cohorts.items():
+        for patient in patients:
+            for scenario in scenarios:
+                for controller in controllers:
+                    readings = [None] if controller in UNIT_FREE_CONTROLLERS else list(units)
+                    for reading in readings:
+                        spec = dict(cohort=cohort, patient=patient, scenario=scenario,
+                                    controller=controller, insulin_units=reading, hours=hours,
+                                    sensor_noise=sensor_noise)
+                        if controller == "pid-tuned":
+                            spec["pid"] = tuned[cohort]
+                        specs.append(spec)
+    return specs
+
+
+def _patient_means(rows: list[dict]) -> dict[str, dict]:
+    by: dict[str, list] = {}
+    for r in rows:
+        by.setdefault(r["patient"], []).append(r)
+    keys = ("tir_pct", "below_70_pct", "below_54_pct")
+    return {p: {k: _mean([r[k] for r in rs]) for k in keys} for p, rs in by.items()}
+
+
+def cohort_table(rows: list[dict], cohorts, controllers, reading: str) -> list[str]:
+    """The cohort × controller table of one unit reading (Markdown lines)."""
+    lines = [
+        "| cohort | controller | runs (stopped) | TIR 70–180 % mean [range] | < 70 % | < 54 % | "
+        "> 180 % | > 250 % | LBGI | HBGI | insulin U/day | patients meeting targets | "
+        "accepted updates / day |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for cohort in cohorts:
+        for controller in controllers:
+            members = [r for r in rows if r["cohort"] == cohort and r["controller"] == controller
+                       and r["insulin_units"] in (None, reading)]
+            if not members:
+                continue
+            means = _patient_means(members)
+            tirs = [m["tir_pct"] for m in means.values()]
+            meeting = sum(meets_consensus(m["tir_pct"], m["below_70_pct"], m["below_54_pct"])
+                          for m in means.values())
+            learning = controller in LEARNERS or controller == "direct"
+            per_day = (sum(r["n_accepted"] for r in members)
+                       / sum(r["days"] for r in members)) if learning else None
+
+            def mean(key, members=members):
+                return _mean([r[key] for r in members])
+
+            lines.append(
+                f"| {cohort} | {COHORT_LABELS.get(controller, controller)} | {len(members)} "
+                f"({sum(r['stopped'] for r in members)}) | {mean('tir_pct'):.1f} "
+                f"[{min(tirs):.1f}, {max(tirs):.1f}] | {mean('below_70_pct'):.2f} | "
+                f"{mean('below_54_pct'):.2f} | {mean('above_180_pct'):.1f} | "
+                f"{mean('above_250_pct'):.1f} | {mean('lbgi'):.2f} | {mean('hbgi'):.2f} | "
+                f"{mean('insulin_U_per_day'):.1f} | {meeting}/{len(means)} | "
+                + ("–" if per_day is None else f"{per_day:.2f}") + " |")
+    return lines
+
+
+#: Colour of each controller in the cohort figures.
+COHORT_COLOURS = {"basal-only": "0.55", "basal-bolus": "tab:blue", "pid-example": "tab:orange",
+                  "pid-tuned": "tab:red", "fixed": "black", "robust": "tab:green",
+                  "robust-frequent": "tab:olive", "robust-vertex": "tab:purple",
+                  "robust-entrywise": "tab:cyan", "direct": "tab:brown"}
+COHORT_MARKERS = {"basal-only": "v", "basal-bolus": "s", "pid-example": "P", "pid-tuned": "X",
+                  "fixed": "o", **MARKERS, "direct": "*"}
+
+
+def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path) -> Path:
+    """TIR against time below 70 mg/dL, one point per patient (mean over its days).
+
+    One panel per unit reading; the unit-free baselines appear in each. The shaded corner is
+    the consensus target (TIR > 70 %, < 4 % below 70 mg/dL).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(units), figsize=(6.2 * len(units), 5.4), sharey=True,
+                             squeeze=False)
+    below_max = max([r["below_70_pct"] for r in rows if r["cohort"] == cohort] + [10.0])
+    for ax, reading in zip(axes[0], units, strict=True):
+        ax.fill_between([0, CONSENSUS_TARGETS["below_70_pct"]], CONSENSUS_TARGETS["tir_pct"],
+                        100, color="g", alpha=0.12, lw=0,
+                        label="consensus target (TIR > 70 %, < 4 % below 70)")
+        ax.axhline(CONSENSUS_TARGETS["tir_pct"], color="g", lw=0.8, ls="--")
+        ax.axvline(CONSENSUS_TARGETS["below_70_pct"], color="g", lw=0.8, ls="--")
+        for controller in controllers:
+            members = [r for r in rows if r["cohort"] == cohort
+                       and r["controller"] == controller and r["insulin_units"] in (None, reading)]
+            if not members:
+                continue
+            means = _patient_means(members)
+            x = [m["below_70_pct"] for m in means.values()]
+            y = [m["tir_pct"] for m in means.values()]
+            ax.scatter(x, y, s=46, marker=COHORT_MARKERS.get(controller, "o"),
+                       color=COHORT_COLOURS.get(controller, None), alpha=0.75,
+                       edgecolors="k", linewidths=0.4,
+                       label=COHORT_LABELS.get(controller, controller))
+        ax.set_xlim(-0.02 * below_max, 1.05 * below_max)
+        ax.set_ylim(-2, 102)
+        ax.set_xlabel("time below 70 mg/dL (%)")
+        ax.set_title(f"{cohort}: u read as {reading}")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel("time in range 70–180 mg/dL (%)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days); unit-free "
+                 "baselines are the same in both panels", fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _cohort_header(meta: dict, what: str) -> str:
+    setting = (f"{what} Cohorts {', '.join(meta['cohorts'])} ({meta['patients_per_cohort']} "
+               f"patients each), meal days: the fixed day and simglucose's random scenario "
+               f"with seeds {meta['scenario_seeds']}; {meta['hours']:g} h from 06:00; CGM "
+               f"noise σ = {meta['sensor_noise']:g} mg/dL; readings of u: "
+               f"{', '.join(meta['units'])}; {meta['runs']} runs.")
+    return results_fragment_header(
+        meta["command"], seeds=meta["scenario_seeds"], wall_time_s=meta["wall_time_s"],
+        jobs=meta["jobs"], setting=setting,
+        packages=("numpy", "scipy", "clarabel", "control", "simglucose"))
+
+
+def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
+                         docs: Path | None) -> list[Path]:
+    """``summary.json``, ``summary.md``, the figures and (with ``docs``) the fragments."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(json_safe(
+        {"meta": meta, "pid_tuning": tuning, "runs": rows}), indent=1), encoding="utf-8")
+    cohorts, controllers, units = meta["cohorts"], meta["controllers"], meta["units"]
+    tables = {reading: cohort_table(rows, cohorts, controllers, reading) for reading in units}
+    pid_lines = [
+        "Rule: simglucose's `PIDController` (target 140 mg/dL) with every gain set of the grid "
+        f"P ∈ {list(PID_GRID['P'])} U/min per mg/dL, I ∈ {list(PID_GRID['I'])}, "
+        f"D ∈ {list(PID_GRID['D'])} ({len(pid_grid())} sets) is run for "
+        f"{meta['hours']:g} h on the cohort's first patient with the random meal scenario "
+        f"seed {PID_TRAINING_SEED} (not an evaluation seed); the chosen set has the highest "
+        f"TIR among the runs with < {PID_MAX_BELOW_70_PCT:g} % below 70 mg/dL that were not "
+        "stopped (ties: less time below 70). simglucose's example gains are "
+        "P = 0.001, I = 1e-05, D = 0.001.",
+        "",
+        "| cohort | training patient | eligible sets | chosen P | chosen I | chosen D | "
+        "TIR % | < 70 % | example gains: TIR % | example gains: < 70 % |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for cohort in cohorts:
+        t = tuning[cohort]
+        c, ex = t["chosen"], t["example"]
+        pid_lines.append(
+            f"| {cohort} | {t['patient']} | {t['eligible']}/{len(t['grid'])} | {c['pid']['P']:g} "
+            f"| {c['pid']['I']:g} | {c['pid']['D']:g} | {c['tir_pct']:.1f} | "
+            f"{c['below_70_pct']:.2f} | {ex['tir_pct']:.1f} | {ex['below_70_pct']:.2f} |")
+    md = ["# simglucose cohort study", "", f"Generated by `{meta['command']}` in "
+          f"{meta['wall_time_s']:.0f} s on {meta['jobs']} job(s).", ""]
+    for reading in units:
+        md += [f"## u read as {reading}", "", *tables[reading], ""]
+    md += ["## PID tuning", "", *pid_lines, ""]
+    (out / "summary.md").write_text("\n".join(md), encoding="utf-8")
+    paths = [cohort_figure(rows, cohort, controllers, units,
+                           out / f"simglucose-cohort-{cohort}.png") for cohort in cohorts]
+    if docs is not None:
+        docs.mkdir(parents=True, exist_ok=True)
+        for reading in units:
+            path = docs / f"simglucose-cohorts-{reading}.md"
+            path.write_text(_cohort_header(meta, f"u read as {reading}.")
+                            + "\n".join(tables[reading]) + "\n", encoding="utf-8")
+            paths.append(path)
+        path = docs / "simglucose-pid-tuning.md"
+        path.write_text(_cohort_header(meta, "PID tuning.") + "\n".join(pid_lines) + "\n",
+                        encoding="utf-8")
+        paths.append(path)
+        for cohort in cohorts:
+            paths.append(cohort_figure(rows, cohort, controllers, units,
+                                       docs / f"simglucose-cohort-{cohort}.png"))
+    return paths
+
+
+def tune_pid(cohorts: dict[str, tuple[str, ...]], hours: float, sensor_noise: float,
+             jobs: int) -> dict:
+    """The PID tuning rule (:func:`choose_pid`) on each cohort's first patient.
+
+    Returns ``{cohort: {"patient", "grid" (rows), "chosen" (row), "eligible", "example"}}``.
+    """
+    specs = []
+    for cohort, patients in cohorts.items():
+        for gains in pid_grid():
+            specs.append(dict(cohort=cohort, patient=patients[0], scenario=PID_TRAINING_SEED,
+                              controller="pid-tuned", insulin_units=None, hours=hours,
+                              sensor_noise=sensor_noise, pid=gains))
+        specs.append(dict(cohort=cohort, patient=patients[0], scenario=PID_TRAINING_SEED,
+                          controller="pid-example", insulin_units=None, hours=hours,
+                          sensor_noise=sensor_noise))
+    rows = parallel_map(run_cohort_one, specs, jobs=jobs, desc="PID tuning runs")
+    out = {}
+    for cohort, patients in cohorts.items():
+        grid = [r for r in rows if r["cohort"] == cohort and r["controller"] == "pid-tuned"]
+        chosen = choose_pid(grid)
+        out[cohort] = {
+            "patient": patients[0], "grid": grid, "chosen": chosen,
+            "eligible": sum(not r["stopped"] and r["below_70_pct"] < PID_MAX_BELOW_70_PCT
+                            for r in grid),
+            "example": next(r for r in rows if r["cohort"] == cohort
+                            and r["controller"] == "pid-example"),
+        }
+    return out
+
+
+def cohort_main(argv: list[str] | None = None) -> int:
+    """Run the cohort study (``examples/simglucose_cohorts.py``); return 0."""
+    from robustlmi.apps.simglucose_bridge import INSULIN_UNITS
+
+    p = argparse.ArgumentParser(description="simglucose cohort × controller study: every "
+                                "cohort, the random meal scenario and the fixed day, both "
+                                "readings of the unit of u, and the engineer's baselines")
+    p.add_argument("--cohorts", nargs="+", default=list(COHORTS), choices=list(COHORTS))
+    p.add_argument("--patients-per-cohort", type=int, default=10,
+                   help="the first N patients of each cohort (default 10, all)")
+    p.add_argument("--seeds", type=int, default=5,
+                   help="random meal scenario seeds 1..N, plus the fixed meal day (default 5)")
+    p.add_argument("--hours", type=float, default=24.0, help="length of each run (default 24)")
+    p.add_argument("--controllers", nargs="+", default=list(COHORT_CONTROLLERS),
+                   choices=list(COHORT_CONTROLLERS))
+    p.add_argument("--insulin-units", nargs="+", default=list(INSULIN_UNITS),
+                   choices=list(INSULIN_UNITS), help="readings of u (default both)")
+    p.add_argument("--sensor-noise", type=float, default=1.0,
+                   help="CGM noise standard deviation, mg/dL (default 1)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib), default 2")
+    p.add_argument("--out", default="out/simglucose_cohorts")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the fragments and figures of docs/simglucose.md into DIR")
+    args = p.parse_args(argv)
+    if not 1 <= args.patients_per_cohort <= 10:
+        p.error("--patients-per-cohort must be between 1 and 10")
+    if args.seeds < 0:
+        p.error("--seeds must be >= 0")
+    cohorts = {c: COHORTS[c][:args.patients_per_cohort] for c in args.cohorts}
+    controllers = [c for c in COHORT_CONTROLLERS if c in args.controllers]
+    units = [u for u in INSULIN_UNITS if u in args.insulin_units]
+    scenarios = [None, *range(1, args.seeds + 1)]
+    started = time.perf_counter()
+    tuning = (tune_pid(cohorts, args.hours, args.sensor_noise, args.jobs)
+              if "pid-tuned" in controllers else {})
+    tuned = {c: t["chosen"]["pid"] for c, t in tuning.items()}
+    specs = build_cohort_specs(cohorts, scenarios, controllers, units, args.hours,
+                               args.sensor_noise, tuned)
+    order = sorted(range(len(specs)), key=lambda k: specs[k]["controller"] not in LEARNERS)
+    done = parallel_map(run_cohort_one, [specs[k] for k in order], jobs=args.jobs,
+                        desc="simglucose cohort runs")
+    rows: list = [None] * len(specs)
+    for k, row in zip(order, done, strict=True):
+        rows[k] = row
+    wall = time.perf_counter() - started
+    command = "python examples/simglucose_cohorts.py " + " ".join(
+        sys.argv[1:] if argv is None else argv)
+    meta = {
+        "command": command.strip(), "cohorts": list(cohorts),
+        "patients_per_cohort": args.patients_per_cohort, "patients": cohorts,
+        "scenario_seeds": list(range(1, args.seeds + 1)), "hours": args.hours,
+        "controllers": controllers, "units": units, "sensor_noise": args.sensor_noise,
+        "jobs": args.jobs, "runs": len(rows) + sum(len(t["grid"]) + 1 for t in tuning.values()),
+        "wall_time_s": wall,
+        "cpu_time_s": float(sum(r["wall_time_s"] for r in rows)),
+        "python": sys.version.split()[0], "platform": platform.platform(),
+    }
+    if "pid-tuned" not in controllers:
+        tuning = {}
+    paths = write_cohort_outputs(rows, tuning, meta, Path(args.out),
+                                 Path(args.docs) if args.docs else None)
+    for path in paths:
+        print(f"written: {path}")
+    print((Path(args.out) / "summary.md").read_text(encoding="utf-8"))
+    print(f"wall time {wall:.1f} s")
+    return 0
+
+
 if __name__ == "__main__":
     raise SystemExit(main())
