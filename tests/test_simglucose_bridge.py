@@ -113,11 +113,13 @@ def test_environment_integrals_satisfy_the_filter_rows_exactly():
     assert np.allclose(cost, data.cost, rtol=1e-12)
     assert np.array_equal(data.x_end[:-1], data.x_start[1:])
     assert data.probed.all() and data.saturated.any() and (~data.saturated).any()
-    # the pump delivers each minute's ∫u: basal + ∫u / c, never below basal
+    # the pump delivers each minute's ∫u: basal + V ∫u / c (the default reading of u,
+    # "dose-per-volume", V the paper's 2730), never below basal
     tr = env.finish()
     cal = env.calibration
-    assert np.allclose(tr["rate_U_per_min"][:-1], cal.basal_rate + tr["u"][:-1] / cal.gain,
-                       rtol=1e-12)
+    assert cal.insulin_units == "dose-per-volume" and cal.volume == PARAMS.V
+    assert np.allclose(tr["rate_U_per_min"][:-1],
+                       cal.basal_rate + PARAMS.V * tr["u"][:-1] / cal.gain, rtol=1e-12)
     assert np.all(tr["u"] >= 0) and np.isclose(tr["u"][:-1].sum(), env.u_integral)
 
 

@@ -585,8 +585,10 @@ def scenario_meals(seed: int | None) -> tuple[tuple[float, float], ...]:
     Returns
     -------
     tuple of (float, float)
-        The scenario's meals from 06:00 to 06:00 the next day (a meal before 06:00 is eaten
-        at the end of the simulated day); meals of 0 g are left out.
+        The day ``RandomScenario(seed)`` draws when it is created (its ``scenario``, which it
+        serves from a 06:00 start until midnight), as minutes from 06:00; a meal it draws
+        before 06:00 (breakfast may come from 05:00) is eaten at the end of the simulated
+        day. Meals of 0 g are left out.
 
     Raises
     ------
