@@ -82,6 +82,7 @@ docs-results: $(VENV)/.full
 	$(PY) examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \
 		--docs docs/results
 	$(PY) examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
+	$(PY) examples/simglucose_cohorts.py --jobs 2 --out out/simglucose_cohorts --docs docs/results
 	$(PY) -m robustlmi.apps.glucose_claims --seeds 50 --jobs 2 --docs docs/results --json out/glucose_claims.json
 
 ## make bench: speed benchmarks (never part of the tests); prints ratios, writes out/bench.json

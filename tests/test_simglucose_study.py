@@ -244,3 +244,33 @@ def test_cohort_specs_run_unit_free_controllers_once():
         ("basal-only", ""), ("pid-tuned", ""), ("fixed", "dose-per-volume"),
         ("fixed", "plasma")))
     assert all(s["pid"]["P"] == 1e-3 for s in specs if s["controller"] == "pid-tuned")
+
+
+def test_cohort_outputs_write_the_fragments_and_figures(tmp_path):
+    """On constructed rows: one fragment per reading (the unit-free rows in both), the PID
+    fragment with the chosen gains, each starting with the comment that names the command,
+    and one figure per cohort."""
+    pytest.importorskip("matplotlib")
+    rows = [_row("p1", 80.0, 1.0, 0.0, controller="basal-only", units=None),
+            _row("p1", 60.0, 0.0, 0.0, controller="fixed", units="plasma"),
+            _row("p1", 90.0, 2.0, 0.1, controller="fixed", units="dose-per-volume")]
+    chosen = {"pid": {"P": 3e-4, "I": 0.0, "D": 0.0, "target": 140.0}, "tir_pct": 70.0,
+              "below_70_pct": 1.0}
+    tuning = {"adults": {"patient": "adult#001", "grid": [chosen], "chosen": chosen,
+                         "eligible": 1, "example": {"tir_pct": 50.0, "below_70_pct": 9.0}}}
+    meta = {"command": "python examples/simglucose_cohorts.py --docs x", "cohorts": ["adults"],
+            "patients_per_cohort": 1, "scenario_seeds": [], "hours": 24.0,
+            "controllers": ["basal-only", "fixed"], "units": ["dose-per-volume", "plasma"],
+            "sensor_noise": 1.0, "jobs": 1, "runs": 3, "wall_time_s": 1.0}
+    paths = ss.write_cohort_outputs(rows, tuning, meta, tmp_path / "out", tmp_path / "docs")
+    names = sorted(p.name for p in paths if p.parent.name == "docs")
+    assert names == ["simglucose-cohort-adults.png", "simglucose-cohorts-dose-per-volume.md",
+                     "simglucose-cohorts-plasma.md", "simglucose-pid-tuning.md"]
+    for reading, tir in (("dose-per-volume", "90.0"), ("plasma", "60.0")):
+        text = (tmp_path / "docs" / f"simglucose-cohorts-{reading}.md").read_text()
+        assert text.startswith("<!-- written by: python examples/simglucose_cohorts.py")
+        assert "| adults | basal only | 1 (0) | 80.0 [80.0, 80.0]" in text
+        assert f"| adults | fixed K0 | 1 (0) | {tir} [{tir}, {tir}]" in text
+    pid = (tmp_path / "docs" / "simglucose-pid-tuning.md").read_text()
+    assert "| adults | adult#001 | 1/1 | 0.0003 | 0 | 0 | 70.0 | 1.00 | 50.0 | 9.00 |" in pid
+    assert (tmp_path / "out" / "simglucose-cohort-adults.png").stat().st_size > 0

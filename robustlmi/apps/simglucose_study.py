@@ -90,7 +90,9 @@ def run_one(spec: dict) -> dict:
     run = simulate(spec["patient"], controller, seed=spec["seed"], hours=spec["hours"],
                    sensor_noise=spec["sensor_noise"], settings=settings,
                    target_mg_dl=spec["target"],
-                   outcome_hours=spec["outcome_hours"] if learning else None)
+                   outcome_hours=spec["outcome_hours"] if learning else None,
+                   # the learning study's tables are of the literal reading (§4 of the page)
+                   insulin_units=spec.get("insulin_units", "plasma"))
     m = run.metrics
     keys = ("min_bg_mg_dl", "max_bg_mg_dl", "minutes_below_70", "minutes_below_54",
             "tir_70_180_pct", "tar_180_pct", "lbgi", "hbgi", "mean_insulin", "insulin_U",
@@ -918,13 +920,16 @@ def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path)
 
 
 def _cohort_header(meta: dict, what: str) -> str:
+    seeds = meta["scenario_seeds"]
+    days = ("the fixed day and simglucose's random scenario with seeds "
+            + ", ".join(str(s) for s in seeds) if seeds else "the fixed day only")
     setting = (f"{what} Cohorts {', '.join(meta['cohorts'])} ({meta['patients_per_cohort']} "
-               f"patients each), meal days: the fixed day and simglucose's random scenario "
-               f"with seeds {meta['scenario_seeds']}; {meta['hours']:g} h from 06:00; CGM "
+               f"patients each), meal days: {days}; {meta['hours']:g} h from 06:00; CGM "
                f"noise σ = {meta['sensor_noise']:g} mg/dL; readings of u: "
                f"{', '.join(meta['units'])}; {meta['runs']} runs.")
+    # the noise (and probing) seeds: 0 on the fixed day, the scenario's seed otherwise
     return results_fragment_header(
-        meta["command"], seeds=meta["scenario_seeds"], wall_time_s=meta["wall_time_s"],
+        meta["command"], seeds=[0, *meta["scenario_seeds"]], wall_time_s=meta["wall_time_s"],
         jobs=meta["jobs"], setting=setting,
         packages=("numpy", "scipy", "clarabel", "control", "simglucose"))
 
@@ -951,7 +956,7 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
         "TIR % | < 70 % | example gains: TIR % | example gains: < 70 % |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for cohort in cohorts:
+    for cohort in (c for c in cohorts if c in tuning):
         t = tuning[cohort]
         c, ex = t["chosen"], t["example"]
         pid_lines.append(
@@ -962,7 +967,8 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
           f"{meta['wall_time_s']:.0f} s on {meta['jobs']} job(s).", ""]
     for reading in units:
         md += [f"## u read as {reading}", "", *tables[reading], ""]
-    md += ["## PID tuning", "", *pid_lines, ""]
+    if tuning:
+        md += ["## PID tuning", "", *pid_lines, ""]
     (out / "summary.md").write_text("\n".join(md), encoding="utf-8")
     paths = [cohort_figure(rows, cohort, controllers, units,
                            out / f"simglucose-cohort-{cohort}.png") for cohort in cohorts]
@@ -973,10 +979,11 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
             path.write_text(_cohort_header(meta, f"u read as {reading}.")
                             + "\n".join(tables[reading]) + "\n", encoding="utf-8")
             paths.append(path)
-        path = docs / "simglucose-pid-tuning.md"
-        path.write_text(_cohort_header(meta, "PID tuning.") + "\n".join(pid_lines) + "\n",
-                        encoding="utf-8")
-        paths.append(path)
+        if tuning:
+            path = docs / "simglucose-pid-tuning.md"
+            path.write_text(_cohort_header(meta, "PID tuning.") + "\n".join(pid_lines) + "\n",
+                            encoding="utf-8")
+            paths.append(path)
         for cohort in cohorts:
             paths.append(cohort_figure(rows, cohort, controllers, units,
                                        docs / f"simglucose-cohort-{cohort}.png"))
