@@ -224,7 +224,7 @@ def test_bad_arguments_name_the_argument():
     with pytest.raises(InvalidInputError, match="whole number of minutes"):
         env.run(K0_STABILISING, 1, 1.5, Q, R)
     with pytest.raises(InvalidInputError, match="controller"):
-        sb.simulate("adult#001", "pid")
+        sb.simulate("adult#001", "mpc")
     with pytest.raises(InvalidInputError, match="rate"):
         env.step_pump(-0.1)
 
