@@ -14,6 +14,12 @@ Configurations: ``main`` (the learner's origin at the paper's 90 mg/dL, CGM nois
 origin at the patient's own basal glucose (the only origin that is an equilibrium with
 ``u >= 0``); both; both with the data buffer (``accumulate=True``).
 
+The learning study runs the literal (``"plasma"``) reading of the unit of ``u``. The second
+part of this module is the cohort study (:func:`cohort_main`, ``examples/simglucose_cohorts.py``):
+all three cohorts, the random meal scenario and the fixed day, both readings of ``u``, and the
+baselines (basal only, basal-bolus, simglucose's PID with its example gains and tuned per
+cohort), with the consensus glycaemic metrics.
+
 Writes ``summary.md``, ``summary.json`` and ``simglucose_study.png`` under ``--out`` (default
 ``out/simglucose``) and prints the wall time; with ``--docs docs/results`` also the Markdown
 fragments that ``docs/simglucose.md`` includes. Needs simglucose
@@ -560,7 +566,7 @@ COHORT_LABELS = {**LABELS, "basal-only": "basal only", "pid-example": "PID, exam
 #: The PID tuning grid (simglucose's ``PIDController``; P in U/min per mg/dL, I per mg/dL·min,
 #: D per mg/dL/min), around simglucose's example gains (0.001, 1e-5, 0.001).
 PID_GRID: dict[str, tuple[float, ...]] = {
-    "P": (3e-4, 1e-3, 3e-3),
+    "P": (1e-4, 3e-4, 1e-3),
     "I": (0.0, 1e-6, 1e-5),
     "D": (0.0, 1e-3, 1e-2),
 }
@@ -899,9 +905,14 @@ def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path)
             means = _patient_means(members)
             x = [m["below_70_pct"] for m in means.values()]
             y = [m["tir_pct"] for m in means.values()]
-            ax.scatter(x, y, s=46, marker=COHORT_MARKERS.get(controller, "o"),
-                       color=COHORT_COLOURS.get(controller, None), alpha=0.75,
-                       edgecolors="k", linewidths=0.4,
+            colour = COHORT_COLOURS.get(controller, None)
+            if controller == "fixed":  # a ring, so that a learner equal to K0 shows inside it
+                ax.scatter(x, y, s=130, marker="o", facecolors="none", edgecolors=colour,
+                           linewidths=1.3, label=COHORT_LABELS["fixed"])
+                continue
+            small = controller in LEARNERS or controller == "direct"
+            ax.scatter(x, y, s=22 if small else 46, marker=COHORT_MARKERS.get(controller, "o"),
+                       color=colour, alpha=0.85, edgecolors="k", linewidths=0.4,
                        label=COHORT_LABELS.get(controller, controller))
         ax.set_xlim(-0.02 * below_max, 1.05 * below_max)
         ax.set_ylim(-2, 102)
@@ -911,9 +922,10 @@ def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path)
     axes[0][0].set_ylabel("time in range 70–180 mg/dL (%)")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
-    fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days); unit-free "
-                 "baselines are the same in both panels", fontsize=10)
-    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
+    fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days)\nlearners "
+                 "are drawn small, inside K0's ring where they equal K0; the baselines that do "
+                 "not act through u are the same in both panels", fontsize=9)
+    fig.tight_layout(rect=(0, 0.12, 1, 0.93))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
@@ -1043,7 +1055,18 @@ def cohort_main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="out/simglucose_cohorts")
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the fragments and figures of docs/simglucose.md into DIR")
+    p.add_argument("--replot", default=None, metavar="SUMMARY_JSON",
+                   help="no simulation: rewrite the summary, figures and (with --docs) the "
+                        "fragments from the summary.json of an earlier run, whose command "
+                        "they name")
     args = p.parse_args(argv)
+    if args.replot:
+        saved = json.loads(Path(args.replot).read_text(encoding="utf-8"))
+        paths = write_cohort_outputs(saved["runs"], saved["pid_tuning"], saved["meta"],
+                                     Path(args.out), Path(args.docs) if args.docs else None)
+        for path in paths:
+            print(f"written: {path}")
+        return 0
     if not 1 <= args.patients_per_cohort <= 10:
         p.error("--patients-per-cohort must be between 1 and 10")
     if args.seeds < 0:
