@@ -88,8 +88,8 @@ Decisions (each also in ``docs/simglucose.md``):
     these patients ``K0`` is basal insulin in practice. The ``"dose-per-volume"`` reading
     multiplies the pump's response by ``V = 2730`` (``~3.5e-4`` U/min per mg/dL, about
     0.5 U/day per mg/dL held), the default for that reason (decision 12).
-12. **The unit of ``u``** (``insulin_units``). The paper's units do not reconcile
-    (``docs/errata.md``, the ``p3 V`` entry of :class:`GlucoseParameters`). The default
+12. **The unit of ``u``** (``insulin_units``, errata E29). The paper's units do not
+    reconcile (the ``p3 V`` note of :class:`GlucoseParameters`). The default
     ``"dose-per-volume"`` is the reading under which the paper's own parameters are
     physiological (``p3 = 1e-4`` per µIU/mL, the order of Bergman's minimal model) and
     ``K0`` doses insulin on the scale a clinician would prescribe; ``"plasma"`` is kept as
