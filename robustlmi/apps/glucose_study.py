@@ -842,6 +842,14 @@ def direct_window_check(data, record, B, A_true, *, confidence: float) -> dict:
         accepted update and a known ``A_true`` ``true_residuals``, the largest eigenvalue of
         ``P(A_true - B Θ K) + (.)^T P + alpha P`` at ``Θ = 0`` and ``Θ = 1``, and
         ``holds_on_true`` (both ``<= 0``).
+
+    Examples
+    --------
+    :func:`simulate` calls it for every update of the ``"direct"`` controller and keeps the
+    results in ``GlucoseRun.direct_checks``::
+
+        run = simulate(get_scenario("fasting"), 4, "direct", seed=0)
+        [check["premise_holds"] for check in run.direct_checks]
     """
     from robustlmi.analysis import certificate_residual
     from robustlmi.exceptions import RobustLMIError

@@ -72,6 +72,23 @@ def solve_guarded(solver):
     Returns
     -------
     clarabel.DefaultSolution or None
+
+    Raises
+    ------
+    BaseException
+        Whatever ``solve`` raises other than a panic (``KeyboardInterrupt`` among them).
+
+    Examples
+    --------
+    >>> import clarabel
+    >>> import numpy as np
+    >>> from scipy import sparse
+    >>> settings = clarabel.DefaultSettings(); settings.verbose = False
+    >>> solver = clarabel.DefaultSolver(   # min x subject to x >= 1
+    ...     sparse.csc_matrix((1, 1)), np.array([1.0]), sparse.csc_matrix([[-1.0]]),
+    ...     np.array([-1.0]), [clarabel.NonnegativeConeT(1)], settings)
+    >>> round(float(solve_guarded(solver).x[0]), 6)
+    1.0
     """
     try:
         return solver.solve()
