@@ -44,10 +44,9 @@ from robustlmi.apps.glucose_study import (
     simulate,
 )
 from robustlmi.apps.reporting import format_cell as _f
-from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
-from robustlmi.apps.runner import RunJournal, check_writable
+from robustlmi.apps.reporting import json_safe, results_fragment_header
+from robustlmi.apps.runner import journaled_map
 from robustlmi.critic import PAPER_CRITIC
-from robustlmi.exceptions import InvalidInputError
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters, linearized_A
 from robustlmi.options import CriticOptions
 
@@ -679,10 +678,6 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python examples/glucose_learning_study.py",
                         *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
-    try:
-        check_writable(out / "summary.md", argument="--out")
-    except InvalidInputError as exc:
-        p.exit(2, f"{p.prog}: error: {exc}\n")
     seeds = list(range(args.seeds))
     variant_seeds = list(range(args.variant_seeds))
     specs = build_specs(seeds, args.cases, args.scenarios, variant_seeds, args.variants, out,
@@ -694,15 +689,8 @@ def main(argv: list[str] | None = None) -> int:
     # each finished run is appended to OUT/runs.jsonl as it finishes (--resume skips them)
     settings = {"seeds": seeds, "variant_seeds": variant_seeds, "cases": args.cases,
                 "scenarios": args.scenarios, "hours": args.hours, "variants": args.variants}
-    try:
-        journal = RunJournal(out / "runs.jsonl", settings, resume=args.resume)
-        done = parallel_map(run_one, [specs[k] for k in order], jobs=args.jobs,
-                            desc="glucose learning runs", journal=journal)
-    except InvalidInputError as exc:
-        p.exit(2, f"{p.prog}: error: {exc}\n")
-    except KeyboardInterrupt:
-        p.exit(130, f"{p.prog}: interrupted: the finished runs are in {out / 'runs.jsonl'}; "
-                    "rerun with --resume to finish\n")
+    done = journaled_map(p, run_one, [specs[k] for k in order], out=out, settings=settings,
+                         resume=args.resume, jobs=args.jobs, desc="glucose learning runs")
     rows = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row

@@ -35,8 +35,8 @@ from robustlmi.apps.glucose_study import (
     simulate,
 )
 from robustlmi.apps.reporting import format_cell as _fmt
-from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
-from robustlmi.apps.runner import RunJournal, check_writable
+from robustlmi.apps.reporting import json_safe, results_fragment_header
+from robustlmi.apps.runner import journaled_map
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -477,10 +477,6 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python examples/glucose_reproduction.py",
                         *(sys.argv[1:] if argv is None else argv)])
     out = Path(args.out)
-    try:
-        check_writable(out / "summary.md", argument="--out")
-    except InvalidInputError as exc:
-        p.exit(2, f"{p.prog}: error: {exc}\n")
     base = ControllerSettings(T=args.T, n_intervals=args.n_intervals,
                               critic_options=CriticOptions.paper(confidence=args.confidence))
     jobs = [
@@ -495,15 +491,9 @@ def main(argv: list[str] | None = None) -> int:
     # inside the JSON line), so an interrupt loses nothing and --resume skips those runs
     settings = {"seed": args.seed, "T": args.T, "n_intervals": args.n_intervals,
                 "confidence": args.confidence}
-    try:
-        journal = RunJournal(out / "runs.jsonl", settings, resume=args.resume, codec="pickle")
-        results = parallel_map(_job, [(s, c, label, args.seed, base) for s, c, label in jobs],
-                               jobs=args.jobs, desc="glucose runs", journal=journal)
-    except InvalidInputError as exc:
-        p.exit(2, f"{p.prog}: error: {exc}\n")
-    except KeyboardInterrupt:
-        p.exit(130, f"{p.prog}: interrupted: the finished runs are in {out / 'runs.jsonl'}; "
-                    "rerun with --resume to finish\n")
+    results = journaled_map(p, _job, [(s, c, label, args.seed, base) for s, c, label in jobs],
+                            out=out, settings=settings, resume=args.resume, jobs=args.jobs,
+                            desc="glucose runs", codec="pickle")
     runs = {(s, c, label): run for (s, c, _), (label, run) in zip(jobs, results, strict=False)}
     rows = []
     for (s, c, label), run in runs.items():

@@ -34,8 +34,8 @@ import numpy as np
 from robustlmi._optional import import_optional
 from robustlmi.exceptions import InvalidInputError, StudyInterruptedError
 
-__all__ = ["BACKENDS", "RunJournal", "RunOutcome", "run_journaled", "check_writable",
-           "json_roundtrip"]
+__all__ = ["BACKENDS", "RunJournal", "RunOutcome", "run_journaled", "journaled_map",
+           "check_writable", "json_roundtrip"]
 
 #: Backends :func:`run_journaled` accepts.
 BACKENDS = ("loky", "threading", "multiprocessing", "dask", "ray")
@@ -445,3 +445,62 @@ def _ray_stream(function, todo, scheduler, roundtrip):
     finally:
         if started:
             ray.shutdown()
+
+
+def journaled_map(parser, function: Callable, items: Sequence, *, out, settings: dict,
+                  resume: bool = False, jobs: int = 1, desc: str = "runs",
+                  codec: str = "json", progress: bool = True) -> list:
+    """A study command line's runs: ``[function(item) for item in items]``, journaled to
+    ``out/runs.jsonl`` as each finishes, with the command line's exits for interrupts.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command line's parser (its ``exit`` and ``prog`` are used).
+    function, items, jobs, desc, progress
+        As in :func:`robustlmi.apps.reporting.parallel_map`.
+    out : str or Path
+        The study's output folder, checked for writability before the first run.
+    settings : dict
+        What makes two runs of the study the same study (compared on resume).
+    resume : bool, optional
+        Keep the runs already in the journal (the command line's ``--resume``).
+    codec : {"json", "pickle"}, optional
+        As in :class:`RunJournal`.
+
+    Returns
+    -------
+    list
+        The results, in the order of ``items``.
+
+    Raises
+    ------
+    SystemExit
+        Status 2 for an unwritable ``out`` or a journal of other settings, 130 on SIGINT
+        (the message says where the finished runs are), 3 if a worker died.
+    RuntimeError
+        If a run raised (after the others finished and were journaled).
+
+    Examples
+    --------
+    >>> import argparse, tempfile
+    >>> journaled_map(argparse.ArgumentParser(), abs, [-2, 3], out=tempfile.mkdtemp(),
+    ...               settings={}, progress=False)
+    [2, 3]
+    """
+    from robustlmi.apps.reporting import parallel_map
+
+    out = Path(out)
+    journal_path = out / "runs.jsonl"
+    try:
+        check_writable(out / "runs.jsonl", argument="--out")
+        journal = RunJournal(journal_path, settings, resume=resume, codec=codec)
+        return parallel_map(function, items, jobs=jobs, desc=desc, journal=journal,
+                            progress=progress)
+    except InvalidInputError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except StudyInterruptedError as exc:
+        parser.exit(3, f"{parser.prog}: error: {exc}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, f"{parser.prog}: interrupted: the finished runs are in "
+                         f"{journal_path}; rerun with --resume to finish\n")

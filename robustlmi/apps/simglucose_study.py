@@ -48,6 +48,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
+from robustlmi.apps.runner import journaled_map
 from robustlmi.apps.simglucose_bridge import (
     ADULT_PATIENTS,
     LEARNING_SETTINGS,
@@ -522,6 +523,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the Markdown fragments of docs/simglucose.md into DIR "
                         "(docs/results for the committed ones)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs already in OUT/runs.jsonl and run the others")
     args = p.parse_args(argv)
     if args.quick:
         args.patients, args.seeds, args.hours, args.variants = (
@@ -534,8 +537,12 @@ def main(argv: list[str] | None = None) -> int:
     # learners first (they take longest), so that the workers finish together
     order = sorted(range(len(specs)), key=lambda k: specs[k]["controller"] not in LEARNERS)
     started = time.perf_counter()
-    done = parallel_map(run_one, [specs[k] for k in order], jobs=args.jobs,
-                        desc="simglucose runs")
+    # each finished run is appended to OUT/runs.jsonl as it finishes (--resume skips them)
+    settings = {"patients": args.patients, "seeds": seeds, "hours": args.hours,
+                "sensor_noise": args.sensor_noise, "outcome_hours": args.outcome_hours,
+                "variants": args.variants}
+    done = journaled_map(p, run_one, [specs[k] for k in order], out=out, settings=settings,
+                         resume=args.resume, jobs=args.jobs, desc="simglucose runs")
     rows = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row
@@ -1092,6 +1099,8 @@ def cohort_main(argv: list[str] | None = None) -> int:
                    help="no simulation: rewrite the summary, figures and (with --docs) the "
                         "fragments from the summary.json of an earlier run, whose command "
                         "they name")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs already in OUT/runs.jsonl and run the others")
     args = p.parse_args(argv)
     if args.replot:
         saved = json.loads(Path(args.replot).read_text(encoding="utf-8"))
@@ -1115,8 +1124,12 @@ def cohort_main(argv: list[str] | None = None) -> int:
     specs = build_cohort_specs(cohorts, scenarios, controllers, units, args.hours,
                                args.sensor_noise, tuned)
     order = sorted(range(len(specs)), key=lambda k: specs[k]["controller"] not in LEARNERS)
-    done = parallel_map(run_cohort_one, [specs[k] for k in order], jobs=args.jobs,
-                        desc="simglucose cohort runs")
+    settings = {"cohorts": cohorts, "scenarios": scenarios, "controllers": controllers,
+                "units": units, "hours": args.hours, "sensor_noise": args.sensor_noise,
+                "pid_tuned": tuned}
+    done = journaled_map(p, run_cohort_one, [specs[k] for k in order], out=Path(args.out),
+                         settings=settings, resume=args.resume, jobs=args.jobs,
+                         desc="simglucose cohort runs")
     rows: list = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row
