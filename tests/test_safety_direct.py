@@ -20,11 +20,7 @@ from robustlmi.apps.safety_study import (
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.identification import data_equation
 
-TINY = dict(states=(2, 3), n_iterations=2, progress=False)
-
-
-def _without_timing(report):
-    return {k: v for k, v in report.items() if k not in ("timing", "settings")}
+from .test_study import TINY, _without_timing
 
 
 # ---------------------------------------------------------------------- exact integrals

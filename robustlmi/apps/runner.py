@@ -127,7 +127,7 @@ class RunJournal:
     ``{"key": ..., "ok": true, "result": ...}`` or ``{"key": ..., "ok": false, "error":
     {"type": ..., "message": ..., "traceback": ...}}``. Each line is written with one call,
     flushed and synced before the next run is reported, so an interrupt or crash can at most
-    leave the last line cut short, which :meth:`load` ignores.
+    leave the last line cut short, which reading the journal back with ``resume`` drops.
 
     Parameters
     ----------
@@ -137,7 +137,8 @@ class RunJournal:
         The study's settings (JSON-serialisable). With ``resume``, the journal's own settings
         must equal them.
     resume : bool, optional
-        Keep the runs already in the file (default False: start a new journal).
+        Keep the runs already in the file (default False: start a new journal, replacing
+        the file). Runs recorded as failed are not kept: a resumed study runs them again.
     codec : {"json", "pickle"}, optional
         How results are stored: as JSON (default; numpy scalars and arrays become Python
         numbers and lists), or, for results JSON cannot hold (objects), as a base64 pickle
