@@ -291,7 +291,7 @@ def generate_api() -> None:
                 for item in data:
                     page += [f".. autodata:: {item}", "   :no-value:", ""]
                     value = repr(getattr(module, item))
-                    if len(value) <= 80 and "`" not in value:
+                    if len(value) <= 80 and "`" not in value and "\n" not in value:
                         page += [f"   ``{name}.{item} = {value}``", ""]
         _write(API / f"{name}.rst", "\n".join(page))
 

@@ -47,9 +47,11 @@ from robustlmi.simulate import IRLData
 __all__ = ["PLANT_A", "PLANT_B", "GAIN", "CONFIGURATIONS", "QUANTILES", "coverage_of_seed",
            "coverage_study", "coverage_table", "write_fragment", "main"]
 
-#: The 2-state plant of the study (open-loop unstable) and its stabilising gain.
+#: The study's 2-state plant ``A = [[0, 1], [1, -1]]`` (open-loop unstable).
 PLANT_A = np.array([[0.0, 1.0], [1.0, -1.0]])
+#: Its input matrix ``B = [0; 1]``.
 PLANT_B = np.array([[0.0], [1.0]])
+#: The stabilising gain ``K = [3, 2]`` that generates the data.
 GAIN = np.array([[3.0, 2.0]])
 
 #: The configurations: (episodes, intervals per episode, T, measurement noise, process noise).
