@@ -144,6 +144,11 @@ def test_parallel_equals_in_process(tmp_path):
     local = run_journaled(work, list(range(8)), progress=False)
     parallel = run_journaled(work, list(range(8)), jobs=2, progress=False)
     assert same(local.results, parallel.results)
+    import joblib
+
+    with joblib.parallel_config(n_jobs=2):  # jobs=None: joblib's default, set by the context
+        contextual = run_journaled(work, list(range(8)), jobs=None, progress=False)
+    assert same(local.results, contextual.results)
 
 
 def test_a_killed_worker_keeps_the_finished_runs_and_resume_completes(tmp_path):

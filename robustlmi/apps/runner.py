@@ -144,6 +144,9 @@ class RunJournal:
         numbers and lists), or, for results JSON cannot hold (objects), as a base64 pickle
         inside the JSON line. Read a pickle journal only from a source you trust, as any
         pickle.
+    argument : str, optional
+        The name the writability error gives the folder (default ``"journal"``; a command
+        line passes its option, such as ``"--out"``).
 
     Raises
     ------
@@ -162,13 +165,13 @@ class RunJournal:
     """
 
     def __init__(self, path, settings: dict, *, resume: bool = False,
-                 codec: str = "json") -> None:
+                 codec: str = "json", argument: str = "journal") -> None:
         if codec not in ("json", "pickle"):
             raise InvalidInputError(f"codec must be 'json' or 'pickle', got {codec!r}")
         self.path = Path(path)
         self.codec = codec
         self.settings = json_roundtrip({**settings, "codec": codec})
-        check_writable(self.path, argument="journal")
+        check_writable(self.path, argument=argument)
         self.done: dict = {}
         self.failed: dict = {}
         if resume and self.path.exists() and self.path.stat().st_size > 0:
@@ -307,9 +310,10 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
     keys : sequence, optional
         A JSON-serialisable key per run (default ``0, 1, ...``); the journal's runs are
         matched by key.
-    jobs : int, optional
-        Workers (default 1; ``-1`` for all cores). With ``"dask"`` and no ``scheduler``, the
-        size of the local cluster.
+    jobs : int or None, optional
+        Workers (default 1; ``-1`` for all cores; ``None``: joblib's own default, which an
+        active ``joblib.parallel_config`` context sets). With ``"dask"`` and no
+        ``scheduler``, the size of the local cluster (``None`` or ``-1``: one per core).
     backend : str, optional
         One of :data:`BACKENDS` (default ``"loky"``).
     scheduler : str, optional
@@ -344,8 +348,10 @@ def run_journaled(function: Callable, items: Sequence, *, keys: Sequence | None 
     >>> outcome.results, outcome.failures
     ([3, 1, 2], {})
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs == 0:
-        raise InvalidInputError(f"jobs must be a non-zero integer (-1 for all cores), got {jobs!r}")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer))
+                             or jobs == 0):
+        raise InvalidInputError("jobs must be a non-zero integer (-1 for all cores) or None, "
+                                f"got {jobs!r}")
     backend = "loky" if backend is None else backend
     if backend not in BACKENDS:
         raise InvalidInputError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -397,7 +403,7 @@ def _stream(function, todo, jobs, backend, scheduler, roundtrip):
             yield _call(function, key, item, roundtrip)
     else:
         joblib = import_optional("joblib", "running jobs in parallel")
-        parallel = joblib.Parallel(n_jobs=int(jobs), backend=backend,
+        parallel = joblib.Parallel(n_jobs=None if jobs is None else int(jobs), backend=backend,
                                    return_as="generator_unordered")
         try:
             yield from parallel(joblib.delayed(_call)(function, key, item, roundtrip)
@@ -415,7 +421,7 @@ def _dask_stream(function, todo, jobs, scheduler, roundtrip):
     distributed = import_optional("dask.distributed", "the dask backend")
     cluster = None
     if scheduler is None:
-        workers = (os.cpu_count() or 1) if jobs == -1 else max(1, int(jobs))
+        workers = (os.cpu_count() or 1) if jobs in (None, -1) else max(1, int(jobs))
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                            processes=True, dashboard_address=None)
         client = distributed.Client(cluster)
@@ -494,8 +500,8 @@ def journaled_map(parser, function: Callable, items: Sequence, *, out, settings:
     out = Path(out)
     journal_path = out / "runs.jsonl"
     try:
-        check_writable(out / "runs.jsonl", argument="--out")
-        journal = RunJournal(journal_path, settings, resume=resume, codec=codec)
+        journal = RunJournal(journal_path, settings, resume=resume, codec=codec,
+                             argument="--out")
         return parallel_map(function, items, jobs=jobs, desc=desc, journal=journal,
                             progress=progress)
     except InvalidInputError as exc:

@@ -157,7 +157,7 @@ from robustlmi._linalg import integral_gramian
 from robustlmi._optional import import_optional
 from robustlmi._validation import as_float_array, as_matrix, as_symmetric
 from robustlmi.apps.reporting import results_fragment_header
-from robustlmi.apps.runner import BACKENDS, RunJournal, check_writable, run_journaled
+from robustlmi.apps.runner import BACKENDS, RunJournal, run_journaled
 from robustlmi.exceptions import (
     InvalidInputError,
     RobustLMIError,
@@ -1538,12 +1538,12 @@ def safety_study(
                     runs=int(runs), version=_version())
     journal = None
     if out is not None:
-        out = check_writable(Path(out) / "report.json", argument="out")
+        out = Path(out)
         # the code version is recorded, not compared: a resumed study may run on a rebuilt
         # checkout of the same commit
         journal = RunJournal(out / "runs.jsonl",
                              {k: v for k, v in settings.items() if k != "version"},
-                             resume=resume)
+                             resume=resume, argument="out")
     started = time.perf_counter()
     outcome = run_journaled(_study_run, [(i, seed, design_options, run_options)
                                          for i in range(int(runs))],

@@ -55,7 +55,6 @@ def _dense_form(lmi: UpdateLMI, clarabel):
     return np.vstack(blocks), np.concatenate(offsets), cones
 
 
-
 def solve_guarded(solver):
     """``solver.solve()``, or ``None`` when Clarabel panics.
 
