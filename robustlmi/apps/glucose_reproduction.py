@@ -11,7 +11,8 @@ three diagnostic variants:
 
 Writes the paper's eight figures as PNG, ``summary.md`` and ``summary.json`` under ``--out``
 (default ``out/glucose``). With ``--docs docs/results`` it also writes the Markdown fragments
-that ``docs/glucose.md`` §4 includes (every measured number of that section). Usage::
+that ``docs/glucose.md`` §4 includes (every measured number of that section) and a copy of
+each figure, ``glucose-fig*.png``, which that section shows. Usage::
 
     python examples/glucose_reproduction.py --out out/glucose --jobs 2
     python examples/glucose_reproduction.py --out out/glucose --jobs 2 --docs docs/results
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -459,6 +461,21 @@ def _enrich(row: dict, run, T: float) -> dict:
     return row
 
 
+def copy_figures(figures: list[Path], folder: Path) -> list[Path]:
+    """Copy the eight figures into ``folder`` as ``glucose-<name>`` (the ones the docs show).
+
+    The docs page shows the figures of the same run whose fragments it includes, so
+    ``--docs`` writes both.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    copies = []
+    for figure in figures:
+        target = folder / f"glucose-{figure.name}"
+        shutil.copyfile(figure, target)
+        copies.append(target)
+    return copies
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run everything; return 0."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -469,8 +486,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n-intervals", type=int, default=ControllerSettings().n_intervals)
     p.add_argument("--confidence", type=float, default=CriticOptions().confidence)
     p.add_argument("--docs", default=None, metavar="DIR",
-                   help="also write the Markdown fragments of docs/glucose.md §4 into DIR "
-                        "(docs/results for the committed ones)")
+                   help="also write the Markdown fragments of docs/glucose.md §4 and the eight "
+                        "figures (as glucose-fig*.png) into DIR (docs/results for the "
+                        "committed ones)")
     p.add_argument("--resume", action="store_true",
                    help="keep the runs already in OUT/runs.jsonl and run the others")
     args = p.parse_args(argv)
@@ -531,6 +549,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.docs:
         for path in write_docs(rows, Path(args.docs), meta):
             print(f"docs fragment written: {path}")
+        for path in copy_figures(figures, Path(args.docs)):
+            print(f"docs figure written: {path}")
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"figures and summary written to {out} in {wall:.1f} s")
     return 0
