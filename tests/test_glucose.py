@@ -394,9 +394,13 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
 def test_reproduction_script_writes_figures_and_summary(tmp_path):
     from robustlmi.apps import glucose_reproduction as mod
 
-    assert mod.main(["--out", str(tmp_path), "--jobs", "2"]) == 0
+    docs = tmp_path / "docs"
+    assert mod.main(["--out", str(tmp_path), "--jobs", "2", "--docs", str(docs)]) == 0
     for name in mod.gp.FIGURE_NAMES.values():
         assert (tmp_path / name).stat().st_size > 1000
+        # --docs shows the same run's figures on the docs page
+        assert (docs / f"glucose-{name}").read_bytes() == (tmp_path / name).read_bytes()
+    assert (docs / "glucose_reproduction.md").read_text().startswith("<!-- written by:")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert len(summary["runs"]) == 2 * 4 * 6 + 4
     assert "| statement | paper | measured |" in (tmp_path / "summary.md").read_text()
