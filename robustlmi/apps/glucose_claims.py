@@ -46,13 +46,17 @@ from robustlmi.apps.glucose_study import ControllerSettings, get_scenario, simul
 from robustlmi.apps.reporting import format_cell as _fmt
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
 from robustlmi.exceptions import InvalidInputError
-from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters, settling_time
+from robustlmi.models.glucose import (
+    HYPO_MG_DL,
+    K0_STABILISING,
+    GlucoseParameters,
+    settling_time,
+)
 
 __all__ = [
     "CLAIM_CASES",
     "SETTLING_WINDOW_MIN",
     "SETTLING_BANDS_MG_DL",
-    "HYPO_MG_DL",
     "RUN_KINDS",
     "ClaimStatistic",
     "ClaimsResult",
@@ -68,8 +72,6 @@ SETTLING_WINDOW_MIN = (30.0, 60.0)
 #: Half-widths of the settling bands around the target, mg/dL: 10 (the band of
 #: :func:`~robustlmi.models.glucose.glucose_metrics`' ``settling_time_min``) and 5.
 SETTLING_BANDS_MG_DL = (10.0, 5.0)
-#: Hypoglycaemia threshold, mg/dL.
-HYPO_MG_DL = 70.0
 #: The runs behind the claims: kind -> (scenario, controller, initial gain).
 RUN_KINDS = {
     "fasting-robust": ("fasting", "robust", K0_STABILISING),

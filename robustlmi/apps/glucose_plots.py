@@ -32,6 +32,7 @@ import numpy as np
 
 from robustlmi._optional import import_optional
 from robustlmi.exceptions import InvalidInputError
+from robustlmi.models.glucose import HYPER_MG_DL, HYPO_MG_DL
 
 Figure = import_optional("matplotlib.figure", "the glucose figures").Figure
 _ticker = import_optional("matplotlib.ticker", "the glucose figures")
@@ -52,8 +53,6 @@ __all__ = [
     "coincident_groups",
     "Coincidence",
     "FIGURE_NAMES",
-    "HYPO_MG_DL",
-    "HYPER_MG_DL",
     "COINCIDE_FRACTION",
 ]
 
@@ -69,12 +68,6 @@ FIGURE_NAMES = {
     8: "fig8_insulin_meals_cases.png",
 }
 
-#: Hypoglycaemia threshold, mg/dL: the lower end of the consensus target range 70–180 mg/dL
-#: (Battelino et al., Diabetes Care 42 (2019) 1593–1603), the same threshold as
-#: :func:`robustlmi.models.glucose.glucose_metrics`' ``minutes_below_70``.
-HYPO_MG_DL = 70.0
-#: Hyperglycaemia threshold, mg/dL: the upper end of the consensus target range.
-HYPER_MG_DL = 180.0
 #: Curves whose largest absolute difference is below this fraction of the plotted range
 #: coincide on the figure (0.5 % of the axis height is below a line's width at 4 inches).
 COINCIDE_FRACTION = 0.005

@@ -32,6 +32,7 @@ import numpy as np
 
 from robustlmi import analysis
 from robustlmi.apps import glucose_plots as gp
+from robustlmi.apps.glucose_claims import SETTLING_WINDOW_MIN
 from robustlmi.apps.glucose_study import (
     ControllerSettings,
     simulate,
@@ -42,6 +43,7 @@ from robustlmi.apps.runner import journaled_map
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
+    HYPO_MG_DL,
     K0_STABILISING,
     GlucoseParameters,
     linearized_A,
@@ -118,7 +120,7 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
     out = []
     r1 = _pick(rows, "fasting", "robust", 1)[0]
     o1 = _pick(rows, "fasting", "optimal", 1)[0]
-    outcome = bool(r1["stable"]) and r1["min_bg_mg_dl"] >= 70
+    outcome = bool(r1["stable"]) and r1["min_bg_mg_dl"] >= HYPO_MG_DL
     out.append(
         (
             "Fasting, case 1: robust RL brings BG from 290 to the 90 mg/dL band, stays, never < 70",
@@ -140,13 +142,15 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
             f"{_gain(o1['gains'][0]) if o1['gains'] else '–'}; "
             f"min BG {_fmt(o1['min_bg_mg_dl'], 4)} mg/dL (BG is driven *to* the target, not "
             "below it)",
-            _yes(not o1["stable"]) + (" (insulin diverges; BG does not fall below 70)"
-                                      if not o1["stable"] and o1["min_bg_mg_dl"] >= 70 else ""),
+            _yes(not o1["stable"])
+            + (f" (insulin diverges; BG does not fall below {HYPO_MG_DL:g})"
+               if not o1["stable"] and o1["min_bg_mg_dl"] >= HYPO_MG_DL else ""),
         )
     )
     fr = _pick(rows, "fasting", "robust")
     settle = [r["settling_time_min"] for r in fr]
-    near45 = all(s is not None and 30 <= s <= 60 for s in settle)
+    low, high = SETTLING_WINDOW_MIN
+    near45 = all(s is not None and low <= s <= high for s in settle)
     out.append(
         (
             "Fasting, cases 1-4: robust RL stable in every case, settling ≈ 45 min",
@@ -167,7 +171,7 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
             "min BG " + ", ".join(f"case {r['case']}: {_fmt(r['min_bg_mg_dl'], 4)}" for r in mr)
             + " mg/dL; minutes below 70: " + ", ".join(_fmt(r["minutes_below_70"]) for r in mr)
             + "; stable in all: " + _fmt(all(r["stable"] for r in mr)),
-            _yes(all(r["min_bg_mg_dl"] >= 70 for r in mr)) + " (structurally, see §2.1)",
+            _yes(all(r["min_bg_mg_dl"] >= HYPO_MG_DL for r in mr)) + " (structurally, see §2.1)",
         )
     )
     peaks = [r["peak_insulin"] for r in mr]

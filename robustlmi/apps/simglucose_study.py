@@ -54,7 +54,14 @@ from robustlmi.apps.simglucose_bridge import (
     LEARNING_SETTINGS,
     simulate,
 )
-from robustlmi.models.glucose import DEFAULT_MEALS, K0_STABILISING
+from robustlmi.models.glucose import (
+    DEFAULT_MEALS,
+    HYPER_MG_DL,
+    HYPO_MG_DL,
+    K0_STABILISING,
+    SEVERE_HYPER_MG_DL,
+    SEVERE_HYPO_MG_DL,
+)
 
 OUTCOME_HOURS = 4.0
 #: robust, robust-frequent, robust-vertex, robust-entrywise, and the direct design (errata E23)
@@ -467,7 +474,7 @@ def figure(rows: list[dict], path: Path) -> Path:
         axes[0].plot(t, r["trace"]["bg"], label=LABELS[r["controller"]], lw=1.2)
     if traced:
         axes[0].set_title(f"{traced[0]['patient']}, main configuration, seed {traced[0]['seed']}")
-    axes[0].axhspan(70, 180, color="g", alpha=0.08)
+    axes[0].axhspan(HYPO_MG_DL, HYPER_MG_DL, color="g", alpha=0.08)
     axes[0].set_xlabel("clock time (h)")
     axes[0].set_ylabel("BG (mg/dL)")
     axes[0].legend(fontsize=8)
@@ -733,11 +740,11 @@ def cohort_metrics(t, bg, insulin_U: float) -> dict:
 
     days = total / 1440.0
     return {
-        "tir_pct": pct((bg >= 70.0) & (bg <= 180.0)),
-        "below_70_pct": pct(bg < 70.0),
-        "below_54_pct": pct(bg < 54.0),
-        "above_180_pct": pct(bg > 180.0),
-        "above_250_pct": pct(bg > 250.0),
+        "tir_pct": pct((bg >= HYPO_MG_DL) & (bg <= HYPER_MG_DL)),
+        "below_70_pct": pct(bg < HYPO_MG_DL),
+        "below_54_pct": pct(bg < SEVERE_HYPO_MG_DL),
+        "above_180_pct": pct(bg > HYPER_MG_DL),
+        "above_250_pct": pct(bg > SEVERE_HYPER_MG_DL),
         "lbgi": float(w @ rl / total),
         "hbgi": float(w @ rh / total),
         "mean_bg": float(w @ bg / total),

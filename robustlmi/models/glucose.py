@@ -52,12 +52,26 @@ __all__ = [
     "GlucoseDivergenceError",
     "GlucoseEnvironment",
     "Trajectory",
+    "HYPO_MG_DL",
+    "SEVERE_HYPO_MG_DL",
+    "HYPER_MG_DL",
+    "SEVERE_HYPER_MG_DL",
     "glucose_metrics",
     "kovatchev_risk",
     "settling_time",
     "linearized_A",
     "IRLData",
 ]
+
+#: Hypoglycaemia threshold, mg/dL: the lower end of the consensus target range 70–180 mg/dL
+#: (level 1 hypoglycaemia; Battelino et al., Diabetes Care 42 (2019) 1593–1603).
+HYPO_MG_DL = 70.0
+#: Clinically significant (level 2) hypoglycaemia, mg/dL (Battelino et al. 2019).
+SEVERE_HYPO_MG_DL = 54.0
+#: Hyperglycaemia threshold, mg/dL: the upper end of the consensus target range (level 1).
+HYPER_MG_DL = 180.0
+#: Very high glucose (level 2 hyperglycaemia), mg/dL (Battelino et al. 2019).
+SEVERE_HYPER_MG_DL = 250.0
 
 #: The initial policy of Section 3.1, in the ``u = -K x`` convention, read so that the loop is
 #: stable: ``u = 0.27 g - 266 chi`` (errata E11).
@@ -1221,10 +1235,11 @@ def glucose_metrics(
     return {
         "min_bg_mg_dl": float(bg.min()),
         "max_bg_mg_dl": float(bg.max()),
-        "minutes_below_70": float(np.sum(wts[bg < 70.0])),
-        "minutes_below_54": float(np.sum(wts[bg < 54.0])),
-        "tir_70_180_pct": float(100.0 * np.sum(wts[(bg >= 70.0) & (bg <= 180.0)]) / total),
-        "tar_180_pct": float(100.0 * np.sum(wts[bg > 180.0]) / total),
+        "minutes_below_70": float(np.sum(wts[bg < HYPO_MG_DL])),
+        "minutes_below_54": float(np.sum(wts[bg < SEVERE_HYPO_MG_DL])),
+        "tir_70_180_pct": float(
+            100.0 * np.sum(wts[(bg >= HYPO_MG_DL) & (bg <= HYPER_MG_DL)]) / total),
+        "tar_180_pct": float(100.0 * np.sum(wts[bg > HYPER_MG_DL]) / total),
         "lbgi": float(np.mean(rl)),
         "hbgi": float(np.mean(rh)),
         "settling_time_min": settling_time(t, bg, target_mg_dl, 10.0, first_meal_min),
