@@ -50,6 +50,25 @@ from robustlmi.critic import PAPER_CRITIC
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters, linearized_A
 from robustlmi.options import CriticOptions
 
+__all__ = [
+    "LEARNING",
+    "MODES",
+    "CASES",
+    "SCENARIOS",
+    "OUTCOME_HOURS",
+    "A_TARGET",
+    "LINEARISED",
+    "VARIANTS",
+    "DOC_FRAGMENTS",
+    "run_one",
+    "build_specs",
+    "aggregate",
+    "write_summary",
+    "write_docs",
+    "gain_figure",
+    "main",
+]
+
 #: The learning configuration of the study: off-policy critic (valid under the saturation and
 #: the probing), a sum of sinusoids bounded by 2 µIU/mL, and the robust controllers' defaults
 #: (saturation certificate and sign constraints on).
@@ -58,8 +77,12 @@ LEARNING = ControllerSettings(critic_options=CriticOptions.paper(kind="off-polic
 #: controller -> update mode (general, frequent, vertex, entrywise) or method (the direct design,
 #: errata E23: identification of A, gain and free Lyapunov matrix over the ball)
 MODES = {**ROBUST_MODES, "direct": "direct"}
+#: The uncertainty cases of the paper's Table 3 that the study runs by default.
 CASES = (1, 2, 3, 4)
+#: The scenarios: fasting (4 h from 290 mg/dL) and a 24-h day with meals.
 SCENARIOS = ("fasting", "meals")
+#: Hours for which every accepted gain is held fixed on the true nonlinear loop from the state
+#: of acceptance (:func:`robustlmi.apps.glucose_study.gain_outcome`).
 OUTCOME_HOURS = 4.0
 #: The model linearised at the target (deviation reading): the direct design's certificates
 #: are checked on it.
@@ -91,16 +114,36 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict, str]] = {
 def run_one(spec: dict) -> dict:
     """One run of the study, as a compact JSON-safe row.
 
+    The run is :func:`~robustlmi.apps.glucose_study.simulate` with :data:`LEARNING` updated by
+    the spec's overrides; every accepted gain (and every frequent-mode fallback gain) is held
+    on the true loop for ``outcome_hours`` (none for the fixed policy).
+
     Parameters
     ----------
     spec : dict
-        ``variant, scenario, case, seed, controller, overrides, insulin_action, hours`` and
-        optionally ``figure`` (path of a diagnostics PNG to write) and ``outcome_hours``.
+        ``variant, scenario, case, seed, controller, overrides, insulin_action, hours`` (as
+        :func:`build_specs` writes them; ``hours`` ``None`` for the scenario's own length) and
+        optionally ``figure`` (path of a diagnostics PNG to write) and ``outcome_hours``
+        (default :data:`OUTCOME_HOURS`). The variant :data:`LINEARISED` runs on the plant
+        linearised at the target.
 
     Returns
     -------
     dict
         The run's identity, counts, gain trajectory, per-gain outcomes, metrics and timing.
+
+    Examples
+    --------
+    Half an hour of fasting in case 1, general mode, each accepted gain checked for half an
+    hour:
+
+    >>> spec = dict(variant="main", scenario="fasting", case=1, seed=0, controller="robust",
+    ...             overrides={}, insulin_action="deviation", hours=0.5, outcome_hours=0.5)
+    >>> row = run_one(spec)
+    >>> row["mode"], row["hours"]
+    ('general', 0.5)
+    >>> len(row["outcomes"]) == row["n_accepted"], row["all_certified"]
+    (True, True)
     """
     settings = LEARNING.with_options(**spec["overrides"])
     params = GlucoseParameters(insulin_action=spec["insulin_action"])
@@ -170,7 +213,42 @@ def run_one(spec: dict) -> dict:
 
 def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Path,
                 hours: float | None = None) -> list[dict]:
-    """The study's runs: the main grid, the fixed policy on the same noise, the variants."""
+    """The study's runs: the main grid, the fixed policy on the same noise, the variants.
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        Seeds of the main grid; the meal-day runs of the first one also write a diagnostics
+        figure into ``out``.
+    cases : sequence of int
+        Uncertainty cases (Table 3), among :data:`CASES`.
+    scenarios : sequence of str
+        Scenarios, among :data:`SCENARIOS`.
+    variant_seeds : sequence of int
+        Seeds of each variant of :data:`VARIANTS`.
+    variants : bool
+        Whether to add the variants.
+    out : pathlib.Path
+        Folder of the diagnostics figures.
+    hours : float, optional
+        Length of every run, in hours; default each scenario's own.
+
+    Returns
+    -------
+    list of dict
+        One spec per run, the input of :func:`run_one`: every controller of :data:`MODES` and
+        the fixed policy for each scenario, case and seed, then the variants' controllers
+        (with the fixed policy where the plant differs from the main grid's).
+
+    Examples
+    --------
+    >>> specs = build_specs([0], [1], ["fasting"], [], False, Path("out"))
+    >>> [spec["controller"] for spec in specs]
+    ['robust', 'robust-frequent', 'robust-vertex', 'robust-entrywise', 'direct', 'fixed']
+    >>> specs = build_specs([0], [1], ["fasting"], [0], True, Path("out"))
+    >>> specs[-1]["variant"] == LINEARISED, specs[-1]["controller"]
+    (True, 'fixed')
+    """
     specs = []
     base = dict(overrides={}, insulin_action="deviation", hours=hours)
     for scenario in scenarios:
@@ -206,7 +284,43 @@ def _mean(values):
 
 
 def aggregate(rows: list[dict]) -> dict:
-    """Per (variant, controller, case): rates, destabilising counts, gains, metrics vs fixed."""
+    """Per (variant, controller, case): rates, destabilising counts, gains, metrics vs fixed.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`run_one`. The fixed-policy rows are the reference of the learned runs
+        with the same scenario, case, seed and plant.
+
+    Returns
+    -------
+    dict
+        One entry per ``"variant|controller|case|scope"``, ``scope`` a scenario or ``"both"``
+        (the two scenarios pooled): accepted and attempted updates, accepted per simulated
+        day, the gains checked on the true loop and those that destabilise it, the gain
+        ranges, the status counts, the direct design's premise (controller ``"direct"``) and,
+        per scenario, the metrics against the fixed policy.
+
+    Notes
+    -----
+    The meal-day entries average each run's postprandial peaks. A meal-day run cut before a
+    meal's peak (``hours`` below the day) records that peak as ``None``, which this average
+    does not handle: it raises ``TypeError``.
+
+    Examples
+    --------
+    >>> specs = build_specs([0], [1], ["fasting"], [], False, Path("out"), hours=0.5)
+    >>> rows = [run_one(dict(spec, outcome_hours=0.5)) for spec in specs
+    ...         if spec["controller"] in ("robust", "fixed")]
+    >>> agg = aggregate(rows)
+    >>> sorted(agg)
+    ['main|robust|1|both', 'main|robust|1|fasting']
+    >>> entry = agg["main|robust|1|fasting"]
+    >>> entry["runs"], entry["accepted"] == rows[0]["n_accepted"]
+    (1, True)
+    >>> entry["metrics_vs_fixed"]["stable_runs"]["fixed"] == int(rows[1]["metrics"]["stable"])
+    True
+    """
     def plant(r):
         return r["insulin_action"], r["variant"] == LINEARISED
 
@@ -335,7 +449,40 @@ def _reproducer(bad: dict, variant: str, controller: str, case: int) -> str:
 def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
     """Write ``summary.json`` and ``summary.md`` (every number computed from the runs).
 
-    Returns the lines of ``summary.md``.
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`run_one`.
+    agg : dict
+        Their :func:`aggregate`.
+    out : pathlib.Path
+        Existing folder to write into.
+    meta : dict
+        The run's ``seeds``, ``variant_seeds``, ``scenarios``, ``jobs``, ``wall_time_s``,
+        ``cpu_time_s`` and ``figures`` (names of the figures besides the diagnostics); stored
+        whole in ``summary.json``.
+
+    Returns
+    -------
+    list of str
+        The lines of ``summary.md``; each ``## `` section becomes a fragment of
+        :func:`write_docs`.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> specs = build_specs([0], [1], ["fasting"], [], False, Path("out"), hours=0.5)
+    >>> rows = [run_one(dict(spec, outcome_hours=0.5)) for spec in specs
+    ...         if spec["controller"] in ("robust", "fixed")]
+    >>> meta = {"seeds": [0], "variant_seeds": [], "scenarios": ["fasting"], "jobs": 1,
+    ...         "wall_time_s": 1.0, "cpu_time_s": 1.0, "figures": []}
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     lines = write_summary(rows, aggregate(rows), Path(folder), meta)
+    ...     written = (Path(folder) / "summary.md").read_text(encoding="utf-8")
+    >>> written == "\\n".join(lines)
+    True
+    >>> lines[0]
+    '# Glucose study: learning with certified updates'
     """
     (out / "summary.json").write_text(
         json.dumps(json_safe({"meta": meta, "aggregates": agg, "runs": rows}), indent=1),
@@ -582,6 +729,43 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
     Each fragment is one section's body (its heading left to the page), after a header naming
     the command, date, seeds, package versions and wall time; the first also carries the
     settings paragraph.
+
+    Parameters
+    ----------
+    lines : list of str
+        The lines of ``summary.md``, as :func:`write_summary` returns them. A ``## `` section
+        is written to the fragment of :data:`DOC_FRAGMENTS` whose key starts its title; a
+        fragment with no section in ``lines`` says that the run did not run it.
+    folder : pathlib.Path
+        Folder to write into (created if missing); ``docs/results`` for the committed
+        fragments.
+    meta : dict
+        The run's ``command``, ``seeds``, ``variant_seeds``, ``scenarios``, ``cases``,
+        ``hours``, ``wall_time_s`` and ``jobs``, for the header.
+
+    Returns
+    -------
+    list of pathlib.Path
+        One path per fragment of :data:`DOC_FRAGMENTS`: those written from ``lines`` first,
+        then the placeholders.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> specs = build_specs([0], [1], ["fasting"], [], False, Path("out"), hours=0.5)
+    >>> rows = [run_one(dict(spec, outcome_hours=0.5)) for spec in specs
+    ...         if spec["controller"] in ("robust", "fixed")]
+    >>> meta = {"command": "doctest", "seeds": [0], "variant_seeds": [], "cases": [1],
+    ...         "scenarios": ["fasting"], "hours": 0.5, "jobs": 1, "wall_time_s": 1.0,
+    ...         "cpu_time_s": 1.0, "figures": []}
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     lines = write_summary(rows, aggregate(rows), Path(folder), meta)
+    ...     paths = write_docs(lines, Path(folder) / "docs", meta)
+    ...     variants = (Path(folder) / "docs" / DOC_FRAGMENTS["Variants"]).read_text()
+    >>> sorted(path.name for path in paths) == sorted(DOC_FRAGMENTS.values())
+    True
+    >>> "Not part of this run" in variants  # no variants were run
+    True
     """
     folder.mkdir(parents=True, exist_ok=True)
     sections: list[tuple[str, list[str]]] = [("", [])]
@@ -625,7 +809,34 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
 
 
 def gain_figure(rows: list[dict], path: Path) -> Path:
-    """Gain trajectories ``K1(t)``, ``K2(t)`` of the main grid's first seed (meal day)."""
+    """Gain trajectories ``K1(t)``, ``K2(t)`` of the main grid's first seed (meal day).
+
+    One column per controller of :data:`MODES`, one curve per case; the figure is written
+    with the Agg backend of matplotlib.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`run_one`; the ``main`` meal-day rows of the smallest seed are drawn.
+    path : pathlib.Path
+        The PNG file to write.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> specs = build_specs([0], [1], ["meals"], [], False, Path("out"), hours=0.25)
+    >>> rows = [run_one(dict(spec, figure=None, outcome_hours=0.25)) for spec in specs]
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = gain_figure(rows, Path(folder) / "gains_meals.png")
+    ...     size = path.stat().st_size
+    >>> path.name, size > 1000
+    ('gains_meals.png', True)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -659,7 +870,44 @@ def gain_figure(rows: list[dict], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the study; write the summary and the figures; return 0."""
+    """Command line: run the study; write the summary and the figures.
+
+    Builds the runs (:func:`build_specs`), runs them through
+    :func:`robustlmi.apps.runner.journaled_map` (each finished run appended to
+    ``OUT/runs.jsonl``; ``--resume`` keeps those), aggregates them (:func:`aggregate`) and
+    writes ``summary.md``, ``summary.json`` (:func:`write_summary`) and the figures into
+    ``--out``; with ``--docs DIR`` also the fragments of ``docs/glucose.md`` §5
+    (:func:`write_docs`).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``): ``--out``, ``--jobs``, ``--seeds``,
+        ``--variant-seeds``, ``--cases``, ``--scenarios``, ``--hours``, ``--no-variants``,
+        ``--docs`` and ``--resume``.
+
+    Returns
+    -------
+    int
+        Exit status 0.
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`, for ``--help`` or bad arguments.
+
+    Examples
+    --------
+    From a shell (``make study`` runs it)::
+
+        python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
+
+    A smoke run (one seed, case 1, fasting, no variants):
+
+    >>> main(["--out", "out/glucose_learning", "--seeds", "1", "--cases", "1",
+    ...       "--scenarios", "fasting", "--no-variants"])  # doctest: +SKIP
+    0
+    """
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out/glucose_learning")
     p.add_argument("--jobs", type=int, default=2, help="parallel jobs (joblib), default 2")

@@ -50,9 +50,29 @@ from robustlmi.models.glucose import (
 )
 from robustlmi.options import CriticOptions
 
+__all__ = [
+    "CASES",
+    "SCENARIOS",
+    "VARIANTS",
+    "RUN_COLUMNS",
+    "linearised_certificate_check",
+    "claims",
+    "runs_table",
+    "write_summary",
+    "make_figures",
+    "write_docs",
+    "copy_figures",
+    "main",
+]
+
+#: The uncertainty cases of the paper's Table 3 that the reproduction runs.
 CASES = (1, 2, 3, 4)
+#: The two scenarios of Section 3: fasting from 290 mg/dL, and a day with meals.
 SCENARIOS = ("fasting", "meals")
-# label -> (controller, settings overrides, K0)
+#: Controllers of the reproduction: label -> (controller of
+#: :func:`~robustlmi.apps.glucose_study.simulate`, overrides of its
+#: :class:`~robustlmi.apps.glucose_study.ControllerSettings`, initial gain K0). The first four
+#: are the paper's; the last three are the diagnostic variants of the module docstring.
 VARIANTS = {
     "robust": ("robust", {}, K0_STABILISING),
     "robust-frequent": ("robust-frequent", {}, K0_STABILISING),
@@ -85,6 +105,44 @@ def linearised_certificate_check(run, params: GlucoseParameters | None = None) -
     (Q = I, R = 1) does not decay at rate ``alpha`` along ``A - B K_next``, ``A`` the
     linearisation at ``g = chi = 0`` (docs/errata.md, E15; the test
     ``test_saturated_data_break_the_certificate_silently``).
+
+    Parameters
+    ----------
+    run : GlucoseRun
+        A run of :func:`~robustlmi.apps.glucose_study.simulate`; its accepted records are
+        checked.
+    params : GlucoseParameters, optional
+        Model whose linearisation at the target is the reference (``linearized_A(params)``,
+        ``params.B``); default ``GlucoseParameters()``.
+
+    Returns
+    -------
+    dict
+        ``accepted`` (accepted records of ``run``), ``false_on_linearisation`` (those whose
+        certificate residual on the true kernel exceeds ``1e-7 * max|P|``) and
+        ``no_value_kernel`` (those whose gain in force does not stabilise the linearisation,
+        so that it has no finite value kernel and is not checked).
+
+    Notes
+    -----
+    The check uses :func:`robustlmi.analysis.value_kernel` and
+    :func:`robustlmi.analysis.certificate_residual` (the largest eigenvalue of
+    ``P (A - B K_next) + (A - B K_next)^T P + alpha P``, the decay of Theorem 1 on the true
+    ``P``). :func:`main` runs it on the ``robust (keep saturated)`` runs only.
+
+    Examples
+    --------
+    Robust RL fed the saturated intervals, as the algorithm is printed, for half an hour:
+
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> controller, overrides, K0 = VARIANTS["robust (keep saturated)"]
+    >>> run = simulate(get_scenario("fasting", hours=0.5), 1, controller, K0=K0,
+    ...                settings=ControllerSettings().with_options(**overrides))
+    >>> check = linearised_certificate_check(run)
+    >>> sorted(check)
+    ['accepted', 'false_on_linearisation', 'no_value_kernel']
+    >>> check["accepted"] == len(run.accepted)
+    True
     """
     params = params or GlucoseParameters()
     A, B = linearized_A(params), params.B
@@ -114,8 +172,40 @@ def _yes(flag: bool) -> str:
 def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
     """The paper's statements next to what the runs show (computed, not typed in).
 
-    Returns ``(statement, where in the paper, measured, reproduced?)`` per statement; the
-    verdicts are computed from the runs too.
+    Parameters
+    ----------
+    rows : list of dict
+        One row per run, as :func:`main` builds them: ``{"label": label, **run.summary()}``
+        (``label`` a key of :data:`VARIANTS`), with the fields :func:`main` adds. The fasting
+        ``robust`` and ``optimal`` rows of case 1 must be there; the other statements read
+        whatever rows there are.
+
+    Returns
+    -------
+    list of tuple of str
+        ``(statement, where in the paper, measured, reproduced?)`` per statement; the
+        measured values and the verdicts are computed from the rows.
+
+    Raises
+    ------
+    IndexError
+        If ``rows`` lack the fasting ``robust`` or ``optimal`` row of case 1.
+
+    See Also
+    --------
+    robustlmi.apps.glucose_claims : the same statements checked over many seeds.
+
+    Examples
+    --------
+    Two half-hour fasting runs, robust and optimal RL in case 1:
+
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> scenario = get_scenario("fasting", hours=0.5)
+    >>> runs = {label: simulate(scenario, 1, label) for label in ("robust", "optimal")}
+    >>> rows = [{"label": label, **run.summary()} for label, run in runs.items()]
+    >>> table = claims(rows)
+    >>> [where for _, where, _, _ in table]
+    ['Fig. 1', 'Fig. 1-2', 'Fig. 3', 'Fig. 7', 'Fig. 7-8', 'Thm. 1-2', 'docs/errata.md, E15']
     """
     out = []
     r1 = _pick(rows, "fasting", "robust", 1)[0]
@@ -250,7 +340,30 @@ RUN_COLUMNS = [
 
 
 def runs_table(rows: list[dict]) -> list[str]:
-    """The all-runs table (Markdown lines)."""
+    """The all-runs table, one row per run with the columns of :data:`RUN_COLUMNS`.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per run (see :func:`claims`), with ``n_updates_accepted`` and
+        ``n_updates_attempted``; another column missing from a row, or ``None``, is shown as
+        a dash.
+
+    Returns
+    -------
+    list of str
+        Markdown lines: the header, the separator, then one line per row.
+
+    Examples
+    --------
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> run = simulate(get_scenario("fasting", hours=0.5), 1, "fixed")
+    >>> lines = runs_table([{"label": "fixed", **run.summary()}])
+    >>> len(lines)
+    3
+    >>> [cell.strip() for cell in lines[2].split("|")[1:4]]
+    ['fasting', '1', 'fixed']
+    """
     lines = ["| " + " | ".join(c[1] for c in RUN_COLUMNS) + " |",
              "|" + " --- |" * len(RUN_COLUMNS)]
     for r in rows:
@@ -265,7 +378,42 @@ def runs_table(rows: list[dict]) -> list[str]:
 
 
 def write_summary(rows: list[dict], out: Path, meta: dict) -> None:
-    """Write ``summary.json`` and ``summary.md``."""
+    """Write ``summary.json`` and ``summary.md`` into ``out``.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per run (see :func:`claims`).
+    out : pathlib.Path
+        Existing folder to write into.
+    meta : dict
+        The run's settings: ``seed``, ``jobs``, ``wall_time_s`` and ``settings`` (with ``T``,
+        ``n_intervals`` and ``confidence``); stored whole in ``summary.json``.
+
+    Returns
+    -------
+    None
+        The two files are written; ``summary.md`` holds the table of :func:`claims` and the
+        table of :func:`runs_table`.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> scenario = get_scenario("fasting", hours=0.5)
+    >>> runs = {label: simulate(scenario, 1, label) for label in ("robust", "optimal")}
+    >>> rows = [{"label": label, **run.summary()} for label, run in runs.items()]
+    >>> meta = {"seed": 0, "jobs": 1, "wall_time_s": 0.1,
+    ...         "settings": {"T": 1.0, "n_intervals": 10, "confidence": 0.95}}
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     write_summary(rows, Path(folder), meta)
+    ...     text = (Path(folder) / "summary.md").read_text(encoding="utf-8")
+    ...     stored = json.loads((Path(folder) / "summary.json").read_text(encoding="utf-8"))
+    >>> text.splitlines()[0]
+    '# Glucose study: measured results'
+    >>> [run["controller"] for run in stored["runs"]]
+    ['robust', 'optimal']
+    """
     (out / "summary.json").write_text(
         json.dumps(json_safe({"meta": meta, "runs": rows}), indent=2), encoding="utf-8"
     )
@@ -289,7 +437,44 @@ def write_summary(rows: list[dict], out: Path, meta: dict) -> None:
 
 
 def make_figures(runs: dict, out: Path) -> list[Path]:
-    """The paper's Figs. 1-8 from the runs keyed by ``(scenario, case, label)``."""
+    """Draw the paper's Figs. 1-8 as PNG files in ``out``.
+
+    Parameters
+    ----------
+    runs : dict
+        :class:`~robustlmi.apps.glucose_study.GlucoseRun` objects keyed by
+        ``(scenario, case, label)``, ``label`` a key of :data:`VARIANTS`: the ``robust`` runs
+        of both scenarios and every case, the fasting ``optimal`` and ``robust (keep
+        saturated)`` runs of case 1.
+    out : pathlib.Path
+        Existing folder to write into; the file names are
+        :data:`robustlmi.apps.glucose_plots.FIGURE_NAMES`.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The eight figures, Fig. 1 first.
+
+    Raises
+    ------
+    KeyError
+        If a run that a figure needs is not in ``runs``.
+
+    Examples
+    --------
+    One short run standing in for every run a figure needs:
+
+    >>> import collections, tempfile
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> run = simulate(get_scenario("fasting", hours=0.5), 1, "fixed")
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     paths = make_figures(collections.defaultdict(lambda: run), Path(folder))
+    ...     sizes = [path.stat().st_size for path in paths]
+    >>> [path.name for path in paths] == list(gp.FIGURE_NAMES.values())
+    True
+    >>> min(sizes) > 1000
+    True
+    """
     f = gp.FIGURE_NAMES
     paths = [
         gp.plot_bg(
@@ -352,7 +537,48 @@ def write_docs(rows: list[dict], folder: Path, meta: dict) -> list[Path]:
     """Write the Markdown fragments that ``docs/glucose.md`` §4 includes.
 
     Every measured number of that section is in one of these fragments, written from the runs;
-    each starts with the command that wrote it, the date, seed, package versions and wall time.
+    each starts with the command that wrote it, the date, seed, package versions and wall time
+    (:func:`robustlmi.apps.reporting.results_fragment_header`).
+
+    Parameters
+    ----------
+    rows : list of dict
+        One row per run, as :func:`main` builds them (see :func:`claims`), including the
+        fields the fragments need beyond ``run.summary()`` (``n_intervals``,
+        ``median_lambda_min``, ``beta_range``, ``first_estimate``, ``max_abs_gain``,
+        ``mean_saturated_share_accepted``, and ``linearised_check`` on the ``robust (keep
+        saturated)`` rows).
+    folder : pathlib.Path
+        Folder to write into (created if missing); ``docs/results`` for the committed
+        fragments.
+    meta : dict
+        The run's ``command``, ``seed``, ``wall_time_s`` and ``jobs``, for the header.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The six fragments written: the claims table, the refused updates, the keep-saturated
+        diagnostic, the optimal-RL runs, the frequent mode and the all-runs table.
+
+    Examples
+    --------
+    Rows of two half-hour fasting runs, completed as :func:`main` completes them:
+
+    >>> import tempfile
+    >>> from robustlmi.apps.glucose_study import get_scenario
+    >>> scenario = get_scenario("fasting", hours=0.5)
+    >>> runs = {label: simulate(scenario, 1, label) for label in ("robust", "optimal")}
+    >>> rows = [_enrich({"label": label, **run.summary()}, run, T=1.0)
+    ...         for label, run in runs.items()]
+    >>> meta = {"command": "doctest", "seed": 0, "wall_time_s": 0.1, "jobs": 1}
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     paths = write_docs(rows, Path(folder), meta)
+    ...     first = paths[0].read_text(encoding="utf-8")
+    >>> [path.name for path in paths]  # doctest: +NORMALIZE_WHITESPACE
+    ['glucose_reproduction.md', 'glucose_no_update.md', 'glucose_keep_saturated.md',
+     'glucose_optimal.md', 'glucose_frequent.md', 'glucose_reproduction_runs.md']
+    >>> first.startswith("<!-- written by: doctest")
+    True
     """
     folder.mkdir(parents=True, exist_ok=True)
     header = results_fragment_header(meta["command"], seeds=meta["seed"],
@@ -470,6 +696,28 @@ def copy_figures(figures: list[Path], folder: Path) -> list[Path]:
 
     The docs page shows the figures of the same run whose fragments it includes, so
     ``--docs`` writes both.
+
+    Parameters
+    ----------
+    figures : list of pathlib.Path
+        The figures to copy, as :func:`make_figures` returns them.
+    folder : pathlib.Path
+        Folder to copy into (created if missing); ``docs/results`` for the committed figures.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The copies, in the order of ``figures``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     figure = gp.plot_carbs(DEFAULT_MEALS, Path(folder) / gp.FIGURE_NAMES[6])
+    ...     copies = copy_figures([figure], Path(folder) / "docs")
+    ...     same = copies[0].read_bytes() == figure.read_bytes()
+    >>> [copy.name for copy in copies], same
+    (['glucose-fig6_carbohydrate.png'], True)
     """
     folder.mkdir(parents=True, exist_ok=True)
     copies = []
@@ -481,7 +729,41 @@ def copy_figures(figures: list[Path], folder: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run everything; return 0."""
+    """Command line: run the whole reproduction and write its figures and summary.
+
+    Runs every scenario, case and controller of :data:`VARIANTS` (``no insulin`` on the meal
+    day only) through :func:`robustlmi.apps.runner.journaled_map`, each finished run appended
+    to ``OUT/runs.jsonl`` (``--resume`` keeps those), then writes the eight figures
+    (:func:`make_figures`), ``summary.md`` and ``summary.json`` (:func:`write_summary`) into
+    ``--out``, and with ``--docs DIR`` the fragments of ``docs/glucose.md`` §4
+    (:func:`write_docs`) and copies of the figures (:func:`copy_figures`) into ``DIR``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``): ``--out``, ``--seed``, ``--jobs``, ``--T``,
+        ``--n-intervals``, ``--confidence``, ``--docs`` and ``--resume``.
+
+    Returns
+    -------
+    int
+        Exit status 0.
+
+    Raises
+    ------
+    SystemExit
+        From :mod:`argparse`, for ``--help`` or bad arguments.
+
+    Examples
+    --------
+    From a shell (``make demo`` runs the first line, ``make docs-results`` the second)::
+
+        python examples/glucose_reproduction.py --out out/glucose --jobs 2
+        python examples/glucose_reproduction.py --out out/glucose --jobs 2 --docs docs/results
+
+    >>> main(["--out", "out/glucose", "--jobs", "2"])  # doctest: +SKIP
+    0
+    """
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out/glucose", help="output folder (default out/glucose)")
     p.add_argument("--seed", type=int, default=0)
