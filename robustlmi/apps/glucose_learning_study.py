@@ -465,7 +465,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
     Returns
     -------
     list of str
-        The lines of ``summary.md``; each ``## `` section becomes a fragment of
+        The lines of ``summary.md``; each ``##`` section becomes a fragment of
         :func:`write_docs`.
 
     Examples
@@ -733,7 +733,7 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
     Parameters
     ----------
     lines : list of str
-        The lines of ``summary.md``, as :func:`write_summary` returns them. A ``## `` section
+        The lines of ``summary.md``, as :func:`write_summary` returns them. A ``##`` section
         is written to the fragment of :data:`DOC_FRAGMENTS` whose key starts its title; a
         fragment with no section in ``lines`` says that the run did not run it.
     folder : pathlib.Path
