@@ -385,6 +385,24 @@ def test_learning_study_script_writes_its_summary(tmp_path):
     assert "## Target: at least one certified update" in (tmp_path / "summary.md").read_text()
 
 
+def test_learning_study_averages_the_meal_peaks_a_short_run_reached(tmp_path):
+    """A meal day cut at 2 h reaches only the first meal (at 60 min): the other peaks are
+    missing, and the aggregate averages the reached one instead of failing on them."""
+    from robustlmi.apps import glucose_learning_study as module
+
+    specs = module.build_specs([0], [1], ["meals"], [], False, tmp_path, hours=2.0)
+    rows = [module.run_one(dict(spec, outcome_hours=0.5)) for spec in specs
+            if spec["controller"] in ("robust", "fixed")]
+    peaks = {r["controller"]: r["metrics"]["postprandial_peaks_mg_dl"] for r in rows}
+    for controller, run_peaks in peaks.items():
+        first, *later = run_peaks
+        assert np.isfinite(first), controller
+        assert all(p is None or not np.isfinite(p) for p in later), controller
+    entry = module.aggregate(rows)["main|robust|1|meals"]["metrics_vs_fixed"]
+    assert entry["mean_meal_peak_mg_dl"] == {"learned": peaks["robust"][0],
+                                             "fixed": peaks["fixed"][0]}
+
+
 # ---------------------------------------------------------------------------- direct design
 def test_x_integral_and_u_applied_match_an_independent_quadrature():
     """The environment's ``∫x dt`` and mean applied input (the data equation of the direct

@@ -20,8 +20,7 @@ trajectories) under ``--out`` (default ``out/glucose_learning``) and prints the 
 ``docs/glucose.md`` §5 includes. Usage::
 
     python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
-    python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \
-        --docs docs/results
+    python examples/glucose_learning_study.py --out out/glucose_learning --docs docs/results
     python examples/glucose_learning_study.py --seeds 1 --cases 1 --no-variants   # smoke run
 """
 
@@ -32,6 +31,7 @@ import json
 import platform
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -211,7 +211,8 @@ def run_one(spec: dict) -> dict:
     return json_safe(row)
 
 
-def build_specs(seeds, cases, scenarios, variant_seeds, variants: bool, out: Path,
+def build_specs(seeds: Sequence[int], cases: Sequence[int], scenarios: Sequence[str],
+                variant_seeds: Sequence[int], variants: bool, out: Path,
                 hours: float | None = None) -> list[dict]:
     """The study's runs: the main grid, the fixed policy on the same noise, the variants.
 
@@ -283,6 +284,16 @@ def _mean(values):
     return float(np.mean(values)) if values else None
 
 
+def _mean_peak(peaks) -> float | None:
+    """Mean of a run's postprandial peaks over the meals its run reached (None if none).
+
+    A meal that starts after the run's end has no peak: ``nan`` from
+    :func:`~robustlmi.apps.glucose_study.postprandial_peaks`, ``None`` once JSON-safe.
+    """
+    reached = [float(v) for v in peaks if v is not None and np.isfinite(v)]
+    return float(np.mean(reached)) if reached else None
+
+
 def aggregate(rows: list[dict]) -> dict:
     """Per (variant, controller, case): rates, destabilising counts, gains, metrics vs fixed.
 
@@ -303,9 +314,9 @@ def aggregate(rows: list[dict]) -> dict:
 
     Notes
     -----
-    The meal-day entries average each run's postprandial peaks. A meal-day run cut before a
-    meal's peak (``hours`` below the day) records that peak as ``None``, which this average
-    does not handle: it raises ``TypeError``.
+    The meal-day entries average each run's postprandial peaks over the meals the run reached:
+    a run shorter than the meal day (``hours`` below 24) has no peak for a meal that starts
+    after its end, and a run that reached no meal has no mean peak (``None``).
 
     Examples
     --------
@@ -391,8 +402,9 @@ def aggregate(rows: list[dict]) -> dict:
             metrics["stable_runs"] = {"learned": sum(r["metrics"]["stable"] for r, _ in paired),
                                       "fixed": sum(f["metrics"]["stable"] for _, f in paired)}
             if scope == "meals":
-                peaks = [np.mean(r["metrics"]["postprandial_peaks_mg_dl"]) for r, _ in paired]
-                peaks_f = [np.mean(f["metrics"]["postprandial_peaks_mg_dl"]) for _, f in paired]
+                peaks = [_mean_peak(r["metrics"]["postprandial_peaks_mg_dl"]) for r, _ in paired]
+                peaks_f = [_mean_peak(f["metrics"]["postprandial_peaks_mg_dl"])
+                           for _, f in paired]
                 metrics["mean_meal_peak_mg_dl"] = {"learned": _mean(peaks),
                                                    "fixed": _mean(peaks_f)}
             entry["metrics_vs_fixed"] = metrics

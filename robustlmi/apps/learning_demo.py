@@ -30,7 +30,7 @@ import control
 import numpy as np
 
 from robustlmi.apps.reporting import parallel_map
-from robustlmi.learning import learn
+from robustlmi.learning import LearningHistory, learn
 from robustlmi.options import CriticOptions, DataOptions, UpdateOptions
 from robustlmi.simulate import PlantEnvironment
 
@@ -68,7 +68,7 @@ REGIMES = {
 }
 
 
-def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8):
+def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8) -> LearningHistory:
     """One learning run on the plant ``(A, B)`` from ``K0``.
 
     Each iteration restarts ``regime["episodes"]`` episodes from states on the circle of
@@ -116,7 +116,7 @@ def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8):
                  data_options=DataOptions(restart=restart))
 
 
-def outcome(task) -> dict:
+def outcome(task: tuple[str, int, dict]) -> dict:
     """Counts of one seeded run ``(method, seed, regime)`` of :func:`run_one` (8 iterations).
 
     Parameters
@@ -191,7 +191,7 @@ def summarise(method: str, seeds: int, outcomes: list[dict]) -> dict:
                 certificate_failures_when_covered=sum(o["covered_failures"] for o in outcomes))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """Command line: robust against optimal RL over seeds, for each data budget.
 
     Runs ``--seeds`` seeds of each method in each regime of :data:`REGIMES` (:func:`outcome`,
