@@ -391,6 +391,14 @@ def test_cli_writes_json_and_plot(tmp_path, capsys):
         main(["--case", "7"])
 
 
+def test_reproduction_claims_name_the_missing_rows():
+    from robustlmi.apps.glucose_reproduction import claims
+    from robustlmi.exceptions import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="rows must hold .* missing: robust, optimal"):
+        claims([])
+
+
 def test_reproduction_script_writes_figures_and_summary(tmp_path):
     from robustlmi.apps import glucose_reproduction as mod
 

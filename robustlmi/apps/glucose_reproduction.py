@@ -188,7 +188,7 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
 
     Raises
     ------
-    IndexError
+    robustlmi.exceptions.InvalidInputError
         If ``rows`` lack the fasting ``robust`` or ``optimal`` row of case 1.
 
     See Also
@@ -208,6 +208,10 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
     ['Fig. 1', 'Fig. 1-2', 'Fig. 3', 'Fig. 7', 'Fig. 7-8', 'Thm. 1-2', 'docs/errata.md, E15']
     """
     out = []
+    missing = [label for label in ("robust", "optimal") if not _pick(rows, "fasting", label, 1)]
+    if missing:
+        raise InvalidInputError(f"rows must hold the fasting run of case 1 under each of "
+                                f"'robust' and 'optimal'; missing: {', '.join(missing)}")
     r1 = _pick(rows, "fasting", "robust", 1)[0]
     o1 = _pick(rows, "fasting", "optimal", 1)[0]
     outcome = bool(r1["stable"]) and r1["min_bg_mg_dl"] >= HYPO_MG_DL
