@@ -63,19 +63,54 @@ from robustlmi.models.glucose import (
     SEVERE_HYPO_MG_DL,
 )
 
-OUTCOME_HOURS = 4.0
-#: robust, robust-frequent, robust-vertex, robust-entrywise, and the direct design (errata E23)
-LEARNERS = (*ROBUST_MODES, "direct")
-MODES = {**ROBUST_MODES, "direct": "direct"}
-#: Marker of each learner's accepted gains in the figure.
-MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s", "robust-entrywise": "D",
-           "direct": "x"}
-LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
-          "robust RL, frequent", "robust-vertex": "robust RL, vertex",
-          "robust-entrywise": "robust RL, entrywise", "direct": "direct design",
-          "basal-bolus": "simglucose basal-bolus"}
+__all__ = [
+    # the learning study (main, examples/simglucose_study.py)
+    "OUTCOME_HOURS",
+    "LEARNERS",
+    "CONFIGURATIONS",
+    "build_specs",
+    "run_one",
+    "main",
+    # the cohort study (cohort_main, examples/simglucose_cohorts.py)
+    "COHORTS",
+    "UNIT_FREE_CONTROLLERS",
+    "COHORT_CONTROLLERS",
+    "PID_GRID",
+    "PID_TRAINING_SEED",
+    "PID_MAX_BELOW_70_PCT",
+    "CONSENSUS_TARGETS",
+    "scenario_meals",
+    "kovatchev_risk",
+    "cohort_metrics",
+    "meets_consensus",
+    "build_cohort_specs",
+    "run_cohort_one",
+    "pid_grid",
+    "choose_pid",
+    "tune_pid",
+    "cohort_table",
+    "cohort_main",
+]
 
-#: label -> (controllers, learner's origin, sensor noise (None: --sensor-noise), overrides)
+#: Hours each accepted gain is held fixed on the patient from the state of acceptance (the
+#: default of ``--outcome-hours``).
+OUTCOME_HOURS = 4.0
+#: The learners: the robust modes ``robust``, ``robust-frequent``, ``robust-vertex``,
+#: ``robust-entrywise``, and the direct data-driven design ``direct`` (errata E23).
+LEARNERS = (*ROBUST_MODES, "direct")
+_MODES = {**ROBUST_MODES, "direct": "direct"}
+#: Marker of each learner's accepted gains in the figure.
+_MARKERS = {"robust": "o", "robust-frequent": "^", "robust-vertex": "s", "robust-entrywise": "D",
+            "direct": "x"}
+_LABELS = {"fixed": "fixed K0", "robust": "robust RL, general", "robust-frequent":
+           "robust RL, frequent", "robust-vertex": "robust RL, vertex",
+           "robust-entrywise": "robust RL, entrywise", "direct": "direct design",
+           "basal-bolus": "simglucose basal-bolus"}
+
+#: The configurations of the learning study, ``label -> (controllers, origin, sensor_noise,
+#: overrides)``: the learner's origin ``None`` (the paper's 90 mg/dL) or ``"basal"`` (the
+#: patient's basal glucose), the CGM noise ``None`` (the value of ``--sensor-noise``) or a
+#: value in mg/dL, and options that change ``LEARNING_SETTINGS``.
 CONFIGURATIONS: dict[str, tuple[tuple[str, ...], float | str | None, float | None, dict]] = {
     "main": (("fixed", *LEARNERS, "basal-bolus"), None, None, {}),
     "noise-free": (("fixed", *LEARNERS, "basal-bolus"), None, 0.0, {}),
@@ -86,18 +121,49 @@ CONFIGURATIONS: dict[str, tuple[tuple[str, ...], float | str | None, float | Non
 
 
 def run_one(spec: dict) -> dict:
-    """One run of the study, as a compact JSON-safe row.
+    """One run of the learning study, as a compact JSON-safe row.
 
     Parameters
     ----------
     spec : dict
         ``config, patient, seed, controller, target, sensor_noise, overrides, hours,
-        outcome_hours`` and ``keep_trace`` (keep the BG trace for the figure).
+        outcome_hours`` and ``keep_trace`` (keep the BG trace for the figure), as
+        :func:`build_specs` makes them; optionally ``insulin_units`` (default ``"plasma"``,
+        the literal reading of the unit of ``u``).
 
     Returns
     -------
     dict
         Identity, learning counts, gains, per-gain outcomes, metrics and timing.
+
+    Raises
+    ------
+    InvalidInputError
+        If the spec's controller or hours are not valid
+        (:func:`robustlmi.apps.simglucose_bridge.simulate` checks them).
+    ImportError
+        If simglucose is not installed.
+
+    Notes
+    -----
+    Sets the process's warning filters to ignore ``DeprecationWarning`` and ``UserWarning``
+    (simglucose's), as the study's workers do.
+
+    Examples
+    --------
+    A run needs simglucose and simulates the patient for ``hours``:
+
+    >>> spec = build_specs(["adult#001"], [0], 1.0, 1.0, 1.0, variants=False)[0]
+    >>> row = run_one(spec)  # doctest: +SKIP
+    >>> row["controller"], row["metrics"]["bounded"]  # doctest: +SKIP
+    ('fixed', True)
+
+    A controller the bridge does not know is refused before any simulation:
+
+    >>> run_one({**spec, "controller": "pid-tuned"})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+        ...
+    robustlmi.exceptions.InvalidInputError: controller must be one of (...), got 'pid-tuned'
     """
     warnings.filterwarnings("ignore", category=DeprecationWarning)  # simglucose's pkg_resources
     warnings.filterwarnings("ignore", category=UserWarning)
@@ -159,7 +225,38 @@ def run_one(spec: dict) -> dict:
 
 
 def build_specs(patients, seeds, hours, sensor_noise, outcome_hours, variants) -> list[dict]:
-    """Every run of the study: configurations × patients × seeds × controllers."""
+    """Every run of the learning study: configurations × patients × seeds × controllers.
+
+    Parameters
+    ----------
+    patients : sequence of str
+        simglucose patient names (``"adult#001"``, ...).
+    seeds : sequence of int
+        Seeds of the sensor noise and the probing.
+    hours : float
+        Length of each run, h.
+    sensor_noise : float
+        CGM noise standard deviation, mg/dL, of the configurations that do not fix their own
+        (:data:`CONFIGURATIONS`).
+    outcome_hours : float
+        How long each accepted gain is held on the patient, h.
+    variants : bool
+        Every configuration of :data:`CONFIGURATIONS`; ``False``: only ``"main"``.
+
+    Returns
+    -------
+    list of dict
+        One spec of :func:`run_one` per run. The runs of the first patient and seed in the
+        main configuration keep their BG trace (``keep_trace``) for the figure.
+
+    Examples
+    --------
+    >>> specs = build_specs(["adult#001", "adult#002"], [0], 24.0, 1.0, 4.0, variants=False)
+    >>> len(specs), specs[0]["controller"], specs[-1]["controller"]
+    (14, 'fixed', 'basal-bolus')
+    >>> [s["patient"] for s in specs if s["keep_trace"]] == ["adult#001"] * 7
+    True
+    """
     specs = []
     for config, (controllers, target, noise, overrides) in CONFIGURATIONS.items():
         if not variants and config != "main":
@@ -181,11 +278,11 @@ def _mean(values):
     return float(np.mean(values)) if values else None
 
 
-METRIC_KEYS = ("min_bg_mg_dl", "max_bg_mg_dl", "tir_70_180_pct", "minutes_below_70", "lbgi",
-               "hbgi", "insulin_U")
+_METRIC_KEYS = ("min_bg_mg_dl", "max_bg_mg_dl", "tir_70_180_pct", "minutes_below_70", "lbgi",
+                "hbgi", "insulin_U")
 
 
-def aggregate(rows: list[dict]) -> dict:
+def _aggregate(rows: list[dict]) -> dict:
     """Per (configuration, controller): learning counts, gain ranges, outcome checks, metrics."""
     groups: dict = {}
     for r in rows:
@@ -229,7 +326,7 @@ def aggregate(rows: list[dict]) -> dict:
                 [o["max_bg_mg_dl"] - o["reference_max_bg_mg_dl"] for o in outcomes]),
             "bounded_runs": sum(bool(r["metrics"]["bounded"]) for r in members),
             "lowest_bg": min(r["metrics"]["min_bg_mg_dl"] for r in members),
-            "metrics_mean": {k: _mean([r["metrics"][k] for r in members]) for k in METRIC_KEYS},
+            "metrics_mean": {k: _mean([r["metrics"][k] for r in members]) for k in _METRIC_KEYS},
         }
         checks = [c for r in members for c in r.get("direct_checks", []) if c["identified"]]
         if controller == "direct":
@@ -249,7 +346,7 @@ def _range(pair, digits: int = 3) -> str:
     return "–" if pair is None else f"[{_f(pair[0], digits)}, {_f(pair[1], digits)}]"
 
 
-def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
+def _write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[str]:
     """Write ``summary.json`` and ``summary.md`` (every number computed from the runs).
 
     Returns the lines of ``summary.md``.
@@ -295,7 +392,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
                 continue
             counts = ", ".join(f"{k} {v}" for k, v in sorted(e["status_counts"].items()))
             lines.append(
-                f"| {config} | {MODES[controller]} | {e['accepted']}/{e['attempted']} | "
+                f"| {config} | {_MODES[controller]} | {e['accepted']}/{e['attempted']} | "
                 f"{_f(e['accepted_per_day'])} | {e['runs_with_an_acceptance']}/{e['runs']} | "
                 f"{_f(e['all_certified'])} | {_range(e['accepted_gains_K1_range'])} | "
                 f"{_range(e['accepted_gains_K2_range'])} | {_f(e['median_lambda_min'])} | "
@@ -328,7 +425,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
             if e is None or not e["outcomes_checked"]:
                 continue
             lines.append(
-                f"| {config} | {MODES[controller]} | {e['outcomes_checked']} | "
+                f"| {config} | {_MODES[controller]} | {e['outcomes_checked']} | "
                 f"{e['outcomes_unbounded']} | {e['outcomes_hypo']} | "
                 f"{_f(e['outcome_lowest_bg'], 4)} | "
                 f"{_f(e['outcome_min_bg_minus_K0'], 2)} mg/dL | "
@@ -349,7 +446,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
             mm = e["metrics_mean"]
             days = e["simulated_days"] / e["runs"]
             lines.append(
-                f"| {config} | {LABELS[controller]} | {e['bounded_runs']}/{e['runs']} | "
+                f"| {config} | {_LABELS[controller]} | {e['bounded_runs']}/{e['runs']} | "
                 f"{_f(mm['min_bg_mg_dl'], 4)} | {_f(e['lowest_bg'], 4)} | "
                 f"{_f(mm['max_bg_mg_dl'], 4)} | {_f(mm['tir_70_180_pct'], 3)} | "
                 f"{_f(mm['minutes_below_70'], 3)} | {_f(mm['lbgi'], 3)} | "
@@ -359,7 +456,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
         "## Per patient (main configuration; TIR %, min–max BG, accepted updates)",
         "",
         "| patient | Gb | "
-        + " | ".join(LABELS[c] for c in ("fixed", *LEARNERS, "basal-bolus")) + " |",
+        + " | ".join(_LABELS[c] for c in ("fixed", *LEARNERS, "basal-bolus")) + " |",
         "| --- " * (len(LEARNERS) + 4) + "|",
     ]
     for patient in meta["patients"]:
@@ -417,7 +514,7 @@ def write_summary(rows: list[dict], agg: dict, out: Path, meta: dict) -> list[st
 
 
 #: ``docs/results`` fragment of each section of ``summary.md`` (by the start of its heading).
-DOC_FRAGMENTS = {
+_DOC_FRAGMENTS = {
     "Accepted certified updates": "simglucose_updates.md",
     "Accepted gains on the patient": "simglucose_outcomes.md",
     "Glucose metrics": "simglucose_metrics.md",
@@ -426,7 +523,7 @@ DOC_FRAGMENTS = {
 }
 
 
-def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
+def _write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
     """Write the sections of ``summary.md`` as the fragments ``docs/simglucose.md`` includes.
 
     Each fragment is one section's body (its heading left to the page) after a header naming
@@ -448,7 +545,7 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
         packages=("numpy", "scipy", "clarabel", "control", "simglucose"))
     paths = []
     for title, body in sections[1:]:
-        name = next((f for key, f in DOC_FRAGMENTS.items() if title.startswith(key)), None)
+        name = next((f for key, f in _DOC_FRAGMENTS.items() if title.startswith(key)), None)
         if name is None:
             continue
         body = [line for line in body if not line.startswith("Total wall time")]
@@ -460,7 +557,7 @@ def write_docs(lines: list[str], folder: Path, meta: dict) -> list[Path]:
     return paths
 
 
-def figure(rows: list[dict], path: Path) -> Path:
+def _figure(rows: list[dict], path: Path) -> Path:
     """BG of the first patient under each controller, TIR per patient, accepted gains."""
     import matplotlib
 
@@ -471,7 +568,7 @@ def figure(rows: list[dict], path: Path) -> Path:
     traced = [r for r in rows if "trace" in r]
     for r in traced:
         t = np.asarray(r["trace"]["t"]) / 60.0 + 6.0
-        axes[0].plot(t, r["trace"]["bg"], label=LABELS[r["controller"]], lw=1.2)
+        axes[0].plot(t, r["trace"]["bg"], label=_LABELS[r["controller"]], lw=1.2)
     if traced:
         axes[0].set_title(f"{traced[0]['patient']}, main configuration, seed {traced[0]['seed']}")
     axes[0].axhspan(HYPO_MG_DL, HYPER_MG_DL, color="g", alpha=0.08)
@@ -485,7 +582,7 @@ def figure(rows: list[dict], path: Path) -> Path:
         tir = [_mean([r["metrics"]["tir_70_180_pct"] for r in rows
                       if r["config"] == "main" and r["patient"] == p
                       and r["controller"] == controller]) or 0.0 for p in patients]
-        axes[1].bar(np.arange(len(patients)) + j * width, tir, width, label=LABELS[controller])
+        axes[1].bar(np.arange(len(patients)) + j * width, tir, width, label=_LABELS[controller])
     axes[1].set_xticks(np.arange(len(patients)) + 0.4 - width / 2)
     axes[1].set_xticklabels([p.replace("adult", "") for p in patients])
     axes[1].set_ylabel("TIR 70–180 mg/dL (%)")
@@ -495,11 +592,11 @@ def figure(rows: list[dict], path: Path) -> Path:
         if r["controller"] in LEARNERS and r["gains"]:
             t = np.asarray(r["gain_times_min"]) / 60.0 + 6.0
             K2 = np.asarray(r["gains"])[:, 1]
-            axes[2].plot(t, K2, MARKERS[r["controller"]], ms=4, alpha=0.6)
+            axes[2].plot(t, K2, _MARKERS[r["controller"]], ms=4, alpha=0.6)
     axes[2].axhline(K0_STABILISING[0, 1], color="k", lw=0.8, label="K0")
     axes[2].set_xlabel("clock time of acceptance (h)")
     axes[2].set_ylabel("accepted K2")
-    legend = ", ".join(f"{MARKERS[c]} {MODES[c]}" for c in LEARNERS)
+    legend = ", ".join(f"{_MARKERS[c]} {_MODES[c]}" for c in LEARNERS)
     axes[2].set_title(f"every accepted gain, all configurations ({legend})")
     axes[2].legend(fontsize=8)
     for ax in axes:
@@ -511,7 +608,43 @@ def figure(rows: list[dict], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the study; write the summary and the figure; return 0."""
+    """Run the learning study; write the summary and the figure; return 0.
+
+    The entry point of ``examples/simglucose_study.py``: the runs of :func:`build_specs`
+    (learners first) through :func:`run_one`, each appended to ``OUT/runs.jsonl`` as it
+    finishes (``--resume`` keeps them), then ``summary.md``, ``summary.json`` and
+    ``simglucose_study.png`` under ``--out`` and, with ``--docs DIR``, the fragments that
+    ``docs/simglucose.md`` includes.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (default ``sys.argv[1:]``); ``--help`` lists them.
+
+    Returns
+    -------
+    int
+        0.
+
+    Raises
+    ------
+    SystemExit
+        On a bad command line (argparse's exit status 2).
+
+    Examples
+    --------
+    From a shell (simglucose needed)::
+
+        python examples/simglucose_study.py --quick
+        python examples/simglucose_study.py --jobs 2 --out out/simglucose --docs docs/results
+
+    A bad command line stops before any run:
+
+    >>> main(["--hours", "six"])
+    Traceback (most recent call last):
+        ...
+    SystemExit: 2
+    """
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--patients", nargs="+", default=list(ADULT_PATIENTS),
                    help="simglucose patients (default: adult#001 ... adult#010)")
@@ -553,8 +686,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [None] * len(specs)
     for k, row in zip(order, done, strict=True):
         rows[k] = row
-    fig_path = figure(rows, out / "simglucose_study.png")
-    agg = aggregate(rows)
+    fig_path = _figure(rows, out / "simglucose_study.png")
+    agg = _aggregate(rows)
     wall = time.perf_counter() - started
     command = "python examples/simglucose_study.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
@@ -577,9 +710,9 @@ def main(argv: list[str] | None = None) -> int:
         meta["simglucose"] = version("simglucose")
     except Exception:  # noqa: BLE001 - metadata is informative only
         meta["simglucose"] = None
-    lines = write_summary(rows, agg, out, meta)
+    lines = _write_summary(rows, agg, out, meta)
     if args.docs:
-        for path in write_docs(lines, Path(args.docs), meta):
+        for path in _write_docs(lines, Path(args.docs), meta):
             print(f"docs fragment written: {path}")
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"summary and figure written to {out}; wall time {wall:.1f} s")
@@ -607,11 +740,12 @@ UNIT_FREE_CONTROLLERS = ("basal-only", "basal-bolus", "pid-example", "pid-tuned"
 #: data-driven design, docs/direct-design.md).
 COHORT_CONTROLLERS: list[str] = [*UNIT_FREE_CONTROLLERS, "fixed", *LEARNERS]
 
-COHORT_LABELS = {**LABELS, "basal-only": "basal only", "pid-example": "PID, example gains",
-                 "pid-tuned": "PID, tuned per cohort", "direct": "direct design"}
+_COHORT_LABELS = {**_LABELS, "basal-only": "basal only", "pid-example": "PID, example gains",
+                  "pid-tuned": "PID, tuned per cohort", "direct": "direct design"}
 
 #: The PID tuning grid (simglucose's ``PIDController``; P in U/min per mg/dL, I per mg/dL·min,
-#: D per mg/dL/min), around simglucose's example gains (0.001, 1e-5, 0.001).
+#: D per mg/dL/min), around simglucose's example gains (0.001, 1e-5, 0.001); see
+#: :func:`pid_grid`.
 PID_GRID: dict[str, tuple[float, ...]] = {
     "P": (1e-4, 3e-4, 1e-3),
     "I": (0.0, 1e-6, 1e-5),
@@ -649,6 +783,19 @@ def scenario_meals(seed: int | None) -> tuple[tuple[float, float], ...]:
     ------
     InvalidInputError
         If ``seed`` is not an int or None.
+    ImportError
+        If ``seed`` is an int and simglucose is not installed.
+
+    Examples
+    --------
+    The fixed meal day (no simglucose needed):
+
+    >>> scenario_meals(None)
+    ((60.0, 50.0), (360.0, 70.0), (750.0, 80.0))
+    >>> scenario_meals("1")
+    Traceback (most recent call last):
+        ...
+    robustlmi.exceptions.InvalidInputError: seed must be an int or None, got '1'
     """
     from robustlmi.exceptions import InvalidInputError
 
@@ -687,6 +834,14 @@ def kovatchev_risk(bg) -> tuple[np.ndarray, np.ndarray]:
     ----------
     .. [1] B. P. Kovatchev et al., "Symmetrization of the blood glucose measurement scale and
        its applications", Diabetes Care 20 (1997) 1655–1658.
+
+    Examples
+    --------
+    The scale is centred near 112.5 mg/dL, where both risks vanish:
+
+    >>> rl, rh = kovatchev_risk([40.0, 112.5, 300.0])
+    >>> rl.round(1), rh.round(1)
+    (array([36.4,  0. ,  0. ]), array([ 0.,  0., 34.]))
     """
     bg = np.asarray(bg, dtype=float)
     f = 1.509 * (np.log(np.maximum(bg, 1e-9)) ** 1.084 - 5.381)
@@ -720,7 +875,18 @@ def cohort_metrics(t, bg, insulin_U: float) -> dict:
     Raises
     ------
     InvalidInputError
-        If ``t`` and ``bg`` differ in length or hold fewer than two samples.
+        If ``t`` and ``bg`` differ in length or hold fewer than two samples, or if ``t`` does
+        not increase.
+
+    Examples
+    --------
+    Three hours, one hour each at 60, 100 and 200 mg/dL (the last sample carries no time):
+
+    >>> m = cohort_metrics([0.0, 60.0, 120.0, 180.0], [60.0, 100.0, 200.0, 100.0], 3.0)
+    >>> round(m["tir_pct"], 2), round(m["below_70_pct"], 2), round(m["above_180_pct"], 2)
+    (33.33, 33.33, 33.33)
+    >>> m["mean_bg"], m["days"], m["insulin_U_per_day"]
+    (120.0, 0.125, 24.0)
     """
     from robustlmi.exceptions import InvalidInputError
 
@@ -756,7 +922,32 @@ def cohort_metrics(t, bg, insulin_U: float) -> dict:
 
 
 def meets_consensus(tir_pct: float, below_70_pct: float, below_54_pct: float) -> bool:
-    """Whether a patient meets the consensus targets (:data:`CONSENSUS_TARGETS`)."""
+    """Whether a patient meets the consensus targets (:data:`CONSENSUS_TARGETS`).
+
+    Each target is strict: TIR above 70 %, under 4 % of the time below 70 mg/dL and under
+    1 % below 54 mg/dL.
+
+    Parameters
+    ----------
+    tir_pct : float
+        Time in range 70–180 mg/dL, %.
+    below_70_pct : float
+        Time below 70 mg/dL, %.
+    below_54_pct : float
+        Time below 54 mg/dL, %.
+
+    Returns
+    -------
+    bool
+        Whether all three targets are met.
+
+    Examples
+    --------
+    >>> meets_consensus(75.0, 2.0, 0.5)
+    True
+    >>> meets_consensus(75.0, 4.0, 0.5)  # 4 % below 70 mg/dL is not under 4 %
+    False
+    """
     c = CONSENSUS_TARGETS
     return bool(tir_pct > c["tir_pct"] and below_70_pct < c["below_70_pct"]
                 and below_54_pct < c["below_54_pct"])
@@ -778,6 +969,37 @@ def run_cohort_one(spec: dict) -> dict:
     dict
         The spec's identity, :func:`cohort_metrics`, accepted/attempted updates, whether the
         run was stopped by the divergence rule, and the wall time.
+
+    Raises
+    ------
+    InvalidInputError
+        If the spec's scenario is not an int or None (:func:`scenario_meals`), or its
+        controller or hours are not valid (:func:`robustlmi.apps.simglucose_bridge.simulate`
+        checks them).
+    ImportError
+        If simglucose is not installed.
+
+    Notes
+    -----
+    Sets the process's warning filters to ignore ``DeprecationWarning`` and ``UserWarning``
+    (simglucose's), as the study's workers do.
+
+    Examples
+    --------
+    A run needs simglucose and simulates the patient for ``hours``:
+
+    >>> spec = dict(cohort="adults", patient="adult#001", scenario=None,
+    ...             controller="basal-only", insulin_units=None, hours=1.0, sensor_noise=1.0)
+    >>> row = run_cohort_one(spec)  # doctest: +SKIP
+    >>> row["stopped"], row["days"] == 1 / 24  # doctest: +SKIP
+    (False, True)
+
+    A controller the bridge does not know is refused before any simulation:
+
+    >>> run_cohort_one({**spec, "controller": "mpc"})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+        ...
+    robustlmi.exceptions.InvalidInputError: controller must be one of (...), got 'mpc'
     """
     from robustlmi.apps.simglucose_bridge import DEFAULT_INSULIN_UNITS, PID_EXAMPLE_GAINS, PIDGains
 
@@ -815,7 +1037,19 @@ def run_cohort_one(spec: dict) -> dict:
 
 
 def pid_grid() -> list[dict]:
-    """Every gain set of :data:`PID_GRID` (target 140 mg/dL, simglucose's default)."""
+    """Every gain set of :data:`PID_GRID` (target 140 mg/dL, simglucose's default).
+
+    Returns
+    -------
+    list of dict
+        ``{"P", "I", "D", "target"}`` for each combination, ``P`` varying slowest.
+
+    Examples
+    --------
+    >>> grid = pid_grid()
+    >>> len(grid), grid[0]
+    (27, {'P': 0.0001, 'I': 0.0, 'D': 0.0, 'target': 140.0})
+    """
     return [{"P": P, "I": i, "D": D, "target": 140.0}
             for P in PID_GRID["P"] for i in PID_GRID["I"] for D in PID_GRID["D"]]
 
@@ -841,6 +1075,14 @@ def choose_pid(rows: list[dict]) -> dict:
     ------
     InvalidInputError
         If ``rows`` is empty.
+
+    Examples
+    --------
+    >>> grid = [{"tir_pct": 90.0, "below_70_pct": 5.0, "stopped": False, "pid": {"P": 1}},
+    ...         {"tir_pct": 80.0, "below_70_pct": 1.0, "stopped": False, "pid": {"P": 2}},
+    ...         {"tir_pct": 80.0, "below_70_pct": 0.5, "stopped": False, "pid": {"P": 3}}]
+    >>> choose_pid(grid)["pid"]  # 90 % TIR has too much time below 70; a tie at 80 %
+    {'P': 3}
     """
     from robustlmi.exceptions import InvalidInputError
 
@@ -854,7 +1096,43 @@ def choose_pid(rows: list[dict]) -> dict:
 
 def build_cohort_specs(cohorts: dict[str, tuple[str, ...]], scenarios, controllers, units,
                        hours: float, sensor_noise: float, tuned: dict) -> list[dict]:
-    """Every run: cohorts × patients × scenarios × controllers (× readings where they act)."""
+    """Every run: cohorts × patients × scenarios × controllers (× readings where they act).
+
+    Parameters
+    ----------
+    cohorts : dict of str to tuple of str
+        Cohort name -> its patients (as :data:`COHORTS`, or a part of it).
+    scenarios : sequence of int or None
+        Random meal scenario seeds; ``None`` is the fixed meal day (:func:`scenario_meals`).
+    controllers : sequence of str
+        Controllers of :data:`COHORT_CONTROLLERS`.
+    units : sequence of str
+        Readings of the unit of ``u``
+        (:data:`robustlmi.apps.simglucose_bridge.INSULIN_UNITS`); the controllers of
+        :data:`UNIT_FREE_CONTROLLERS` run once, with ``insulin_units=None``.
+    hours : float
+        Length of each run, h.
+    sensor_noise : float
+        CGM noise standard deviation, mg/dL.
+    tuned : dict
+        Cohort -> the PID gains chosen for it (``{"P", "I", "D", "target"}``), read for the
+        controller ``"pid-tuned"`` only.
+
+    Returns
+    -------
+    list of dict
+        One spec of :func:`run_cohort_one` per run.
+
+    Examples
+    --------
+    >>> specs = build_cohort_specs({"children": ("child#001",)}, [None, 1],
+    ...                            ["basal-only", "fixed"], ["dose-per-volume", "plasma"],
+    ...                            24.0, 1.0, tuned={})
+    >>> [(s["scenario"], s["controller"], s["insulin_units"]) for s in specs[:3]]
+    [(None, 'basal-only', None), (None, 'fixed', 'dose-per-volume'), (None, 'fixed', 'plasma')]
+    >>> len(specs)
+    6
+    """
     specs = []
     for cohort, patients in cohorts.items():
         for patient in patients:
@@ -880,7 +1158,41 @@ def _patient_means(rows: list[dict]) -> dict[str, dict]:
 
 
 def cohort_table(rows: list[dict], cohorts, controllers, reading: str) -> list[str]:
-    """The cohort × controller table of one unit reading (Markdown lines)."""
+    """The cohort × controller table of one unit reading (Markdown lines).
+
+    Per cohort and controller: the runs (stopped by the divergence rule), the mean and the
+    per-patient range of TIR, the means of the other metrics over the runs, the patients whose
+    means over their days meet the consensus targets (:func:`meets_consensus`), and for the
+    learners the accepted updates per simulated day.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`run_cohort_one` rows; those of the other reading are left out, the unit-free
+        ones (``insulin_units=None``) are kept.
+    cohorts : sequence of str
+        Cohorts, in table order.
+    controllers : sequence of str
+        Controllers, in table order; a pair without rows gets no line.
+    reading : str
+        The reading of the unit of ``u`` of this table.
+
+    Returns
+    -------
+    list of str
+        The header, the separator, and one line per cohort and controller.
+
+    Examples
+    --------
+    >>> row = {"cohort": "adults", "patient": "adult#001", "controller": "basal-only",
+    ...        "insulin_units": None, "tir_pct": 80.0, "below_70_pct": 1.0,
+    ...        "below_54_pct": 0.0, "above_180_pct": 19.0, "above_250_pct": 2.0, "lbgi": 0.5,
+    ...        "hbgi": 4.0, "insulin_U_per_day": 40.0, "stopped": False, "n_accepted": 0,
+    ...        "days": 1.0}
+    >>> lines = cohort_table([row], ["adults"], ["basal-only", "fixed"], "plasma")
+    >>> len(lines), lines[2].split(" | ")[1:4]
+    (3, ['basal only', '1 (0)', '80.0 [80.0, 80.0]'])
+    """
     lines = [
         "| cohort | controller | runs (stopped) | TIR 70–180 % mean [range] | < 70 % | < 54 % | "
         "> 180 % | > 250 % | LBGI | HBGI | insulin U/day | patients meeting targets | "
@@ -905,7 +1217,7 @@ def cohort_table(rows: list[dict], cohorts, controllers, reading: str) -> list[s
                 return _mean([r[key] for r in members])
 
             lines.append(
-                f"| {cohort} | {COHORT_LABELS.get(controller, controller)} | {len(members)} "
+                f"| {cohort} | {_COHORT_LABELS.get(controller, controller)} | {len(members)} "
                 f"({sum(r['stopped'] for r in members)}) | {mean('tir_pct'):.1f} "
                 f"[{min(tirs):.1f}, {max(tirs):.1f}] | {mean('below_70_pct'):.2f} | "
                 f"{mean('below_54_pct'):.2f} | {mean('above_180_pct'):.1f} | "
@@ -916,15 +1228,15 @@ def cohort_table(rows: list[dict], cohorts, controllers, reading: str) -> list[s
 
 
 #: Colour of each controller in the cohort figures.
-COHORT_COLOURS = {"basal-only": "0.55", "basal-bolus": "tab:blue", "pid-example": "tab:orange",
-                  "pid-tuned": "tab:red", "fixed": "black", "robust": "tab:green",
-                  "robust-frequent": "tab:olive", "robust-vertex": "tab:purple",
-                  "robust-entrywise": "tab:cyan", "direct": "tab:brown"}
-COHORT_MARKERS = {"basal-only": "v", "basal-bolus": "s", "pid-example": "P", "pid-tuned": "X",
-                  "fixed": "o", **MARKERS, "direct": "*"}
+_COHORT_COLOURS = {"basal-only": "0.55", "basal-bolus": "tab:blue", "pid-example": "tab:orange",
+                   "pid-tuned": "tab:red", "fixed": "black", "robust": "tab:green",
+                   "robust-frequent": "tab:olive", "robust-vertex": "tab:purple",
+                   "robust-entrywise": "tab:cyan", "direct": "tab:brown"}
+_COHORT_MARKERS = {"basal-only": "v", "basal-bolus": "s", "pid-example": "P", "pid-tuned": "X",
+                   "fixed": "o", **_MARKERS, "direct": "*"}
 
 
-def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path) -> Path:
+def _cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path) -> Path:
     """TIR against time below 70 mg/dL, one point per patient (mean over its days).
 
     One panel per unit reading; the unit-free baselines appear in each. The shaded corner is
@@ -952,15 +1264,15 @@ def cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path)
             means = _patient_means(members)
             x = [m["below_70_pct"] for m in means.values()]
             y = [m["tir_pct"] for m in means.values()]
-            colour = COHORT_COLOURS.get(controller, None)
+            colour = _COHORT_COLOURS.get(controller, None)
             if controller == "fixed":  # a ring, so that a learner equal to K0 shows inside it
                 ax.scatter(x, y, s=130, marker="o", facecolors="none", edgecolors=colour,
-                           linewidths=1.3, label=COHORT_LABELS["fixed"])
+                           linewidths=1.3, label=_COHORT_LABELS["fixed"])
                 continue
             small = controller in LEARNERS or controller == "direct"
-            ax.scatter(x, y, s=22 if small else 46, marker=COHORT_MARKERS.get(controller, "o"),
+            ax.scatter(x, y, s=22 if small else 46, marker=_COHORT_MARKERS.get(controller, "o"),
                        color=colour, alpha=0.85, edgecolors="k", linewidths=0.4,
-                       label=COHORT_LABELS.get(controller, controller))
+                       label=_COHORT_LABELS.get(controller, controller))
         ax.set_xlim(-0.02 * below_max, 1.05 * below_max)
         ax.set_ylim(-2, 102)
         ax.set_xlabel("time below 70 mg/dL (%)")
@@ -1029,7 +1341,7 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
     if tuning:
         md += ["## PID tuning", "", *pid_lines, ""]
     (out / "summary.md").write_text("\n".join(md), encoding="utf-8")
-    paths = [cohort_figure(rows, cohort, controllers, units,
+    paths = [_cohort_figure(rows, cohort, controllers, units,
                            out / f"simglucose-cohort-{cohort}.png") for cohort in cohorts]
     if docs is not None:
         docs.mkdir(parents=True, exist_ok=True)
@@ -1044,7 +1356,7 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
                             encoding="utf-8")
             paths.append(path)
         for cohort in cohorts:
-            paths.append(cohort_figure(rows, cohort, controllers, units,
+            paths.append(_cohort_figure(rows, cohort, controllers, units,
                                        docs / f"simglucose-cohort-{cohort}.png"))
     return paths
 
@@ -1053,7 +1365,40 @@ def tune_pid(cohorts: dict[str, tuple[str, ...]], hours: float, sensor_noise: fl
              jobs: int) -> dict:
     """The PID tuning rule (:func:`choose_pid`) on each cohort's first patient.
 
-    Returns ``{cohort: {"patient", "grid" (rows), "chosen" (row), "eligible", "example"}}``.
+    Every gain set of :func:`pid_grid`, and simglucose's example gains, run once on the
+    cohort's first patient with the random meal scenario :data:`PID_TRAINING_SEED`.
+
+    Parameters
+    ----------
+    cohorts : dict of str to tuple of str
+        Cohort name -> its patients; the first one is tuned on.
+    hours : float
+        Length of each tuning run, h.
+    sensor_noise : float
+        CGM noise standard deviation, mg/dL.
+    jobs : int
+        Parallel jobs (joblib).
+
+    Returns
+    -------
+    dict
+        ``{cohort: {"patient", "grid" (rows), "chosen" (row), "eligible", "example"}}``:
+        the :func:`run_cohort_one` rows of the grid, the chosen one, how many were eligible
+        (not stopped, under :data:`PID_MAX_BELOW_70_PCT` % below 70 mg/dL) and the row of
+        the example gains.
+
+    Examples
+    --------
+    Tuning needs simglucose and runs ``len(pid_grid()) + 1`` simulations per cohort:
+
+    >>> tuning = tune_pid({"adults": ("adult#001",)}, 0.5, 1.0, jobs=1)  # doctest: +SKIP
+    >>> sorted(tuning["adults"]), len(tuning["adults"]["grid"])  # doctest: +SKIP
+    (['chosen', 'eligible', 'example', 'grid', 'patient'], 27)
+
+    No cohorts, no runs:
+
+    >>> tune_pid({}, 24.0, 1.0, jobs=1)
+    {}
     """
     specs = []
     for cohort, patients in cohorts.items():
@@ -1080,7 +1425,45 @@ def tune_pid(cohorts: dict[str, tuple[str, ...]], hours: float, sensor_noise: fl
 
 
 def cohort_main(argv: list[str] | None = None) -> int:
-    """Run the cohort study (``examples/simglucose_cohorts.py``); return 0."""
+    """Run the cohort study (``examples/simglucose_cohorts.py``); return 0.
+
+    The PID tuning (:func:`tune_pid`) when ``pid-tuned`` is among the controllers, then the
+    runs of :func:`build_cohort_specs` through :func:`run_cohort_one` (learners first), each
+    appended to ``OUT/runs.jsonl`` as it finishes (``--resume`` keeps them); then
+    ``summary.json``, ``summary.md`` and one figure per cohort under ``--out`` and, with
+    ``--docs DIR``, the fragments and figures that ``docs/simglucose.md`` includes.
+    ``--replot SUMMARY_JSON`` rewrites those outputs from an earlier run without simulating.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (default ``sys.argv[1:]``); ``--help`` lists them.
+
+    Returns
+    -------
+    int
+        0.
+
+    Raises
+    ------
+    SystemExit
+        On a bad command line (argparse's exit status 2), for example
+        ``--patients-per-cohort`` outside 1–10 or a negative ``--seeds``.
+
+    Examples
+    --------
+    From a shell (simglucose needed)::
+
+        python examples/simglucose_cohorts.py --jobs 2 --out out/simglucose_cohorts
+        python examples/simglucose_cohorts.py --replot out/simglucose_cohorts/summary.json
+
+    A bad command line stops before any run:
+
+    >>> cohort_main(["--patients-per-cohort", "11"])
+    Traceback (most recent call last):
+        ...
+    SystemExit: 2
+    """
     from robustlmi.apps.simglucose_bridge import INSULIN_UNITS
 
     p = argparse.ArgumentParser(description="simglucose cohort × controller study: every "
