@@ -208,6 +208,16 @@ def test_kovatchev_reference_values():
     assert rh[2] == pytest.approx(10 * f[1] ** 2) and rl[2] == 0.0
 
 
+def test_kovatchev_risk_published_properties():
+    """The scale's published anchors: risk 0 at about 112.5 mg/dL, about 100 at 20 and at
+    600 mg/dL, low risk only below and high risk only above the centre."""
+    rl, rh = kovatchev_risk([20.0, 112.5, 600.0, 80.0, 160.0])
+    assert rl[0] == pytest.approx(100.0, abs=0.5) and rh[0] == 0.0
+    assert rh[2] == pytest.approx(100.0, abs=0.5) and rl[2] == 0.0
+    assert rl[1] + rh[1] < 1e-5
+    assert rl[3] > 0 and rh[3] == 0 and rh[4] > 0 and rl[4] == 0
+
+
 def test_metrics_keys_and_json():
     t = np.arange(0.0, 61.0)
     bg = np.where(t < 10, 60.0, np.where(t < 20, 200.0, 92.0))

@@ -132,16 +132,6 @@ def test_metrics_on_a_constructed_trace():
     assert m["lbgi"] > 0 and m["hbgi"] > 0
 
 
-def test_kovatchev_risk_published_properties():
-    """The scale's published anchors: risk 0 at about 112.5 mg/dL, about 100 at 20 and at
-    600 mg/dL, low risk only below and high risk only above the centre."""
-    rl, rh = ss.kovatchev_risk([20.0, 112.5, 600.0, 80.0, 160.0])
-    assert rl[0] == pytest.approx(100.0, abs=0.5) and rh[0] == 0.0
-    assert rh[2] == pytest.approx(100.0, abs=0.5) and rl[2] == 0.0
-    assert rl[1] + rh[1] < 1e-5
-    assert rl[3] > 0 and rh[3] == 0 and rh[4] > 0 and rl[4] == 0
-
-
 def test_metrics_bad_input_names_the_argument():
     with pytest.raises(InvalidInputError, match="t and bg"):
         ss.cohort_metrics([0.0, 1.0], [100.0], 0.0)

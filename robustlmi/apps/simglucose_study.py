@@ -39,6 +39,7 @@ import platform
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,7 @@ from robustlmi.models.glucose import (
     K0_STABILISING,
     SEVERE_HYPER_MG_DL,
     SEVERE_HYPO_MG_DL,
+    kovatchev_risk,
 )
 
 __all__ = [
@@ -80,7 +82,6 @@ __all__ = [
     "PID_MAX_BELOW_70_PCT",
     "CONSENSUS_TARGETS",
     "scenario_meals",
-    "kovatchev_risk",
     "cohort_metrics",
     "meets_consensus",
     "build_cohort_specs",
@@ -224,7 +225,8 @@ def run_one(spec: dict) -> dict:
     return json_safe(row)
 
 
-def build_specs(patients, seeds, hours, sensor_noise, outcome_hours, variants) -> list[dict]:
+def build_specs(patients: Sequence[str], seeds: Sequence[int], hours: float,
+                sensor_noise: float, outcome_hours: float, variants: bool) -> list[dict]:
     """Every run of the learning study: configurations × patients × seeds × controllers.
 
     Parameters
@@ -814,47 +816,13 @@ def scenario_meals(seed: int | None) -> tuple[tuple[float, float], ...]:
     return tuple(sorted(meals))
 
 
-def kovatchev_risk(bg) -> tuple[np.ndarray, np.ndarray]:
-    """Low and high blood-glucose risk of each reading (Kovatchev et al.).
-
-    ``f(BG) = 1.509 ((ln BG)^1.084 - 5.381)`` (BG in mg/dL), ``r = 10 f²``; the low risk is
-    ``r`` where ``f < 0`` and 0 elsewhere, the high risk ``r`` where ``f > 0``.
-
-    Parameters
-    ----------
-    bg : array_like
-        Glucose readings, mg/dL (> 0).
-
-    Returns
-    -------
-    (ndarray, ndarray)
-        ``rl`` and ``rh``, one value per reading.
-
-    References
-    ----------
-    .. [1] B. P. Kovatchev et al., "Symmetrization of the blood glucose measurement scale and
-       its applications", Diabetes Care 20 (1997) 1655–1658.
-
-    Examples
-    --------
-    The scale is centred near 112.5 mg/dL, where both risks vanish:
-
-    >>> rl, rh = kovatchev_risk([40.0, 112.5, 300.0])
-    >>> rl.round(1), rh.round(1)
-    (array([36.4,  0. ,  0. ]), array([ 0.,  0., 34.]))
-    """
-    bg = np.asarray(bg, dtype=float)
-    f = 1.509 * (np.log(np.maximum(bg, 1e-9)) ** 1.084 - 5.381)
-    r = 10.0 * f * f
-    return np.where(f < 0, r, 0.0), np.where(f > 0, r, 0.0)
-
-
 def cohort_metrics(t, bg, insulin_U: float) -> dict:
     """The glycaemic metrics of one run, from its glucose trace.
 
     Each sample stands for the time until the next one (the last for none): the percentages
     are shares of the simulated time, LBGI and HBGI the time-weighted means of the risks
-    (:func:`kovatchev_risk`; with 1-min samples the plain mean of the readings).
+    (:func:`~robustlmi.models.glucose.kovatchev_risk`; with 1-min samples the plain mean of
+    the readings).
 
     Parameters
     ----------
@@ -1094,8 +1062,9 @@ def choose_pid(rows: list[dict]) -> dict:
     return min(rows, key=lambda r: (r["stopped"], r["below_70_pct"]))
 
 
-def build_cohort_specs(cohorts: dict[str, tuple[str, ...]], scenarios, controllers, units,
-                       hours: float, sensor_noise: float, tuned: dict) -> list[dict]:
+def build_cohort_specs(cohorts: dict[str, tuple[str, ...]], scenarios: Sequence[int | None],
+                       controllers: Sequence[str], units: Sequence[str], hours: float,
+                       sensor_noise: float, tuned: dict) -> list[dict]:
     """Every run: cohorts × patients × scenarios × controllers (× readings where they act).
 
     Parameters
@@ -1157,7 +1126,8 @@ def _patient_means(rows: list[dict]) -> dict[str, dict]:
     return {p: {k: _mean([r[k] for r in rs]) for k in keys} for p, rs in by.items()}
 
 
-def cohort_table(rows: list[dict], cohorts, controllers, reading: str) -> list[str]:
+def cohort_table(rows: list[dict], cohorts: Sequence[str], controllers: Sequence[str],
+                 reading: str) -> list[str]:
     """The cohort × controller table of one unit reading (Markdown lines).
 
     Per cohort and controller: the runs (stopped by the divergence rule), the mean and the
