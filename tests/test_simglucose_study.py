@@ -236,6 +236,31 @@ def test_cohort_specs_run_unit_free_controllers_once():
     assert all(s["pid"]["P"] == 1e-3 for s in specs if s["controller"] == "pid-tuned")
 
 
+def test_cohort_fragments_count_the_learners_accepted_updates(tmp_path):
+    """Under each table, the accepted updates of every learner with runs in that reading,
+    summed over its runs; the sentence that the learners equal K0 appears only where none
+    accepted."""
+    pytest.importorskip("matplotlib")
+    learner = dict(_row("p1", 70.0, 0.0, 0.0, controller="robust", units="plasma"),
+                   n_accepted=2)
+    rows = [_row("p1", 60.0, 0.0, 0.0, controller="fixed", units="plasma"), learner,
+            dict(learner, patient="p2", n_accepted=3),
+            _row("p1", 90.0, 2.0, 0.1, controller="fixed", units="dose-per-volume"),
+            _row("p1", 90.0, 2.0, 0.1, controller="robust", units="dose-per-volume"),
+            _row("p1", 90.0, 2.0, 0.1, controller="direct", units="dose-per-volume")]
+    meta = {"command": "python examples/simglucose_cohorts.py --docs x", "cohorts": ["adults"],
+            "patients_per_cohort": 2, "scenario_seeds": [], "hours": 24.0,
+            "controllers": ["fixed", "robust", "direct"],
+            "units": ["dose-per-volume", "plasma"], "sensor_noise": 1.0, "jobs": 1, "runs": 6,
+            "wall_time_s": 1.0}
+    ss.write_cohort_outputs(rows, {}, meta, tmp_path / "out", tmp_path / "docs")
+    plasma = (tmp_path / "docs" / "simglucose-cohorts-plasma.md").read_text()
+    volume = (tmp_path / "docs" / "simglucose-cohorts-dose-per-volume.md").read_text()
+    assert "all runs of this table: robust RL, general 5.\n" in plasma
+    assert "No learner accepted" not in plasma
+    assert "robust RL, general 0; direct design 0. No learner accepted an update" in volume
+
+
 def test_cohort_outputs_write_the_fragments_and_figures(tmp_path):
     """On constructed rows: one fragment per reading (the unit-free rows in both), the PID
     fragment with the chosen gains, each starting with the comment that names the command,

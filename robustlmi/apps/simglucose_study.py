@@ -53,6 +53,7 @@ from robustlmi.apps.runner import journaled_map
 from robustlmi.apps.simglucose_bridge import (
     ADULT_PATIENTS,
     LEARNING_SETTINGS,
+    PID_EXAMPLE_GAINS,
     simulate,
 )
 from robustlmi.models.glucose import (
@@ -1197,6 +1198,32 @@ def cohort_table(rows: list[dict], cohorts: Sequence[str], controllers: Sequence
     return lines
 
 
+def _accepted_by_learner(rows: list[dict], controllers: Sequence[str], reading: str | None,
+                         cohort: str | None = None) -> dict[str, int]:
+    """Accepted updates of each learner that has runs (of one reading and cohort, if given)."""
+    accepted: dict[str, int] = {}
+    for c in (c for c in controllers if c in LEARNERS):
+        members = [r for r in rows if r["controller"] == c
+                   and (reading is None or r["insulin_units"] == reading)
+                   and (cohort is None or r["cohort"] == cohort)]
+        if members:
+            accepted[c] = sum(r["n_accepted"] for r in members)
+    return accepted
+
+
+def _learner_note(rows: list[dict], controllers: Sequence[str], reading: str) -> list[str]:
+    """The sentence under a cohort table: what the learners accepted, counted from the rows."""
+    accepted = _accepted_by_learner(rows, controllers, reading)
+    if not accepted:
+        return []
+    counts = "; ".join(f"{_COHORT_LABELS.get(c, c)} {n}" for c, n in accepted.items())
+    if not any(accepted.values()):
+        return ["", f"Accepted updates over all runs of this table: {counts}. No learner "
+                "accepted an update, so each learner's rows are those of fixed K0 with the "
+                "learner's probing signal added."]
+    return ["", f"Accepted updates over all runs of this table: {counts}."]
+
+
 #: Colour of each controller in the cohort figures.
 _COHORT_COLOURS = {"basal-only": "0.55", "basal-bolus": "tab:blue", "pid-example": "tab:orange",
                    "pid-tuned": "tab:red", "fixed": "black", "robust": "tab:green",
@@ -1251,9 +1278,13 @@ def _cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path
     axes[0][0].set_ylabel("time in range 70–180 mg/dL (%)")
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
-    fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days)\nlearners "
-                 "are drawn small, inside K0's ring where they equal K0; the baselines that do "
-                 "not act through u are the same in both panels", fontsize=9)
+    accepted = _accepted_by_learner(rows, controllers, None, cohort)
+    learners = ("no learner accepted an update, so each learner's point lies inside K0's ring"
+                if accepted and not any(accepted.values())
+                else "learners are drawn small, inside K0's ring where they equal K0")
+    fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days)\n{learners}; "
+                 "the baselines that do not act through u are the same in both panels",
+                 fontsize=9)
     fig.tight_layout(rect=(0, 0.12, 1, 0.93))
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -1282,7 +1313,8 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
     (out / "summary.json").write_text(json.dumps(json_safe(
         {"meta": meta, "pid_tuning": tuning, "runs": rows}), indent=1), encoding="utf-8")
     cohorts, controllers, units = meta["cohorts"], meta["controllers"], meta["units"]
-    tables = {reading: cohort_table(rows, cohorts, controllers, reading) for reading in units}
+    tables = {reading: cohort_table(rows, cohorts, controllers, reading)
+              + _learner_note(rows, controllers, reading) for reading in units}
     pid_lines = [
         "Rule: simglucose's `PIDController` (target 140 mg/dL) with every gain set of the grid "
         f"P ∈ {list(PID_GRID['P'])} U/min per mg/dL, I ∈ {list(PID_GRID['I'])}, "
@@ -1291,7 +1323,8 @@ def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
         f"seed {PID_TRAINING_SEED} (not an evaluation seed); the chosen set has the highest "
         f"TIR among the runs with < {PID_MAX_BELOW_70_PCT:g} % below 70 mg/dL that were not "
         "stopped (ties: less time below 70). simglucose's example gains are "
-        "P = 0.001, I = 1e-05, D = 0.001.",
+        f"P = {PID_EXAMPLE_GAINS.P:g}, I = {PID_EXAMPLE_GAINS.I:g}, "
+        f"D = {PID_EXAMPLE_GAINS.D:g}.",
         "",
         "| cohort | training patient | eligible sets | chosen P | chosen I | chosen D | "
         "TIR % | < 70 % | example gains: TIR % | example gains: < 70 % |",
