@@ -514,7 +514,7 @@ def make_figures(runs: dict, out: Path) -> list[Path]:
             title="Fig. 5: gains K1, K2 under robust RL, no meal",
             labels=[f"case {c}" for c in CASES] + ["case 1, keep saturated"],
         ),
-        gp.plot_carbs(DEFAULT_MEALS, out / f[6]),
+        gp.plot_carbs(DEFAULT_MEALS, out / f[6], title="Fig. 6: carbohydrate intake per meal"),
         gp.plot_bg(
             [runs["meals", c, "robust"] for c in CASES],
             out / f[7],
