@@ -84,7 +84,7 @@ docs: $(VENV)/.full
 
 ## make docs-results: rerun the studies and rewrite the measured tables that the docs include
 ## (docs/results/*.md; each fragment names the command that wrote it). Slow: about 10-40 min,
-## plus the simglucose cohort study's 2880 patient-days (a few hours on 2 jobs)
+## plus the simglucose cohort study (its fragments' first line gives its wall time)
 docs-results: $(VENV)/.full
 	$(PY) examples/glucose_reproduction.py --out out/glucose --jobs 2 --docs docs/results
 	$(PY) examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \

@@ -387,7 +387,8 @@ def test_learning_study_script_writes_its_summary(tmp_path):
 
 def test_learning_study_averages_the_meal_peaks_a_short_run_reached(tmp_path):
     """A meal day cut at 2 h reaches only the first meal (at 60 min): the other peaks are
-    missing, and the aggregate averages the reached one instead of failing on them."""
+    missing, and the aggregate averages the one both runs of the pair reached instead of
+    failing on them."""
     from robustlmi.apps import glucose_learning_study as module
 
     specs = module.build_specs([0], [1], ["meals"], [], False, tmp_path, hours=2.0)
@@ -401,6 +402,16 @@ def test_learning_study_averages_the_meal_peaks_a_short_run_reached(tmp_path):
     entry = module.aggregate(rows)["main|robust|1|meals"]["metrics_vs_fixed"]
     assert entry["mean_meal_peak_mg_dl"] == {"learned": peaks["robust"][0],
                                              "fixed": peaks["fixed"][0]}
+
+
+def test_meal_peaks_of_a_pair_are_compared_over_the_meals_both_reached():
+    """A learned run that diverged after the first meal has peaks for it only: the pair is
+    compared on that meal, not the learned run's one meal against the fixed run's three."""
+    from robustlmi.apps.glucose_learning_study import _mean_peaks
+
+    assert _mean_peaks([130.0, float("nan"), None], [125.0, 140.0, 150.0]) == (130.0, 125.0)
+    assert _mean_peaks([130.0, 160.0], [120.0, 150.0]) == (145.0, 135.0)
+    assert _mean_peaks([None, None], [120.0, 150.0]) == (None, None)
 
 
 # ---------------------------------------------------------------------------- direct design

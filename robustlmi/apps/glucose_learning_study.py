@@ -20,7 +20,8 @@ trajectories) under ``--out`` (default ``out/glucose_learning``) and prints the 
 ``docs/glucose.md`` §5 includes. Usage::
 
     python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2
-    python examples/glucose_learning_study.py --out out/glucose_learning --docs docs/results
+    python examples/glucose_learning_study.py --out out/glucose_learning --jobs 2 \\
+        --docs docs/results
     python examples/glucose_learning_study.py --seeds 1 --cases 1 --no-variants   # smoke run
 """
 
@@ -284,14 +285,22 @@ def _mean(values):
     return float(np.mean(values)) if values else None
 
 
-def _mean_peak(peaks) -> float | None:
-    """Mean of a run's postprandial peaks over the meals its run reached (None if none).
+def _mean_peaks(learned, fixed) -> tuple[float | None, float | None]:
+    """Mean postprandial peaks of a learned run and its fixed-policy pair, over the meals both
+    runs reached (None for each if there are none).
 
-    A meal that starts after the run's end has no peak: ``nan`` from
-    :func:`~robustlmi.apps.glucose_study.postprandial_peaks`, ``None`` once JSON-safe.
+    A meal that starts after a run's end, or after it diverged, has no peak: ``nan`` from
+    :func:`~robustlmi.apps.glucose_study.postprandial_peaks`, ``None`` once JSON-safe. Taking
+    the same meals for both keeps the comparison like for like.
     """
-    reached = [float(v) for v in peaks if v is not None and np.isfinite(v)]
-    return float(np.mean(reached)) if reached else None
+    def reached(v) -> bool:
+        return v is not None and bool(np.isfinite(v))
+
+    both = [(float(a), float(b)) for a, b in zip(learned, fixed, strict=True)
+            if reached(a) and reached(b)]
+    if not both:
+        return None, None
+    return float(np.mean([a for a, _ in both])), float(np.mean([b for _, b in both]))
 
 
 def aggregate(rows: list[dict]) -> dict:
@@ -314,9 +323,10 @@ def aggregate(rows: list[dict]) -> dict:
 
     Notes
     -----
-    The meal-day entries average each run's postprandial peaks over the meals the run reached:
-    a run shorter than the meal day (``hours`` below 24) has no peak for a meal that starts
-    after its end, and a run that reached no meal has no mean peak (``None``).
+    The meal-day entries average the postprandial peaks of each learned run and of its
+    fixed-policy pair over the meals both reached: a run shorter than the meal day (``hours``
+    below 24), or one that diverged, has no peak for a meal after its end; a pair with no
+    such meal has no mean peak (``None``).
 
     Examples
     --------
@@ -402,9 +412,10 @@ def aggregate(rows: list[dict]) -> dict:
             metrics["stable_runs"] = {"learned": sum(r["metrics"]["stable"] for r, _ in paired),
                                       "fixed": sum(f["metrics"]["stable"] for _, f in paired)}
             if scope == "meals":
-                peaks = [_mean_peak(r["metrics"]["postprandial_peaks_mg_dl"]) for r, _ in paired]
-                peaks_f = [_mean_peak(f["metrics"]["postprandial_peaks_mg_dl"])
-                           for _, f in paired]
+                pairs = [_mean_peaks(r["metrics"]["postprandial_peaks_mg_dl"],
+                                     f["metrics"]["postprandial_peaks_mg_dl"]) for r, f in paired]
+                peaks = [a for a, _ in pairs]
+                peaks_f = [b for _, b in pairs]
                 metrics["mean_meal_peak_mg_dl"] = {"learned": _mean(peaks),
                                                    "fixed": _mean(peaks_f)}
             entry["metrics_vs_fixed"] = metrics

@@ -203,9 +203,11 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
     >>> scenario = get_scenario("fasting", hours=0.5)
     >>> runs = {label: simulate(scenario, 1, label) for label in ("robust", "optimal")}
     >>> rows = [{"label": label, **run.summary()} for label, run in runs.items()]
-    >>> table = claims(rows)
-    >>> [where for _, where, _, _ in table]
-    ['Fig. 1', 'Fig. 1-2', 'Fig. 3', 'Fig. 7', 'Fig. 7-8', 'Thm. 1-2', 'docs/errata.md, E15']
+    >>> statement, where, measured, verdict = claims(rows)[1]
+    >>> statement
+    'Fasting, case 1: optimal RL becomes unstable near the target'
+    >>> verdict
+    'yes (insulin diverges; BG does not fall below 70)'
     """
     out = []
     missing = [label for label in ("robust", "optimal") if not _pick(rows, "fasting", label, 1)]

@@ -51,6 +51,7 @@ from robustlmi.exceptions import InputTypeError, InvalidInputError
 from robustlmi.lmi import GainConstraints
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
+    HYPO_MG_DL,
     K0_STABILISING,
     GlucoseDivergenceError,
     GlucoseEnvironment,
@@ -637,7 +638,7 @@ def _continue(env: GlucoseEnvironment, K: np.ndarray, hours: float, T: float, Q,
         "diverged_at_min": env.diverged_at,
         "min_bg_mg_dl": float(bg.min()),
         "max_bg_mg_dl": float(bg.max()),
-        "minutes_below_70": float(np.sum(wts[bg < 70.0])),
+        "minutes_below_70": float(np.sum(wts[bg < HYPO_MG_DL])),
         "final_g_mg_dl": float(env.true_state()[0]),
         "final_chi": float(env.true_state()[1]),
         "peak_u": float(env.peak_u),

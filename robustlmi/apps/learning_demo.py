@@ -99,8 +99,12 @@ def run_one(method: str, seed: int, regime: dict, n_iterations: int = 8) -> Lear
     >>> history = run_one("robust", 0, REGIMES["rich"], n_iterations=1)
     >>> len(history.records), history.K.shape
     (1, (1, 2))
-    >>> all(r.true_stable for r in history.records if r.accepted)
-    True
+
+    Theorem 1: a gain certified on a box that covers the true kernel is stable on the plant
+    (``box_covered`` and ``true_stable`` are checked against the true ``A``):
+
+    >>> [r.true_stable for r in history.records if r.accepted and r.box_covered]
+    [True]
     """
     env = PlantEnvironment(control.ss(A, B, np.eye(2), 0), [regime["amplitude"], 0.0],
                            measurement_noise=regime["measurement_noise"], rng=seed)

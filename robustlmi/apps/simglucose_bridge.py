@@ -127,6 +127,7 @@ from robustlmi.apps.glucose_study import (
 from robustlmi.exceptions import InvalidInputError, SimulationError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
+    HYPO_MG_DL,
     K0_STABILISING,
     GlucoseParameters,
     glucose_metrics,
@@ -1041,7 +1042,7 @@ def _hold(env: SimglucoseEnvironment, K: np.ndarray, minutes: int) -> dict:
         "diverged": env.diverged_at is not None,
         "min_bg_mg_dl": float(bg.min()),
         "max_bg_mg_dl": float(bg.max()),
-        "minutes_below_70": float(np.sum(wts[bg < 70.0])),
+        "minutes_below_70": float(np.sum(wts[bg < HYPO_MG_DL])),
         "final_bg_mg_dl": float(bg[-1]),
         "final_chi": float(env.state()[1]),
         "peak_u": float(env.peak_u),
@@ -1098,7 +1099,7 @@ def gain_outcome(
     out = {
         "time_min": env.time(),
         "bounded": not same["diverged"] and not rest["diverged"],
-        "hypo": same["min_bg_mg_dl"] < 70.0 or rest["min_bg_mg_dl"] < 70.0,
+        "hypo": same["min_bg_mg_dl"] < HYPO_MG_DL or rest["min_bg_mg_dl"] < HYPO_MG_DL,
         **same,
         **{f"rest_{k}": v for k, v in rest.items()},
     }

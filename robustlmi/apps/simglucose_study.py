@@ -91,6 +91,7 @@ __all__ = [
     "choose_pid",
     "tune_pid",
     "cohort_table",
+    "write_cohort_outputs",
     "cohort_main",
 ]
 
@@ -1279,7 +1280,8 @@ def _cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
     accepted = _accepted_by_learner(rows, controllers, None, cohort)
-    learners = ("no learner accepted an update, so each learner's point lies inside K0's ring"
+    learners = ("no learner accepted an update: each kept K0, so its points (small) differ "
+                "from K0's rings only through its probing signal"
                 if accepted and not any(accepted.values())
                 else "learners are drawn small, inside K0's ring where they equal K0")
     fig.suptitle(f"simglucose {cohort}: one point per patient (mean over its days)\n{learners}; "
@@ -1308,7 +1310,52 @@ def _cohort_header(meta: dict, what: str) -> str:
 
 def write_cohort_outputs(rows: list[dict], tuning: dict, meta: dict, out: Path,
                          docs: Path | None) -> list[Path]:
-    """``summary.json``, ``summary.md``, the figures and (with ``docs``) the fragments."""
+    """Write the cohort study's outputs from its rows: summary, figures and docs fragments.
+
+    :func:`cohort_main` calls it after the runs, and with ``--replot`` on the rows of an
+    earlier run's ``summary.json``.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`run_cohort_one` rows.
+    tuning : dict
+        :func:`tune_pid`'s result per cohort (``{}`` when the tuned PID was not run).
+    meta : dict
+        The run's ``command``, ``cohorts``, ``controllers``, ``units``, ``hours``,
+        ``patients_per_cohort``, ``scenario_seeds``, ``sensor_noise``, ``jobs``, ``runs`` and
+        ``wall_time_s``; stored in ``summary.json`` and named by every fragment's header.
+    out : pathlib.Path
+        Folder of ``summary.json``, ``summary.md`` and one figure per cohort (created if
+        missing).
+    docs : pathlib.Path or None
+        Also write there the fragments ``simglucose-cohorts-<reading>.md`` (each table
+        followed by the learners' accepted updates), ``simglucose-pid-tuning.md`` (with
+        ``tuning``) and the figures ``simglucose-cohort-<cohort>.png``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The figures under ``out``, then the files written under ``docs``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> row = {"cohort": "adults", "patient": "adult#001", "controller": "basal-only",
+    ...        "insulin_units": None, "tir_pct": 80.0, "below_70_pct": 1.0,
+    ...        "below_54_pct": 0.0, "above_180_pct": 19.0, "above_250_pct": 0.0, "lbgi": 0.5,
+    ...        "hbgi": 2.0, "insulin_U_per_day": 30.0, "stopped": False, "n_accepted": 0,
+    ...        "days": 1.0}
+    >>> meta = {"command": "python examples/simglucose_cohorts.py", "cohorts": ["adults"],
+    ...         "patients_per_cohort": 1, "scenario_seeds": [], "hours": 24.0,
+    ...         "controllers": ["basal-only"], "units": ["plasma"], "sensor_noise": 1.0,
+    ...         "jobs": 1, "runs": 1, "wall_time_s": 1.0}
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     paths = write_cohort_outputs([row], {}, meta, Path(folder) / "out",
+    ...                                  Path(folder) / "docs")
+    ...     print(sorted(path.name for path in paths))
+    ['simglucose-cohort-adults.png', 'simglucose-cohort-adults.png', 'simglucose-cohorts-plasma.md']
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(json_safe(
         {"meta": meta, "pid_tuning": tuning, "runs": rows}), indent=1), encoding="utf-8")
