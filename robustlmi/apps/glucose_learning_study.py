@@ -46,7 +46,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, results_fragment_header
-from robustlmi.apps.runner import journaled_map
+from robustlmi.apps.runner import add_resume_argument, journaled_map
 from robustlmi.critic import PAPER_CRITIC
 from robustlmi.models.glucose import K0_STABILISING, GlucoseParameters, linearized_A
 from robustlmi.options import CriticOptions
@@ -943,8 +943,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the Markdown fragments of docs/glucose.md §5 into DIR "
                         "(docs/results for the committed ones)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the runs already in OUT/runs.jsonl and run the others")
+    add_resume_argument(p)
     args = p.parse_args(argv)
     command = " ".join(["python examples/glucose_learning_study.py",
                         *(sys.argv[1:] if argv is None else argv)])

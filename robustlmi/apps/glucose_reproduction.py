@@ -39,7 +39,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _fmt
 from robustlmi.apps.reporting import json_safe, results_fragment_header
-from robustlmi.apps.runner import journaled_map
+from robustlmi.apps.runner import add_resume_argument, journaled_map
 from robustlmi.exceptions import InvalidInputError
 from robustlmi.models.glucose import (
     DEFAULT_MEALS,
@@ -781,8 +781,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="also write the Markdown fragments of docs/glucose.md §4 and the eight "
                         "figures (as glucose-fig*.png) into DIR (docs/results for the "
                         "committed ones)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the runs already in OUT/runs.jsonl and run the others")
+    add_resume_argument(p)
     args = p.parse_args(argv)
     command = " ".join(["python examples/glucose_reproduction.py",
                         *(sys.argv[1:] if argv is None else argv)])

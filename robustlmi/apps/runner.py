@@ -20,6 +20,7 @@ Backends:
 
 from __future__ import annotations
 
+import argparse
 import base64
 import json
 import os
@@ -34,11 +35,14 @@ import numpy as np
 from robustlmi._optional import import_optional
 from robustlmi.exceptions import InvalidInputError, StudyInterruptedError
 
-__all__ = ["BACKENDS", "RunJournal", "RunOutcome", "run_journaled", "journaled_map",
-           "check_writable", "json_roundtrip"]
+__all__ = ["BACKENDS", "JOURNAL_NAME", "RunJournal", "RunOutcome", "run_journaled",
+           "journaled_map", "add_resume_argument", "check_writable", "json_roundtrip"]
 
 #: Backends :func:`run_journaled` accepts.
 BACKENDS = ("loky", "threading", "multiprocessing", "dask", "ray")
+
+#: File name of a study's journal inside its output folder.
+JOURNAL_NAME = "runs.jsonl"
 
 
 def _default(value):
@@ -454,6 +458,32 @@ def _ray_stream(function, todo, scheduler, roundtrip):
             ray.shutdown()
 
 
+def add_resume_argument(parser: argparse.ArgumentParser, *, folder: str = "OUT") -> None:
+    """Add a study command line's ``--resume`` flag (the journal's runs are kept).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command line's parser.
+    folder : str, default "OUT"
+        How the help names the output folder (the metavar of its ``--out``).
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> parser = argparse.ArgumentParser()
+    >>> add_resume_argument(parser)
+    >>> parser.parse_args(["--resume"]).resume, parser.parse_args([]).resume
+    (True, False)
+    """
+    parser.add_argument("--resume", action="store_true",
+                        help=f"keep the runs already in {folder}/{JOURNAL_NAME} and run the "
+                             "others")
+
+
 def journaled_map(parser, function: Callable, items: Sequence, *, out, settings: dict,
                   resume: bool = False, jobs: int = 1, desc: str = "runs",
                   codec: str = "json", progress: bool = True) -> list:
@@ -498,7 +528,7 @@ def journaled_map(parser, function: Callable, items: Sequence, *, out, settings:
     from robustlmi.apps.reporting import parallel_map
 
     out = Path(out)
-    journal_path = out / "runs.jsonl"
+    journal_path = out / JOURNAL_NAME
     try:
         journal = RunJournal(journal_path, settings, resume=resume, codec=codec,
                              argument="--out")

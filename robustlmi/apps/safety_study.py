@@ -157,7 +157,13 @@ from robustlmi._linalg import integral_gramian
 from robustlmi._optional import import_optional
 from robustlmi._validation import as_float_array, as_matrix, as_symmetric
 from robustlmi.apps.reporting import results_fragment_header
-from robustlmi.apps.runner import BACKENDS, RunJournal, run_journaled
+from robustlmi.apps.runner import (
+    BACKENDS,
+    JOURNAL_NAME,
+    RunJournal,
+    add_resume_argument,
+    run_journaled,
+)
 from robustlmi.exceptions import (
     InvalidInputError,
     RobustLMIError,
@@ -1541,7 +1547,7 @@ def safety_study(
         out = Path(out)
         # the code version is recorded, not compared: a resumed study may run on a rebuilt
         # checkout of the same commit
-        journal = RunJournal(out / "runs.jsonl",
+        journal = RunJournal(out / JOURNAL_NAME,
                              {k: v for k, v in settings.items() if k != "version"},
                              resume=resume, argument="out")
     started = time.perf_counter()
@@ -1629,8 +1635,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "cluster of --jobs workers, or --scheduler) or ray")
     parser.add_argument("--scheduler", default=None,
                         help="dask scheduler or ray cluster address (with --backend dask/ray)")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the runs already in DIR/runs.jsonl and run the others")
+    add_resume_argument(parser, folder="DIR")
     parser.add_argument("--modes", nargs="+", default=list(_MODES), choices=STUDY_MODES,
                         help="methods to cross: robust update modes (general frequent; also "
                         "vertex, entrywise) and direct, the direct design")
@@ -1646,7 +1651,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="also draw DIR/summary.png (needs matplotlib)")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
-    journal = args.out / "runs.jsonl"
+    journal = args.out / JOURNAL_NAME
     try:
         # every extra the run needs, checked before the first run rather than after the last
         if args.backend == "dask":

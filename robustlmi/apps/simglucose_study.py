@@ -49,7 +49,7 @@ from robustlmi.apps.glucose_study import (
 )
 from robustlmi.apps.reporting import format_cell as _f
 from robustlmi.apps.reporting import json_safe, parallel_map, results_fragment_header
-from robustlmi.apps.runner import journaled_map
+from robustlmi.apps.runner import add_resume_argument, journaled_map
 from robustlmi.apps.simglucose_bridge import (
     ADULT_PATIENTS,
     LEARNING_SETTINGS,
@@ -667,8 +667,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the Markdown fragments of docs/simglucose.md into DIR "
                         "(docs/results for the committed ones)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the runs already in OUT/runs.jsonl and run the others")
+    add_resume_argument(p)
     args = p.parse_args(argv)
     if args.quick:
         args.patients, args.seeds, args.hours, args.variants = (
@@ -1539,8 +1538,7 @@ def cohort_main(argv: list[str] | None = None) -> int:
                    help="no simulation: rewrite the summary, figures and (with --docs) the "
                         "fragments from the summary.json of an earlier run, whose command "
                         "they name")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the runs already in OUT/runs.jsonl and run the others")
+    add_resume_argument(p)
     args = p.parse_args(argv)
     if args.replot:
         saved = json.loads(Path(args.replot).read_text(encoding="utf-8"))
