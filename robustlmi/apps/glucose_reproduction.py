@@ -210,12 +210,12 @@ def claims(rows: list[dict]) -> list[tuple[str, str, str, str]]:
     'yes (insulin diverges; BG does not fall below 70)'
     """
     out = []
-    missing = [label for label in ("robust", "optimal") if not _pick(rows, "fasting", label, 1)]
+    case1 = {label: _pick(rows, "fasting", label, 1) for label in ("robust", "optimal")}
+    missing = [label for label, picked in case1.items() if not picked]
     if missing:
         raise InvalidInputError(f"rows must hold the fasting run of case 1 under each of "
                                 f"'robust' and 'optimal'; missing: {', '.join(missing)}")
-    r1 = _pick(rows, "fasting", "robust", 1)[0]
-    o1 = _pick(rows, "fasting", "optimal", 1)[0]
+    r1, o1 = case1["robust"][0], case1["optimal"][0]
     outcome = bool(r1["stable"]) and r1["min_bg_mg_dl"] >= HYPO_MG_DL
     out.append(
         (

@@ -59,6 +59,7 @@ from robustlmi.models.glucose import (
     glucose_metrics,
     linearized_A,
     meal_schedule,
+    sample_hold_weights,
     uncertainty_case,
 )
 from robustlmi.options import (
@@ -632,7 +633,7 @@ def _continue(env: GlucoseEnvironment, K: np.ndarray, hours: float, T: float, Q,
         pass
     tr = env.finish().arrays()
     bg = tr["bg_mg_dl"]
-    wts = np.append(np.diff(tr["t"]), 0.0) if tr["t"].size > 1 else np.ones(1)
+    wts = sample_hold_weights(tr["t"])
     return {
         "diverged": env.diverged_at is not None,
         "diverged_at_min": env.diverged_at,

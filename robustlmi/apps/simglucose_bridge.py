@@ -132,6 +132,7 @@ from robustlmi.models.glucose import (
     GlucoseParameters,
     glucose_metrics,
     meal_schedule,
+    sample_hold_weights,
 )
 from robustlmi.options import CriticOptions
 from robustlmi.probing import probing_bound
@@ -1037,7 +1038,7 @@ def _hold(env: SimglucoseEnvironment, K: np.ndarray, minutes: int) -> dict:
         pass
     tr = env.finish()
     bg = tr["bg_mg_dl"]
-    wts = np.append(np.diff(tr["t"]), 0.0) if tr["t"].size > 1 else np.ones(1)
+    wts = sample_hold_weights(tr["t"])
     return {
         "diverged": env.diverged_at is not None,
         "min_bg_mg_dl": float(bg.min()),

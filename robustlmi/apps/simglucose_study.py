@@ -64,6 +64,7 @@ from robustlmi.models.glucose import (
     SEVERE_HYPER_MG_DL,
     SEVERE_HYPO_MG_DL,
     kovatchev_risk,
+    sample_hold_weights,
 )
 
 __all__ = [
@@ -864,7 +865,7 @@ def cohort_metrics(t, bg, insulin_U: float) -> dict:
     if t.shape != bg.shape or t.size < 2:
         raise InvalidInputError(f"t and bg must be equally long with >= 2 samples, got "
                                 f"{t.shape} and {bg.shape}")
-    w = np.append(np.diff(t), 0.0)
+    w = sample_hold_weights(t)
     total = float(w.sum())
     if not total > 0:
         raise InvalidInputError("t must increase")
@@ -1180,7 +1181,7 @@ def cohort_table(rows: list[dict], cohorts: Sequence[str], controllers: Sequence
             tirs = [m["tir_pct"] for m in means.values()]
             meeting = sum(meets_consensus(m["tir_pct"], m["below_70_pct"], m["below_54_pct"])
                           for m in means.values())
-            learning = controller in LEARNERS or controller == "direct"
+            learning = controller in LEARNERS
             per_day = (sum(r["n_accepted"] for r in members)
                        / sum(r["days"] for r in members)) if learning else None
 
@@ -1266,7 +1267,7 @@ def _cohort_figure(rows: list[dict], cohort: str, controllers, units, path: Path
                 ax.scatter(x, y, s=130, marker="o", facecolors="none", edgecolors=colour,
                            linewidths=1.3, label=_COHORT_LABELS["fixed"])
                 continue
-            small = controller in LEARNERS or controller == "direct"
+            small = controller in LEARNERS
             ax.scatter(x, y, s=22 if small else 46, marker=_COHORT_MARKERS.get(controller, "o"),
                        color=colour, alpha=0.85, edgecolors="k", linewidths=0.4,
                        label=_COHORT_LABELS.get(controller, controller))

@@ -58,6 +58,7 @@ __all__ = [
     "SEVERE_HYPER_MG_DL",
     "glucose_metrics",
     "kovatchev_risk",
+    "sample_hold_weights",
     "settling_time",
     "linearized_A",
     "IRLData",
@@ -1099,12 +1100,32 @@ def kovatchev_risk(bg_mg_dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(f < 0, r, 0.0), np.where(f > 0, r, 0.0)
 
 
-def _time_weights(t: np.ndarray) -> np.ndarray:
-    """Sample-and-hold weights: each sample stands for the time until the next one."""
+def sample_hold_weights(t) -> np.ndarray:
+    """Sample-and-hold weights: each sample stands for the time until the next one.
+
+    The weights of the time-based glucose metrics (:func:`glucose_metrics`, the studies'
+    outcome checks and the simglucose cohort metrics): minutes below a level are the sum of
+    the weights of the samples below it.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, increasing.
+
+    Returns
+    -------
+    ndarray
+        ``t[k+1] - t[k]`` for each sample and 0 for the last; ones for fewer than two samples.
+
+    Examples
+    --------
+    >>> sample_hold_weights([0.0, 1.0, 3.0])
+    array([1., 2., 0.])
+    """
+    t = np.asarray(t, dtype=float)
     if t.size < 2:
         return np.ones_like(t)
-    w = np.diff(t)
-    return np.append(w, 0.0)
+    return np.append(np.diff(t), 0.0)
 
 
 def settling_time(
@@ -1223,7 +1244,7 @@ def glucose_metrics(
         else {k: np.asarray(v) for k, v in traj.items()}
     )
     t, bg, u = a["t"], a["bg_mg_dl"], a["u"]
-    wts = _time_weights(t)
+    wts = sample_hold_weights(t)
     duration = float(t[-1] - t[0]) if t.size > 1 else 0.0
     total = wts.sum() if wts.sum() > 0 else 1.0
     rl, rh = kovatchev_risk(bg)
